@@ -1,0 +1,234 @@
+// hatp: check, plan and verify HATP domains from the command line.
+// Exit codes: 0 success (a plan, a valid plan, a clean check); 1 no plan / invalid plan /
+// errors in the domain; 2 usage or unreadable input; 3 a limit stopped the search without a
+// plan; 4 a run-time error in the domain.
+#include <CLI/CLI.hpp>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "embedded_examples.hpp"
+#include "hatp/model.hpp"
+#include "hatp/plan_io.hpp"
+#include "hatp/search.hpp"
+#include "hatp/verify.hpp"
+
+namespace {
+
+struct LoadOptions {
+  std::string domain;
+  std::vector<std::string> states;
+  std::vector<std::string> functions;
+  std::vector<std::string> plugins;
+};
+
+bool readFile(const std::string& path, std::string& out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  out = ss.str();
+  return true;
+}
+
+void addLoadOptions(CLI::App* cmd, LoadOptions& o, bool domainRequired = true) {
+  auto* d = cmd->add_option("domain", o.domain, "HATP domain file");
+  if (domainRequired) d->required();
+  cmd->add_option("--state,-s", o.states, "state (problem) file, applied in order")->take_all();
+  cmd->add_option("--function,-f", o.functions,
+                  "bind a function: name=VALUE or 'name(Type a, ...)=expression'");
+  cmd->add_option("--plugin", o.plugins, "shared library registering C++ functions");
+}
+
+void printDiagnostics(const std::vector<hatp::Diagnostic>& ds) {
+  for (const auto& d : ds) std::cerr << d.format() << "\n";
+}
+
+// Loads the model or prints why not (returns null).
+std::shared_ptr<const hatp::Model> load(const LoadOptions& o, hatp::FunctionRegistry& registry,
+                                        int& exitCode) {
+  hatp::ModelInput input;
+  if (!o.domain.empty()) {
+    input.domainName = o.domain;
+    if (!readFile(o.domain, input.domainText)) {
+      std::cerr << "hatp: cannot read domain file '" << o.domain << "'\n";
+      exitCode = 2;
+      return nullptr;
+    }
+  } else {
+    input.domainName = "examples/dwr/dwr.hatp (embedded)";
+    input.domainText = hatp::embedded::kDwrDomain;
+    input.states.push_back({"examples/dwr/problem.hatp (embedded)", hatp::embedded::kDwrProblem});
+  }
+  for (const auto& s : o.states) {
+    std::string text;
+    if (!readFile(s, text)) {
+      std::cerr << "hatp: cannot read state file '" << s << "'\n";
+      exitCode = 2;
+      return nullptr;
+    }
+    input.states.push_back({s, std::move(text)});
+  }
+  input.functionBindings = o.functions;
+  for (const auto& p : o.plugins) {
+    try {
+      registry.loadPlugin(p);
+    } catch (const std::exception& e) {
+      std::cerr << "hatp: " << e.what() << "\n";
+      exitCode = 2;
+      return nullptr;
+    }
+  }
+  try {
+    auto model = hatp::compileModel(input, registry);
+    printDiagnostics(model->warnings);
+    return model;
+  } catch (const hatp::DiagnosticError& e) {
+    printDiagnostics(e.diagnostics());
+    exitCode = 1;
+    return nullptr;
+  }
+}
+
+int exitCodeFor(hatp::PlanStatus s) {
+  switch (s) {
+    case hatp::PlanStatus::Optimal:
+    case hatp::PlanStatus::First:
+    case hatp::PlanStatus::BestBeforeLimit: return 0;
+    case hatp::PlanStatus::NoPlan: return 1;
+    case hatp::PlanStatus::LimitNoPlan:
+    case hatp::PlanStatus::Cancelled: return 3;
+    case hatp::PlanStatus::Error: return 4;
+  }
+  return 4;
+}
+
+struct PlanOptions {
+  std::string goal;
+  std::string mode = "optimal";
+  int64_t timeLimitMs = 0;
+  int64_t nodeLimit = 0;
+  uint32_t depthLimit = 10000;
+  bool json = false;
+};
+
+int runPlan(const LoadOptions& lo, const PlanOptions& po) {
+  hatp::FunctionRegistry registry;
+  int code = 0;
+  auto model = load(lo, registry, code);
+  if (!model) return code;
+  hatp::Goal goal;
+  try {
+    goal = hatp::compileGoal(*model, po.goal);
+  } catch (const hatp::DiagnosticError& e) {
+    printDiagnostics(e.diagnostics());
+    return 2;
+  }
+  hatp::SearchOptions options;
+  options.mode = po.mode == "first" ? hatp::SearchMode::First : hatp::SearchMode::Optimal;
+  if (po.timeLimitMs > 0) options.timeLimit = std::chrono::milliseconds(po.timeLimitMs);
+  if (po.nodeLimit > 0) options.nodeLimit = static_cast<uint64_t>(po.nodeLimit);
+  options.depthLimit = po.depthLimit;
+  hatp::State state(*model);
+  hatp::SearchResult result = hatp::search(*model, state, goal, options);
+  if (po.json) {
+    nlohmann::json out = hatp::resultToJson(*model, result);
+    out["goal"] = po.goal;
+    std::cout << out.dump(2) << "\n";
+  } else {
+    std::cout << "goal: " << po.goal << "\n" << hatp::resultToText(*model, result);
+  }
+  return exitCodeFor(result.status);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"hatp: Hierarchical Agent-based Task Planner"};
+  app.require_subcommand(1);
+
+  LoadOptions checkLoad;
+  auto* check = app.add_subcommand("check", "parse and type-check a domain");
+  addLoadOptions(check, checkLoad);
+
+  LoadOptions planLoad;
+  PlanOptions planOpts;
+  auto* plan = app.add_subcommand("plan", "find a plan for a goal");
+  addLoadOptions(plan, planLoad);
+  plan->add_option("--goal,-g", planOpts.goal, "tasks, e.g. 'Transport(C1,P21); Transport(C2,P22)'")
+      ->required();
+  plan->add_option("--mode", planOpts.mode, "first or optimal")
+      ->check(CLI::IsMember({"first", "optimal"}));
+  plan->add_option("--time-limit-ms", planOpts.timeLimitMs, "stop after this time, keep the best plan");
+  plan->add_option("--node-limit", planOpts.nodeLimit, "stop after this many expansions");
+  plan->add_option("--depth-limit", planOpts.depthLimit, "maximum nesting of decompositions");
+  plan->add_flag("--json", planOpts.json, "print one JSON object");
+
+  LoadOptions verifyLoad;
+  std::string planFile, verifyGoal;
+  auto* verify = app.add_subcommand("verify", "check a plan (JSON from 'hatp plan --json')");
+  addLoadOptions(verify, verifyLoad);
+  verify->add_option("--plan,-p", planFile, "plan JSON file")->required();
+  verify->add_option("--goal,-g", verifyGoal, "goal (default: the plan's \"goal\" field)");
+
+  PlanOptions demoOpts;
+  auto* demo = app.add_subcommand("demo", "plan the embedded Dock-Worker Robots example");
+  demo->add_flag("--json", demoOpts.json, "print one JSON object");
+
+  CLI11_PARSE(app, argc, argv);
+
+  if (check->parsed()) {
+    hatp::FunctionRegistry registry;
+    int code = 0;
+    auto model = load(checkLoad, registry, code);
+    if (!model) return code;
+    std::cout << checkLoad.domain << ": ok (" << model->types.size() << " types, "
+              << model->entities.size() << " entities, " << model->actions.size() << " actions, "
+              << model->methods.size() << " methods, " << model->warnings.size() << " warnings)\n";
+    return 0;
+  }
+  if (plan->parsed()) return runPlan(planLoad, planOpts);
+  if (demo->parsed()) {
+    demoOpts.goal = hatp::embedded::kDwrGoal;
+    return runPlan(LoadOptions{}, demoOpts);
+  }
+  if (verify->parsed()) {
+    hatp::FunctionRegistry registry;
+    int code = 0;
+    auto model = load(verifyLoad, registry, code);
+    if (!model) return code;
+    std::string text;
+    if (!readFile(planFile, text)) {
+      std::cerr << "hatp: cannot read plan file '" << planFile << "'\n";
+      return 2;
+    }
+    nlohmann::json planJson = nlohmann::json::parse(text, nullptr, false);
+    if (planJson.is_discarded()) {
+      std::cerr << "hatp: " << planFile << " is not valid JSON\n";
+      return 2;
+    }
+    if (verifyGoal.empty() && planJson.is_object() && planJson.contains("goal") &&
+        planJson["goal"].is_string())
+      verifyGoal = planJson["goal"].get<std::string>();
+    if (verifyGoal.empty()) {
+      std::cerr << "hatp: no goal: pass --goal or give the plan a \"goal\" field\n";
+      return 2;
+    }
+    hatp::Goal goal;
+    try {
+      goal = hatp::compileGoal(*model, verifyGoal);
+    } catch (const hatp::DiagnosticError& e) {
+      printDiagnostics(e.diagnostics());
+      return 2;
+    }
+    hatp::State state(*model);
+    hatp::VerifyResult vr = hatp::verifyPlan(*model, state, goal, planJson);
+    if (vr.valid) {
+      std::cout << "valid: " << vr.actions << " actions, cost " << vr.cost << "\n";
+      return 0;
+    }
+    std::cout << "invalid: " << vr.violation << "\n";
+    return 1;
+  }
+  return 2;
+}

@@ -1,0 +1,18 @@
+add_library(hatp_planner
+  src/diagnostics.cpp
+  src/parser.cpp
+  src/compiler.cpp
+  src/functions.cpp
+  src/state.cpp
+  src/eval.cpp
+  src/search.cpp
+  src/plan_io.cpp
+  src/verify.cpp
+)
+target_include_directories(hatp_planner PUBLIC include)
+target_link_libraries(hatp_planner PUBLIC nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})
+set_target_properties(hatp_planner PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+if(BUILD_TESTING OR NOT DEFINED BUILD_TESTING)
+  add_subdirectory(tests)
+endif()

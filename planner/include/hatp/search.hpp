@@ -1,0 +1,121 @@
+#pragma once
+// Totally ordered HTN search: depth first with chronological backtracking, branch and bound on
+// cost, limits, cancellation and hooks for the modules that plug into it.
+#include <atomic>
+#include <chrono>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "hatp/model.hpp"
+#include "hatp/state.hpp"
+
+namespace hatp {
+
+enum class SearchMode { First, Optimal };
+
+enum class PlanStatus {
+  Optimal,          // search space exhausted: least cost among the methods' plans
+  First,            // mode first: the first plan found, optimality not checked
+  BestBeforeLimit,  // a limit stopped the search: best plan found so far
+  NoPlan,           // search space exhausted, no plan
+  LimitNoPlan,      // a limit stopped the search before any plan was found
+  Cancelled,        // cancelled by the caller (the best plan so far, if any, is attached)
+  Error,            // a run-time error in the domain (see SearchResult::error)
+};
+const char* statusName(PlanStatus s);
+
+struct PlanAction {
+  uint32_t action = 0;
+  std::vector<Value> args;
+  double cost = 0, duration = 0;
+  uint32_t treeNode = kNone;
+  uint32_t alternative = 0;  // which geometric alternative the predicates were asked for
+  std::vector<std::shared_ptr<const Attachment>> attachments;
+};
+
+struct PlanTreeNode {
+  uint32_t parent = kNone;
+  bool primitive = false;
+  uint32_t task = 0;             // action id or compound task id
+  std::vector<Value> args;
+  uint32_t method = kNone;       // compound: the method used
+  int32_t decomposition = -1;    // compound: index, or -1 when the goal already held
+  std::vector<Value> frame;      // compound: the method's variables (params then bindings)
+  uint32_t action = kNone;       // primitive: index in Plan::actions
+  std::vector<uint32_t> children;
+};
+
+struct Plan {
+  std::vector<PlanAction> actions;
+  std::vector<PlanTreeNode> tree;
+  std::vector<uint32_t> roots;  // one per goal task
+  double cost = 0;              // sum of action costs
+  double penalty = 0;           // soft-rule penalties added by a judge
+};
+
+struct SearchStats {
+  uint64_t nodes = 0;         // task expansions and choice retries
+  uint64_t backtracks = 0;
+  uint64_t plansFound = 0;    // complete plans accepted (each better than the previous)
+  uint64_t prunedByBound = 0;
+  uint64_t rejectedByJudge = 0;
+  uint32_t maxDepth = 0;
+  bool depthBoundHit = false;
+  double milliseconds = 0;
+  double firstPlanMilliseconds = -1;
+};
+
+// A view of the partial plan during the search (valid only during the call).
+struct StepView {
+  uint32_t action;
+  std::span<const Value> args;
+  double cost, duration;
+};
+
+// Judges plans for rules the methods do not encode (social rules).
+class PlanJudge {
+ public:
+  virtual ~PlanJudge() = default;
+  // Called after each action is applied; false prunes every plan with this prefix.
+  virtual bool acceptPrefix(std::span<const StepView> steps, const State& state) = 0;
+  // A complete plan: nullopt rejects it, otherwise a non-negative penalty added to its cost.
+  virtual std::optional<double> judgePlan(const Plan& plan, const State& finalState) = 0;
+};
+
+// Observes applied actions (belief states, geometry). Changes must be undone through
+// State::pushUndo so that backtracking restores them with the world.
+class ActionHook {
+ public:
+  virtual ~ActionHook() = default;
+  // After the action's effects; false rejects the action (e.g. geometrically infeasible).
+  virtual bool afterApply(const StepView& step, State& state) = 0;
+};
+
+struct SearchOptions {
+  SearchMode mode = SearchMode::Optimal;
+  std::optional<std::chrono::milliseconds> timeLimit;
+  std::optional<uint64_t> nodeLimit;
+  uint32_t depthLimit = 10000;  // nesting of decompositions
+  const std::atomic<bool>* cancel = nullptr;
+  PlanJudge* judge = nullptr;
+  std::vector<ActionHook*> hooks;
+  uint32_t maxAlternatives = 1;  // geometric alternatives tried per action (strategy 2)
+  double costBound = std::numeric_limits<double>::infinity();  // only plans cheaper than this
+};
+
+struct SearchResult {
+  PlanStatus status = PlanStatus::NoPlan;
+  std::optional<Plan> plan;
+  SearchStats stats;
+  std::string error;  // PlanStatus::Error: "file:line:column: message"
+};
+
+// Runs the search from `state`, which is left as it was given.
+SearchResult search(const Model& model, State& state, const Goal& goal,
+                    const SearchOptions& options = {});
+
+}  // namespace hatp

@@ -1,0 +1,69 @@
+#pragma once
+// The world state of one search: dense arrays of atoms and sorted sets, with an undo trail.
+// Backtracking undoes changes entry by entry; the state is never copied in the search.
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "hatp/model.hpp"
+
+namespace hatp {
+
+// Something outside the state (beliefs, geometry) whose changes are undone with the trail.
+class Undoable {
+ public:
+  virtual ~Undoable() = default;
+  virtual void undo(uint64_t token) = 0;
+};
+
+class State {
+ public:
+  explicit State(const Model& model);
+  State(const State&) = default;  // explicit copies only (snapshots), never in the search
+  State& operator=(const State&) = default;
+
+  const Model& model() const { return *model_; }
+
+  Value atom(AttrId attr, EntityId entity) const { return atoms_[model_->atomIndex(attr, entity)]; }
+  std::span<const Value> set(AttrId attr, EntityId entity) const {
+    return sets_[setIndex(attr, entity)];
+  }
+  bool setHas(AttrId attr, EntityId entity, Value v) const;
+
+  // Trailed changes. Return whether anything changed.
+  bool assign(AttrId attr, EntityId entity, Value v);
+  bool insert(AttrId attr, EntityId entity, Value v);
+  bool erase(AttrId attr, EntityId entity, Value v);
+  // Untrailed initial set-up (problem loading, server updates): clears nothing else.
+  void setInitialAtom(AttrId attr, EntityId entity, Value v) {
+    atoms_[model_->atomIndex(attr, entity)] = v;
+  }
+
+  size_t mark() const { return trail_.size(); }
+  void undoTo(size_t mark);
+  void pushUndo(Undoable* target, uint64_t token);
+  // Forget the trail (e.g. after a plan is executed): the current values become the base.
+  void commit() { trail_.clear(); }
+
+  bool operator==(const State& other) const { return atoms_ == other.atoms_ && sets_ == other.sets_; }
+  // 64-bit hash of the contents (for loop detection and caches).
+  uint64_t hash() const;
+
+ private:
+  size_t setIndex(AttrId attr, EntityId entity) const {
+    return size_t(model_->attributes[attr].storage) * model_->entities.size() + entity;
+  }
+  enum class Kind : uint8_t { Atom, SetInserted, SetErased, Custom };
+  struct Entry {
+    Kind kind;
+    uint32_t index;  // atom or set index
+    Value value;     // old atom value, or the element; Custom: token
+    Undoable* target;
+  };
+  const Model* model_;
+  std::vector<Value> atoms_;
+  std::vector<std::vector<Value>> sets_;
+  std::vector<Entry> trail_;
+};
+
+}  // namespace hatp

@@ -1,0 +1,604 @@
+// The search engine. Everything it allocates lives in stacks that backtracking truncates:
+// agenda nodes, variable frames, candidate lists, plan steps and tree nodes; the world state is
+// restored through its trail. A choice point records the heights of these stacks.
+#include "hatp/search.hpp"
+
+#include <algorithm>
+#include <bit>
+
+#include "hatp/eval.hpp"
+
+namespace hatp {
+
+const char* statusName(PlanStatus s) {
+  switch (s) {
+    case PlanStatus::Optimal: return "optimal";
+    case PlanStatus::First: return "first";
+    case PlanStatus::BestBeforeLimit: return "best_before_limit";
+    case PlanStatus::NoPlan: return "no_plan";
+    case PlanStatus::LimitNoPlan: return "limit_no_plan";
+    case PlanStatus::Cancelled: return "cancelled";
+    case PlanStatus::Error: return "error";
+  }
+  return "?";
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// The remaining work: an immutable linked list (through `next`) of partly done bodies.
+struct Agenda {
+  const DecompositionSchema* body;  // null: the root goal
+  uint32_t env;                     // frame offset in values
+  uint64_t done;                    // subtasks started (root: index of the next goal task)
+  uint32_t tree;                    // tree node of the task this body decomposes
+  uint32_t depth;
+  uint32_t next;                    // continuation, kNone at the root
+};
+
+struct TreeRec {
+  uint32_t parent;
+  bool primitive;
+  uint32_t task;
+  uint32_t args, argc;  // in values
+  uint32_t method;
+  int32_t decomposition;
+  uint32_t env, envSize;
+  uint32_t step;
+};
+
+struct StepRec {
+  uint32_t action;
+  uint32_t args, argc;
+  double cost, duration;
+  uint32_t tree;
+  uint32_t alternative;
+  uint32_t attachBegin;
+};
+
+enum class ChoiceKind : uint8_t { Order, Method, Bind, ActionAlt };
+
+struct Choice {
+  ChoiceKind kind;
+  size_t trail;
+  uint32_t agendaTop, valuesTop, stepsTop, treeTop, attachTop, viewTop;
+  double cost;
+  uint32_t agenda;        // Order: the body whose next task is chosen
+  uint64_t remaining;     // Order: ready tasks not yet tried
+  uint32_t task;          // Method: compound id; ActionAlt: action id
+  uint32_t args, argc;    // Method/ActionAlt: the task's arguments
+  uint32_t cont;          // continuation agenda
+  uint32_t parentTree;
+  uint32_t methodPos;     // Method: position in the compound's method list
+  int32_t decomp;         // Method: next decomposition (-1: check the goal first)
+  uint32_t method;        // Bind
+  uint32_t binding;       // Bind: index of the binding
+  uint32_t env;           // Bind
+  uint32_t candidates, count, pos;  // Bind: candidate list in values
+  uint32_t treeNode;      // Bind: the decomposition's tree node
+  uint32_t alternative;   // ActionAlt: next alternative
+  uint32_t depth;         // Method/Bind: nesting depth of the body to push
+};
+
+class Engine {
+ public:
+  Engine(const Model& model, State& state, const Goal& goal, const SearchOptions& options)
+      : m_(model), state_(state), goal_(goal), opt_(options), eval_(model, state) {
+    agenda_.reserve(256);
+    values_.reserve(1024);
+    choices_.reserve(256);
+    steps_.reserve(128);
+    tree_.reserve(256);
+    view_.reserve(128);
+    best_ = options.costBound;
+  }
+
+  SearchResult run() {
+    start_ = Clock::now();
+    size_t baseTrail = state_.mark();
+    try {
+      loop();
+    } catch (const EvalError& e) {
+      result_.status = PlanStatus::Error;
+      result_.error = formatLoc(e.loc) + ": " + e.what();
+      stopped_ = true;
+    }
+    state_.undoTo(baseTrail);
+    result_.stats.milliseconds = elapsedMs();
+    if (result_.status != PlanStatus::Error) result_.status = finalStatus();
+    return std::move(result_);
+  }
+
+ private:
+  // ------------------------------------------------------------ main loop
+  void loop() {
+    values_.clear();
+    agenda_.push_back({nullptr, 0, 0, kNone, 0, kNone});
+    cur_ = 0;
+    bool ok = true;
+    while (!stopped_) {
+      if (!ok) {
+        ok = backtrack();
+        if (!ok) break;
+        continue;
+      }
+      if ((++result_.stats.nodes & 1023) == 0 && limitReached()) break;
+      ok = step();
+    }
+  }
+
+  bool limitReached() {
+    if (opt_.cancel && opt_.cancel->load(std::memory_order_relaxed)) {
+      cancelled_ = true;
+      stopped_ = true;
+    } else if (opt_.nodeLimit && result_.stats.nodes >= *opt_.nodeLimit) {
+      limitHit_ = true;
+      stopped_ = true;
+    } else if (opt_.timeLimit && Clock::now() - start_ >= *opt_.timeLimit) {
+      limitHit_ = true;
+      stopped_ = true;
+    }
+    return stopped_;
+  }
+
+  double elapsedMs() const {
+    return std::chrono::duration<double, std::milli>(Clock::now() - start_).count();
+  }
+
+  PlanStatus finalStatus() const {
+    bool have = result_.plan.has_value();
+    if (cancelled_) return PlanStatus::Cancelled;
+    if (limitHit_) return have ? PlanStatus::BestBeforeLimit : PlanStatus::LimitNoPlan;
+    if (opt_.mode == SearchMode::First && have) return PlanStatus::First;
+    return have ? PlanStatus::Optimal : PlanStatus::NoPlan;
+  }
+
+  // One step from the current agenda; false means this branch failed.
+  bool step() {
+    const Agenda a = agenda_[cur_];
+    if (!a.body) {
+      if (a.done == goal_.size()) return solution();
+      const GoalTask& g = goal_[a.done];
+      uint32_t args = static_cast<uint32_t>(values_.size());
+      values_.insert(values_.end(), g.args.begin(), g.args.end());
+      uint32_t cont = pushAgenda({nullptr, 0, a.done + 1, kNone, 0, kNone});
+      uint32_t argc = static_cast<uint32_t>(g.args.size());
+      if (g.primitive) return applyAction(g.id, args, argc, cont, kNone, 0);
+      return expandTask(g.id, args, argc, cont, kNone, 1);
+    }
+    if (a.done == a.body->allTasks) {
+      cur_ = a.next;
+      return true;
+    }
+    uint64_t ready = 0;
+    for (uint64_t open = a.body->allTasks & ~a.done; open; open &= open - 1) {
+      uint32_t i = static_cast<uint32_t>(std::countr_zero(open));
+      if ((a.body->tasks[i].predecessors & ~a.done) == 0) ready |= uint64_t(1) << i;
+    }
+    uint32_t first = static_cast<uint32_t>(std::countr_zero(ready));
+    uint64_t rest = ready & (ready - 1);
+    if (rest) {
+      Choice& c = pushChoice(ChoiceKind::Order);
+      c.agenda = cur_;
+      c.remaining = rest;
+    }
+    return startSubtask(cur_, first);
+  }
+
+  bool startSubtask(uint32_t agendaIndex, uint32_t i) {
+    const Agenda a = agenda_[agendaIndex];
+    const TaskRef& t = a.body->tasks[i];
+    uint32_t args = static_cast<uint32_t>(values_.size());
+    values_.resize(values_.size() + t.argsCount);
+    for (uint32_t k = 0; k < t.argsCount; ++k)
+      values_[args + k] = eval_.eval(m_.lists[t.argsBegin + k], &values_[a.env]);
+    uint32_t cont = pushAgenda({a.body, a.env, a.done | (uint64_t(1) << i), a.tree, a.depth, a.next});
+    if (t.primitive) return applyAction(t.id, args, t.argsCount, cont, a.tree, 0);
+    return expandTask(t.id, args, t.argsCount, cont, a.tree, a.depth + 1);
+  }
+
+  uint32_t pushAgenda(Agenda a) {
+    agenda_.push_back(a);
+    return static_cast<uint32_t>(agenda_.size() - 1);
+  }
+
+  Choice& pushChoice(ChoiceKind kind) {
+    Choice c{};
+    c.kind = kind;
+    c.trail = state_.mark();
+    c.agendaTop = static_cast<uint32_t>(agenda_.size());
+    c.valuesTop = static_cast<uint32_t>(values_.size());
+    c.stepsTop = static_cast<uint32_t>(steps_.size());
+    c.treeTop = static_cast<uint32_t>(tree_.size());
+    c.attachTop = static_cast<uint32_t>(attachments_.size());
+    c.viewTop = static_cast<uint32_t>(view_.size());
+    c.cost = cost_;
+    choices_.push_back(c);
+    return choices_.back();
+  }
+
+  void restore(const Choice& c) {
+    state_.undoTo(c.trail);
+    agenda_.resize(c.agendaTop);
+    values_.resize(c.valuesTop);
+    steps_.resize(c.stepsTop);
+    tree_.resize(c.treeTop);
+    attachments_.resize(c.attachTop);
+    view_.resize(c.viewTop);
+    cost_ = c.cost;
+  }
+
+  // Resumes the most recent choice point with an untried alternative.
+  bool backtrack() {
+    while (!choices_.empty()) {
+      if (stopped_) return false;
+      ++result_.stats.backtracks;
+      if ((++result_.stats.nodes & 1023) == 0 && limitReached()) return false;
+      Choice& c = choices_.back();
+      restore(c);
+      if (resume(choices_.size() - 1)) return true;
+    }
+    return false;
+  }
+
+  bool resume(size_t index) {
+    Choice& c = choices_[index];
+    switch (c.kind) {
+      case ChoiceKind::Order: {
+        uint32_t i = static_cast<uint32_t>(std::countr_zero(c.remaining));
+        c.remaining &= c.remaining - 1;
+        uint32_t agenda = c.agenda;
+        if (!c.remaining) choices_.pop_back();
+        cur_ = agenda;
+        return startSubtask(agenda, i);
+      }
+      case ChoiceKind::Method: return nextMethod(index);
+      case ChoiceKind::Bind: {
+        Value v = values_[c.candidates + c.pos];
+        ++c.pos;
+        const DecompositionSchema& d = m_.methods[c.method].decompositions[c.decomp];
+        uint32_t env = c.env, method = c.method, binding = c.binding, cont = c.cont,
+                 tree = c.treeNode, depth = c.depth;
+        int32_t decomp = c.decomp;
+        if (c.pos >= c.count) choices_.pop_back();
+        values_[env + d.bindings[binding].slot] = v;
+        return bindFrom(method, decomp, env, binding + 1, cont, tree, depth);
+      }
+      case ChoiceKind::ActionAlt: {
+        Choice copy = c;
+        choices_.pop_back();
+        return applyAction(copy.task, copy.args, copy.argc, copy.cont, copy.parentTree,
+                           copy.alternative);
+      }
+    }
+    return false;
+  }
+
+  // ------------------------------------------------------------ compound tasks
+  bool expandTask(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont,
+                  uint32_t parentTree, uint32_t depth) {
+    if (depth > opt_.depthLimit) {
+      result_.stats.depthBoundHit = true;
+      return false;
+    }
+    result_.stats.maxDepth = std::max(result_.stats.maxDepth, depth);
+    Choice& c = pushChoice(ChoiceKind::Method);
+    c.task = compound;
+    c.args = args;
+    c.argc = argc;
+    c.cont = cont;
+    c.parentTree = parentTree;
+    c.methodPos = 0;
+    c.decomp = -1;
+    c.depth = depth;
+    return nextMethod(choices_.size() - 1);
+  }
+
+  bool argsFit(const std::vector<ParamInfo>& params, uint32_t args) const {
+    for (size_t i = 0; i < params.size(); ++i) {
+      Value v = values_[args + i];
+      if (params[i].type.kind == BaseKind::Entity && v != kNull &&
+          (v < 0 || static_cast<size_t>(v) >= m_.entities.size() ||
+           !m_.isInstance(static_cast<EntityId>(v), params[i].type.entityType)))
+        return false;
+    }
+    return true;
+  }
+
+  uint32_t newFrame(uint32_t size, uint32_t args, uint32_t argc) {
+    uint32_t env = static_cast<uint32_t>(values_.size());
+    values_.resize(values_.size() + std::max(size, argc), kNull);
+    std::copy_n(values_.begin() + args, argc, values_.begin() + env);
+    return env;
+  }
+
+  // Tries the next applicable decomposition of the Method choice at `index`.
+  bool nextMethod(size_t index) {
+    const CompoundTask& ct = m_.compoundTasks[choices_[index].task];
+    while (choices_[index].methodPos < ct.methods.size()) {
+      Choice& c = choices_[index];
+      uint32_t methodId = ct.methods[c.methodPos];
+      const MethodSchema& ms = m_.methods[methodId];
+      if (c.decomp < 0) {
+        if (!argsFit(ms.params, c.args)) {
+          ++c.methodPos;
+          continue;
+        }
+        c.decomp = 0;
+        if (ms.goal != kNone) {
+          uint32_t env = newFrame(ms.frameSize, c.args, c.argc);
+          bool achieved = eval_.test(ms.goal, &values_[env]);
+          values_.resize(c.valuesTop);
+          if (achieved) {
+            // The task is achieved: it decomposes into nothing, no alternative is tried.
+            ++c.methodPos;
+            c.decomp = -1;
+            Choice copy = c;
+            choices_.pop_back();
+            uint32_t node = addTree({copy.parentTree, false, copy.task, copy.args, copy.argc,
+                                     methodId, -1, newFrame(ms.frameSize, copy.args, copy.argc),
+                                     std::max(ms.frameSize, copy.argc), kNone});
+            (void)node;
+            cur_ = copy.cont;
+            return true;
+          }
+        }
+      }
+      if (static_cast<size_t>(c.decomp) >= ms.decompositions.size()) {
+        ++c.methodPos;
+        c.decomp = -1;
+        continue;
+      }
+      int32_t di = c.decomp++;
+      const DecompositionSchema& d = ms.decompositions[di];
+      uint32_t env = newFrame(ms.frameSize, c.args, c.argc);
+      if (!eval_.test(d.precondition, &values_[env])) {
+        values_.resize(c.valuesTop);
+        continue;
+      }
+      uint32_t cont = c.cont, parentTree = c.parentTree, depth = c.depth;
+      uint32_t node = addTree({parentTree, false, c.task, c.args, c.argc, methodId, di, env,
+                               std::max(ms.frameSize, c.argc), kNone});
+      if (lastAlternative(index, ct)) choices_.pop_back();
+      return bindFrom(methodId, di, env, 0, cont, node, depth);
+    }
+    choices_.pop_back();
+    return false;
+  }
+
+  // True when the Method choice has no untried decomposition left (so it can be dropped).
+  bool lastAlternative(size_t index, const CompoundTask& ct) const {
+    const Choice& c = choices_[index];
+    if (c.methodPos + 1 < ct.methods.size()) return false;
+    const MethodSchema& ms = m_.methods[ct.methods[c.methodPos]];
+    return static_cast<size_t>(c.decomp) >= ms.decompositions.size();
+  }
+
+  uint32_t addTree(TreeRec r) {
+    tree_.push_back(r);
+    return static_cast<uint32_t>(tree_.size() - 1);
+  }
+
+  // Binds the decomposition's variables from binding `k` on, then pushes its body.
+  bool bindFrom(uint32_t methodId, int32_t di, uint32_t env, uint32_t k, uint32_t cont,
+                uint32_t node, uint32_t depth) {
+    const DecompositionSchema& d = m_.methods[methodId].decompositions[di];
+    for (; k < d.bindings.size(); ++k) {
+      const BindingSpec& b = d.bindings[k];
+      uint32_t cands = static_cast<uint32_t>(values_.size());
+      uint32_t count = collectCandidates(b, env);
+      if (count == 0) return false;
+      values_[env + b.slot] = values_[cands];
+      if (count == 1 || b.kind == BindKind::SelectOnce) {
+        values_.resize(cands);
+        continue;
+      }
+      Choice& c = pushChoice(ChoiceKind::Bind);
+      c.method = methodId;
+      c.decomp = di;
+      c.binding = k;
+      c.env = env;
+      c.candidates = cands;
+      c.count = count;
+      c.pos = 1;
+      c.cont = cont;
+      c.treeNode = node;
+      c.depth = depth;
+    }
+    cur_ = pushAgenda({&d, env, 0, node, depth, cont});
+    return true;
+  }
+
+  uint32_t collectCandidates(const BindingSpec& b, uint32_t env) {
+    uint32_t start = static_cast<uint32_t>(values_.size());
+    for (EntityId e : m_.types[b.type].members) {
+      values_[env + b.slot] = e;
+      if (eval_.test(b.condition, &values_[env])) values_.push_back(e);
+      if (b.kind == BindKind::SelectOnce && values_.size() > start) break;
+    }
+    uint32_t count = static_cast<uint32_t>(values_.size() - start);
+    if (b.kind == BindKind::SelectOrdered && count > 1) {
+      keys_.clear();
+      for (uint32_t i = 0; i < count; ++i) {
+        values_[env + b.slot] = values_[start + i];
+        keys_.push_back({eval_.number(b.relation, &values_[env], 0), values_[start + i]});
+      }
+      auto cmp = b.descending ? +[](const std::pair<double, Value>& x,
+                                     const std::pair<double, Value>& y) { return x.first > y.first; }
+                              : +[](const std::pair<double, Value>& x,
+                                     const std::pair<double, Value>& y) { return x.first < y.first; };
+      std::stable_sort(keys_.begin(), keys_.end(), cmp);
+      for (uint32_t i = 0; i < count; ++i) values_[start + i] = keys_[i].second;
+    }
+    return count;
+  }
+
+  // ------------------------------------------------------------ actions
+  bool applyAction(uint32_t actionId, uint32_t args, uint32_t argc, uint32_t cont,
+                   uint32_t parentTree, uint32_t alternative) {
+    const ActionSchema& a = m_.actions[actionId];
+    if (!argsFit(a.params, args)) return false;
+    // An action whose predicates may offer another geometric instance is a choice point:
+    // if it fails now or later, the same action is retried with the next alternative.
+    bool canRetry = a.callsPredicates && alternative + 1 < opt_.maxAlternatives;
+    if (canRetry) {
+      Choice& c = pushChoice(ChoiceKind::ActionAlt);
+      c.task = actionId;
+      c.args = args;
+      c.argc = argc;
+      c.cont = cont;
+      c.parentTree = parentTree;
+      c.alternative = alternative + 1;
+    }
+    uint32_t frame = newFrame(a.frameSize, args, argc);
+    uint32_t attachBegin = static_cast<uint32_t>(attachments_.size());
+    eval_.alternative = alternative;
+    eval_.moreAlternatives = false;
+    eval_.attachments = a.callsPredicates ? &attachments_ : nullptr;
+    bool holds = eval_.test(a.precondition, &values_[frame]);
+    eval_.attachments = nullptr;
+    if (canRetry && !eval_.moreAlternatives) choices_.pop_back();
+    if (!holds) return false;
+    double cost = eval_.number(a.cost, &values_[frame], 1.0);
+    if (cost < 0)
+      throw EvalError(a.loc, "action '" + a.name + "' has a negative cost (" +
+                                 std::to_string(cost) + "); costs must be non-negative");
+    if (opt_.mode == SearchMode::Optimal && cost_ + cost >= best_) {
+      ++result_.stats.prunedByBound;
+      return false;
+    }
+    if (opt_.mode == SearchMode::First && cost_ + cost >= opt_.costBound) {
+      ++result_.stats.prunedByBound;
+      return false;
+    }
+    double duration = eval_.number(a.duration, &values_[frame], 1.0);
+    uint32_t stepIndex = static_cast<uint32_t>(steps_.size());
+    uint32_t node = addTree({parentTree, true, actionId, args, argc, kNone, -1, 0, 0, stepIndex});
+    steps_.push_back({actionId, args, argc, cost, duration, node, alternative, attachBegin});
+    cost_ += cost;
+    eval_.applyEffects(a.effectsBegin, a.effectsEnd, &values_[frame]);
+    StepView view{actionId, std::span<const Value>(&values_[args], argc), cost, duration};
+    view_.push_back(view);
+    for (ActionHook* hook : opt_.hooks)
+      if (!hook->afterApply(view, state_)) return false;
+    if (opt_.judge) {
+      refreshViews();
+      if (!opt_.judge->acceptPrefix(view_, state_)) {
+        ++result_.stats.rejectedByJudge;
+        return false;
+      }
+    }
+    cur_ = cont;
+    return true;
+  }
+
+  // values_ may have moved since earlier views were taken.
+  void refreshViews() {
+    for (size_t i = 0; i < view_.size(); ++i)
+      view_[i].args = std::span<const Value>(&values_[steps_[i].args], steps_[i].argc);
+  }
+
+  // ------------------------------------------------------------ solutions
+  bool solution() {
+    Plan plan = materialize();
+    double total = plan.cost;
+    if (opt_.judge) {
+      auto penalty = opt_.judge->judgePlan(plan, state_);
+      if (!penalty) {
+        ++result_.stats.rejectedByJudge;
+        return false;
+      }
+      plan.penalty = *penalty;
+      total += *penalty;
+    }
+    if (total >= best_ && opt_.mode == SearchMode::Optimal) return false;
+    best_ = total;
+    ++result_.stats.plansFound;
+    if (result_.stats.firstPlanMilliseconds < 0) result_.stats.firstPlanMilliseconds = elapsedMs();
+    result_.plan = std::move(plan);
+    if (opt_.mode == SearchMode::First) stopped_ = true;
+    return false;  // keep searching for a cheaper plan
+  }
+
+  Plan materialize() const {
+    Plan plan;
+    plan.cost = cost_;
+    for (const StepRec& s : steps_) {
+      PlanAction pa;
+      pa.action = s.action;
+      pa.args.assign(values_.begin() + s.args, values_.begin() + s.args + s.argc);
+      pa.cost = s.cost;
+      pa.duration = s.duration;
+      pa.treeNode = s.tree;
+      pa.alternative = s.alternative;
+      plan.actions.push_back(std::move(pa));
+    }
+    for (size_t i = 0; i < steps_.size(); ++i) {
+      uint32_t end = i + 1 < steps_.size() ? steps_[i + 1].attachBegin
+                                           : static_cast<uint32_t>(attachments_.size());
+      for (uint32_t k = steps_[i].attachBegin; k < end && k < attachments_.size(); ++k)
+        plan.actions[i].attachments.push_back(attachments_[k]);
+    }
+    plan.tree.resize(tree_.size());
+    for (size_t i = 0; i < tree_.size(); ++i) {
+      const TreeRec& r = tree_[i];
+      PlanTreeNode& n = plan.tree[i];
+      n.parent = r.parent;
+      n.primitive = r.primitive;
+      n.task = r.task;
+      n.args.assign(values_.begin() + r.args, values_.begin() + r.args + r.argc);
+      n.method = r.method;
+      n.decomposition = r.decomposition;
+      if (!r.primitive)
+        n.frame.assign(values_.begin() + r.env, values_.begin() + r.env + r.envSize);
+      n.action = r.step;
+      if (r.parent == kNone)
+        plan.roots.push_back(static_cast<uint32_t>(i));
+      else
+        plan.tree[r.parent].children.push_back(static_cast<uint32_t>(i));
+    }
+    return plan;
+  }
+
+  std::string formatLoc(SourceLoc loc) const {
+    Diagnostic d;
+    if (loc.file < m_.sources.names.size()) d.file = m_.sources.names[loc.file];
+    d.line = loc.line;
+    d.column = loc.column;
+    std::string s = d.file.empty() ? "<input>" : d.file;
+    if (d.line) s += ":" + std::to_string(d.line) + ":" + std::to_string(d.column);
+    return s;
+  }
+
+  const Model& m_;
+  State& state_;
+  const Goal& goal_;
+  const SearchOptions& opt_;
+  Evaluator eval_;
+
+  std::vector<Agenda> agenda_;
+  std::vector<Value> values_;
+  std::vector<Choice> choices_;
+  std::vector<StepRec> steps_;
+  std::vector<TreeRec> tree_;
+  std::vector<StepView> view_;
+  std::vector<std::shared_ptr<const Attachment>> attachments_;
+  std::vector<std::pair<double, Value>> keys_;
+  uint32_t cur_ = 0;
+  double cost_ = 0;
+  double best_;
+  bool stopped_ = false, cancelled_ = false, limitHit_ = false;
+  Clock::time_point start_;
+  SearchResult result_;
+};
+
+}  // namespace
+
+SearchResult search(const Model& model, State& state, const Goal& goal,
+                    const SearchOptions& options) {
+  Engine engine(model, state, goal, options);
+  return engine.run();
+}
+
+}  // namespace hatp

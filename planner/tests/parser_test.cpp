@@ -1,0 +1,3 @@
+#include <gtest/gtest.h>
+#include "hatp/model.hpp"
+TEST(Smoke, Compiles) { SUCCEED(); }
