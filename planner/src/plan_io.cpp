@@ -91,7 +91,7 @@ json planToJson(const Model& model, const Plan& plan) {
       node["args"] = args;
       const auto& methods = model.compoundTasks[n.task].methods;
       node["method"] = ms.name;
-      node["method_index"] = std::find(methods.begin(), methods.end(), n.method) - methods.begin();
+      node["method_index"] = static_cast<uint64_t>(std::find(methods.begin(), methods.end(), n.method) - methods.begin());
       node["decomposition"] = n.decomposition;
       json bindings = json::object();
       if (n.decomposition >= 0) {

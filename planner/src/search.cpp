@@ -468,7 +468,7 @@ class Engine {
       ++result_.stats.prunedByBound;
       return false;
     }
-    if (opt_.mode == SearchMode::First && cost_ + cost >= opt_.costBound) {
+    if (opt_.mode != SearchMode::Optimal && cost_ + cost >= opt_.costBound) {
       ++result_.stats.prunedByBound;
       return false;
     }
@@ -512,7 +512,14 @@ class Engine {
       plan.penalty = *penalty;
       total += *penalty;
     }
-    if (total >= best_ && opt_.mode == SearchMode::Optimal) return false;
+    if (opt_.mode == SearchMode::All) {
+      if (opt_.onPlan) opt_.onPlan(plan);
+      if (total >= best_) return false;
+    } else if (total >= best_) {
+      return false;
+    } else if (opt_.onPlan) {
+      opt_.onPlan(plan);
+    }
     best_ = total;
     ++result_.stats.plansFound;
     if (result_.stats.firstPlanMilliseconds < 0) result_.stats.firstPlanMilliseconds = elapsedMs();

@@ -3,6 +3,7 @@
 // cost, limits, cancellation and hooks for the modules that plug into it.
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -15,7 +16,9 @@
 
 namespace hatp {
 
-enum class SearchMode { First, Optimal };
+// First: stop at the first plan. Optimal: branch and bound. All: enumerate every plan (no
+// pruning; each one goes to SearchOptions::onPlan), returning the cheapest.
+enum class SearchMode { First, Optimal, All };
 
 enum class PlanStatus {
   Optimal,          // search space exhausted: least cost among the methods' plans
@@ -105,6 +108,9 @@ struct SearchOptions {
   std::vector<ActionHook*> hooks;
   uint32_t maxAlternatives = 1;  // geometric alternatives tried per action (strategy 2)
   double costBound = std::numeric_limits<double>::infinity();  // only plans cheaper than this
+  // Called with every complete plan the judge accepts that becomes the best so far (every
+  // accepted plan in mode All).
+  std::function<void(const Plan&)> onPlan;
 };
 
 struct SearchResult {
