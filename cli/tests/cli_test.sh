@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# Drives the hatp binary as a user would: exit codes, listings, JSON, verify.
+set -u
+HATP=$1
+SRC=$2
+TMP=$(mktemp -d)
+trap 'rm -rf "$TMP"' EXIT
+fail=0
+check() {  # description, expected exit code, actual exit code
+  if [ "$2" != "$3" ]; then echo "FAIL: $1 (exit $3, expected $2)"; fail=1; else echo "ok: $1"; fi
+}
+contains() {  # description, file, text
+  if grep -qF -- "$3" "$2"; then echo "ok: $1"; else echo "FAIL: $1: '$3' not in output:"; cat "$2"; fail=1; fi
+}
+D="$SRC/examples/dwr/dwr.hatp"; P="$SRC/examples/dwr/problem.hatp"
+
+"$HATP" demo > "$TMP/demo" 2>&1; check "demo plans DWR" 0 $?
+contains "demo lists the plan cost" "$TMP/demo" "cost: 21"
+contains "demo is optimal" "$TMP/demo" "status: optimal"
+
+"$HATP" check "$D" -s "$P" > "$TMP/check" 2>&1; check "check accepts DWR" 0 $?
+
+"$HATP" plan "$D" -s "$P" -g 'Transport(C1,P21); Transport(C2,P22)' --json > "$TMP/plan.json"; check "plan --json" 0 $?
+contains "JSON has status" "$TMP/plan.json" '"status": "optimal"'
+contains "JSON has agents" "$TMP/plan.json" '"agents"'
+"$HATP" verify "$D" -s "$P" --plan "$TMP/plan.json" > "$TMP/verify"; check "verify accepts the plan" 0 $?
+contains "verify counts actions" "$TMP/verify" "valid: 11 actions, cost 21"
+
+sed 's/"P21"/"P22"/' "$TMP/plan.json" > "$TMP/bad.json"
+"$HATP" verify "$D" -s "$P" --plan "$TMP/bad.json" > "$TMP/verify2"; check "verify rejects a tampered plan" 1 $?
+contains "verify says why" "$TMP/verify2" "invalid:"
+
+"$HATP" plan "$D" -s "$P" -g 'Transport(C1,P21)' --mode first > "$TMP/first"; check "mode first" 0 $?
+contains "mode first status" "$TMP/first" "status: first"
+
+"$HATP" plan "$D" -s "$P" -g 'Transport(C1,NOPE)' > "$TMP/badgoal" 2>&1; check "unknown entity in goal" 2 $?
+contains "goal diagnostic" "$TMP/badgoal" "goal:1:14: error: unknown entity 'NOPE'"
+
+printf 'factdatabase { define entityType A }\n' > "$TMP/broken.hatp"
+"$HATP" check "$TMP/broken.hatp" > "$TMP/broken" 2>&1; check "check rejects a broken domain" 1 $?
+contains "diagnostic names the place" "$TMP/broken" "broken.hatp:1:36: error: expected ';'"
+
+"$HATP" check /nonexistent.hatp > "$TMP/missing" 2>&1; check "missing file" 2 $?
+
+"$HATP" plan "$D" -s "$P" -g 'Transport(C1,P21); Transport(C2,P22)' -f costToMove=0 > "$TMP/free"; check "--function override" 0 $?
+contains "--function changes the cost" "$TMP/free" "cost: 12"
+exit $fail
