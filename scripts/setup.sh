@@ -14,6 +14,8 @@ PACKAGES=(
   build-essential cmake pkg-config git
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
+  libboost-dev libsqlite3-dev libvalijson-dev
+  python3 curl
 )
 
 install_packages() {

@@ -1,0 +1,30 @@
+find_package(Boost 1.74 REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(Threads REQUIRED)
+
+set(SCHEMA_HEADER ${CMAKE_CURRENT_BINARY_DIR}/embedded_schemas.hpp)
+file(GLOB SCHEMA_FILES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/schemas/*.schema.json)
+add_custom_command(
+  OUTPUT ${SCHEMA_HEADER}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${SCHEMA_HEADER} -DSRC=${PROJECT_SOURCE_DIR}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_schemas.cmake
+  DEPENDS ${SCHEMA_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_schemas.cmake)
+add_custom_target(hatp_schemas DEPENDS ${SCHEMA_HEADER})
+
+add_library(hatp_server
+  src/service.cpp
+  src/http.cpp
+  src/validation.cpp
+  src/sqlite_store.cpp
+  src/memory_store.cpp
+)
+add_dependencies(hatp_server hatp_schemas)
+target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(hatp_server PUBLIC hatp_planner Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
+
+add_executable(hatpd src/main.cpp)
+target_link_libraries(hatpd PRIVATE hatp_server hatp_examples CLI11::CLI11)
+add_dependencies(hatpd hatp_embedded)
+
+add_subdirectory(tests)

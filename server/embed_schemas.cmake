@@ -1,0 +1,12 @@
+# Writes a header mapping schema names to their text.
+file(GLOB files ${SRC}/schemas/*.schema.json)
+list(SORT files)
+set(HEADER "#pragma once\n// Generated from schemas/ by server/embed_schemas.cmake.\n#include <map>\n#include <string>\nnamespace hatp::server {\ninline const std::map<std::string, std::string>& embeddedSchemas() {\n  static const std::map<std::string, std::string> schemas = {\n")
+foreach(f ${files})
+  get_filename_component(name ${f} NAME)
+  string(REPLACE ".schema.json" "" name ${name})
+  file(READ ${f} content)
+  string(APPEND HEADER "    {\"${name}\", R\"HATP_SCHEMA(${content})HATP_SCHEMA\"},\n")
+endforeach()
+string(APPEND HEADER "  };\n  return schemas;\n}\n}  // namespace hatp::server\n")
+file(WRITE ${OUT} "${HEADER}")

@@ -1,0 +1,162 @@
+#pragma once
+// The server's logic, independent of HTTP: domains, live sessions (world and per-agent
+// beliefs), the update journal, plan jobs on a bounded worker pool, events and replanning.
+#include <boost/asio/io_context.hpp>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "hatp/model.hpp"
+#include "hatp/search.hpp"
+#include "hatp/server/store.hpp"
+
+namespace hatp::server {
+
+struct ServiceConfig {
+  size_t workers = 2;           // plan worker threads
+  size_t maxQueuedJobs = 64;    // beyond: 503 with Retry-After
+  size_t maxJobsPerSession = 16;  // queued or running; beyond: 429
+  int64_t defaultTimeLimitMs = 10000;
+  int64_t maxTimeLimitMs = 120000;
+  int64_t maxWaitMs = 60000;    // long-poll cap
+  size_t maxEventsKept = 1000;  // per session, for Last-Event-ID resume
+  std::string authToken;        // empty: no authentication
+};
+
+struct Request {
+  std::string method;
+  std::string path;                          // without the query
+  std::map<std::string, std::string> query;  // decoded
+  std::string body;
+  std::string authorization;                 // the Authorization header
+  std::string lastEventId;                   // the Last-Event-ID header
+};
+
+struct Response {
+  int status = 200;
+  nlohmann::json body;
+  std::vector<std::pair<std::string, std::string>> headers;
+};
+
+struct Event {
+  uint64_t id;
+  std::string type;
+  nlohmann::json data;
+};
+
+// A session's event log; subscribers are called (on the publisher's thread) for each new
+// event and must only queue it.
+class EventLog {
+ public:
+  explicit EventLog(size_t keep) : keep_(keep) {}
+  uint64_t publish(std::string type, nlohmann::json data);
+  // Events after `afterId`, then every new one through `listener` until unsubscribed.
+  uint64_t subscribe(uint64_t afterId, std::function<void(const Event&)> listener,
+                     std::vector<Event>& backlog);
+  void unsubscribe(uint64_t token);
+  void close();  // the session is gone: listeners get an event of type "closed"
+
+ private:
+  std::mutex mutex_;
+  size_t keep_;
+  uint64_t nextId_ = 1;
+  std::deque<Event> events_;
+  std::map<uint64_t, std::function<void(const Event&)>> listeners_;
+  uint64_t nextToken_ = 1;
+  bool closed_ = false;
+};
+
+class Service {
+ public:
+  Service(boost::asio::io_context& io, std::unique_ptr<Store> store, ServiceConfig config,
+          FunctionRegistry registry = FunctionRegistry());
+  ~Service();
+
+  // Rebuilds domains, sessions (replaying their journals) and plan records from the store.
+  void recover();
+  // Adds a domain and a session from HATP text unless a domain of that name exists.
+  void ensureDefault(const std::string& name, const std::string& domain, const std::string& state,
+                     const std::string& sessionName);
+
+  // Handles every route but the event stream. `done` is called exactly once, possibly later
+  // (long-poll, synchronous planning) and possibly on another thread.
+  void handle(const Request& request, std::function<void(Response)> done);
+
+  // The event stream of a session (authorisation checked by the caller via `authorized`).
+  std::shared_ptr<EventLog> events(const std::string& sessionId);
+  bool authorized(const Request& request) const;
+
+  // Cancels running jobs and stops the workers.
+  void shutdown();
+
+  size_t queuedJobs() const;
+
+ private:
+  struct Domain;
+  struct Session;
+  struct Job;
+
+  // Routes.
+  Response health() const;
+  Response postDomain(const nlohmann::json& body);
+  Response listDomains();
+  Response getDomain(const std::string& id);
+  Response deleteDomain(const std::string& id);
+  Response postSession(const nlohmann::json& body);
+  Response listSessions();
+  Response getSession(const std::string& id);
+  Response deleteSession(const std::string& id);
+  Response getBeliefs(const std::string& id, const std::string& agent);
+  Response getDivergences(const std::string& id);
+  Response postUpdate(const std::string& id, const nlohmann::json& body);
+  void postPlan(const std::string& sessionId, const nlohmann::json& body,
+                std::function<void(Response)> done);
+  void getPlan(const std::string& id, int64_t waitMs, std::function<void(Response)> done);
+  Response deletePlan(const std::string& id);
+  void postStatelessPlan(const nlohmann::json& body, std::function<void(Response)> done);
+
+  // Helpers.
+  std::shared_ptr<Domain> compileDomain(const std::string& id, const std::string& name,
+                                        const std::string& source, Response* error);
+  std::shared_ptr<Session> buildSession(const StoredSession& stored, Response* error);
+  // Applies an update to the session; returns an error response or nullopt.
+  std::optional<Response> applyUpdate(Session& s, const nlohmann::json& body, bool replaying,
+                                      nlohmann::json* summary);
+  std::shared_ptr<Job> submit(std::shared_ptr<Session> session, std::shared_ptr<const Model> model,
+                              std::unique_ptr<State> state, Goal goal, std::string goalText,
+                              const nlohmann::json& options, Response* error);
+  void workerLoop();
+  void runJob(const std::shared_ptr<Job>& job);
+  void finishJob(const std::shared_ptr<Job>& job);
+  nlohmann::json jobJson(const Job& job) const;
+  void checkPlanStillValid(const std::shared_ptr<Session>& s, const std::string& reason);
+  std::string newId(char prefix);
+
+  boost::asio::io_context& io_;
+  std::unique_ptr<Store> store_;
+  ServiceConfig config_;
+  FunctionRegistry registry_;
+
+  mutable std::mutex mutex_;  // guards the maps and counters below
+  std::map<std::string, std::shared_ptr<Domain>> domains_;
+  std::map<std::string, std::shared_ptr<Session>> sessions_;
+  std::map<std::string, std::shared_ptr<Job>> jobs_;
+  uint64_t nextId_ = 1;
+
+  std::mutex queueMutex_;
+  std::condition_variable queueCv_;
+  std::deque<std::shared_ptr<Job>> queue_;
+  bool stopping_ = false;
+  std::vector<std::thread> workers_;
+  std::chrono::steady_clock::time_point started_;
+};
+
+}  // namespace hatp::server

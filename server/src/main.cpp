@@ -1,0 +1,129 @@
+// hatpd: the planning server.
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/signal_set.hpp>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "embedded_examples.hpp"
+#include "hatp/server/http.hpp"
+#include "hatp/server/service.hpp"
+
+namespace asio = boost::asio;
+using namespace hatp::server;
+
+int main(int argc, char** argv) {
+  CLI::App app{"hatpd: HATP planning server (JSON over HTTP)"};
+  app.set_config("--config", "", "read options from a TOML/INI file");
+  std::string listen = "127.0.0.1:8080";
+  std::string dataDir = "hatpd-data";
+  std::string tokenFile;
+  std::string portFile;
+  size_t httpThreads = 2;
+  bool noDefaults = false;
+  ServiceConfig sc;
+  HttpConfig hc;
+  app.add_option("--listen", listen, "HOST:PORT (port 0: any free port)");
+  app.add_option("--data-dir", dataDir,
+                 "directory of the SQLite database, or 'none' for memory only");
+  app.add_option("--workers", sc.workers, "plan worker threads");
+  app.add_option("--http-threads", httpThreads, "threads serving HTTP");
+  app.add_option("--max-queue", sc.maxQueuedJobs, "plan jobs queued before 503");
+  app.add_option("--max-jobs-per-session", sc.maxJobsPerSession,
+                 "plan jobs per session before 429");
+  app.add_option("--time-limit-ms", sc.defaultTimeLimitMs, "default planning time limit");
+  app.add_option("--max-time-limit-ms", sc.maxTimeLimitMs,
+                 "largest planning time limit a request may ask");
+  app.add_option("--max-body-bytes", hc.maxBodyBytes, "largest request body (413 beyond)");
+  app.add_option("--heartbeat-ms", hc.heartbeatMs, "event-stream heartbeat period");
+  app.add_option(
+      "--auth-token-file", tokenFile,
+      "require 'Authorization: Bearer <token>' (token in this file; or env HATPD_TOKEN)");
+  app.add_option("--port-file", portFile, "write the bound port to this file once listening");
+  app.add_flag("--no-defaults", noDefaults, "do not load the embedded example sessions");
+  app.add_flag("--log-requests", hc.logRequests, "log every request");
+  CLI11_PARSE(app, argc, argv);
+
+  spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e level=%l msg=\"%v\"");
+  size_t colon = listen.rfind(':');
+  if (colon == std::string::npos) {
+    spdlog::error("--listen must be HOST:PORT, got '{}'", listen);
+    return 2;
+  }
+  hc.host = listen.substr(0, colon);
+  try {
+    int port = std::stoi(listen.substr(colon + 1));
+    if (port < 0 || port > 65535) throw std::out_of_range("port");
+    hc.port = static_cast<uint16_t>(port);
+  } catch (...) {
+    spdlog::error("--listen: invalid port in '{}'", listen);
+    return 2;
+  }
+  if (!tokenFile.empty()) {
+    std::ifstream in(tokenFile);
+    if (!in || !std::getline(in, sc.authToken) || sc.authToken.empty()) {
+      spdlog::error("cannot read a token from '{}'", tokenFile);
+      return 2;
+    }
+  } else if (const char* env = std::getenv("HATPD_TOKEN"); env && *env) {
+    sc.authToken = env;
+  }
+
+  std::unique_ptr<Store> store;
+  try {
+    if (dataDir == "none") {
+      store = openMemoryStore();
+    } else {
+      std::filesystem::create_directories(dataDir);
+      store = openSqliteStore((std::filesystem::path(dataDir) / "hatpd.sqlite").string());
+    }
+  } catch (const std::exception& e) {
+    spdlog::error("storage: {}", e.what());
+    return 2;
+  }
+
+  asio::io_context io;
+  Service service(io, std::move(store), sc);
+  service.recover();
+  if (!noDefaults) {
+    service.ensureDefault("dwr", hatp::embedded::kDwrDomain, hatp::embedded::kDwrProblem, "dwr");
+    service.ensureDefault("cleantable", hatp::embedded::kCleanTableDomain,
+                          hatp::embedded::kCleanTableProblem, "cleantable");
+  }
+  HttpServer server(io, service, hc);
+  uint16_t port;
+  try {
+    port = server.listen();
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+    return 2;
+  }
+  if (!portFile.empty()) {
+    std::ofstream out(portFile + ".tmp");
+    out << port << "\n";
+    out.close();
+    std::filesystem::rename(portFile + ".tmp", portFile);
+  }
+  spdlog::info("listening on {}:{} data_dir={} workers={} auth={}", hc.host, port, dataDir,
+               sc.workers, sc.authToken.empty() ? "off" : "bearer");
+
+  asio::signal_set signals(io, SIGINT, SIGTERM);
+  signals.async_wait([&](const boost::system::error_code&, int sig) {
+    spdlog::info("signal {}: shutting down", sig);
+    server.stop();
+    service.shutdown();
+    io.stop();
+  });
+  std::vector<std::thread> threads;
+  for (size_t i = 1; i < std::max<size_t>(1, httpThreads); ++i)
+    threads.emplace_back([&] { io.run(); });
+  io.run();
+  for (auto& t : threads) t.join();
+  service.shutdown();
+  spdlog::info("stopped");
+  return 0;
+}

@@ -1,0 +1,1383 @@
+#include "hatp/server/service.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <boost/asio/post.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <chrono>
+
+#include "hatp/eval.hpp"
+#include "hatp/plan_io.hpp"
+#include "hatp/server/validation.hpp"
+#include "hatp/verify.hpp"
+
+namespace hatp::server {
+
+using nlohmann::json;
+
+namespace {
+
+int64_t nowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+Response errorResponse(int status, const std::string& code, const std::string& message,
+                       json details = json::object()) {
+  Response r;
+  r.status = status;
+  r.body = {{"error", {{"code", code}, {"message", message}, {"details", std::move(details)}}}};
+  return r;
+}
+
+Response ok(json body, int status = 200) {
+  Response r;
+  r.status = status;
+  r.body = std::move(body);
+  return r;
+}
+
+json diagnosticsJson(const std::vector<Diagnostic>& ds) {
+  json out = json::array();
+  for (const auto& d : ds)
+    out.push_back({{"severity", d.severity == Severity::Error ? "error" : "warning"},
+                   {"file", d.file},
+                   {"line", d.line},
+                   {"column", d.column},
+                   {"message", d.message},
+                   {"text", d.format()}});
+  return out;
+}
+
+Response invalidBody(const SchemaViolation& v) {
+  return errorResponse(400, "invalid_request",
+                       "request body does not match its schema at '" +
+                           (v.path.empty() ? std::string("/") : v.path) + "': " + v.message,
+                       {{"path", v.path.empty() ? "/" : v.path}, {"expected", v.message}});
+}
+
+// Parses a JSON value for an attribute of the model. Returns false with a message.
+bool parseAttrValue(const Model& m, ValueType type, const json& j, Value& out, std::string& why) {
+  if (j.is_null()) {
+    out = kNull;
+    return true;
+  }
+  switch (type.kind) {
+    case BaseKind::Int:
+      if (!j.is_number_integer()) return why = "an integer", false;
+      out = j.get<int64_t>();
+      return true;
+    case BaseKind::Bool:
+      if (!j.is_boolean()) return why = "true or false", false;
+      out = j.get<bool>();
+      return true;
+    case BaseKind::String: {
+      if (!j.is_string()) return why = "a string", false;
+      SymbolId s = m.findSymbol(j.get<std::string>());
+      if (s == kNone)
+        return why = "a string the domain or state uses (new strings need a new session)", false;
+      out = s;
+      return true;
+    }
+    case BaseKind::Entity: {
+      if (!j.is_string()) return why = "an entity name", false;
+      EntityId e = m.findEntity(j.get<std::string>());
+      if (e == kNone || (type.entityType != kNone && !m.isInstance(e, type.entityType)))
+        return why = "an entity of type " + m.types[type.entityType].name, false;
+      out = e;
+      return true;
+    }
+    default:
+      return why = "a value", false;
+  }
+}
+
+json stateJson(const Model& m, const State& s) {
+  json entities = json::object();
+  for (EntityId e = 0; e < m.entities.size(); ++e) {
+    json attrs = json::object();
+    attrs["type"] = m.types[m.entities[e].type].name;
+    for (AttrId a = 0; a < m.attributes.size(); ++a) {
+      const AttributeInfo& info = m.attributes[a];
+      if (!m.isInstance(e, info.owner)) continue;
+      if (info.isSet) {
+        json items = json::array();
+        for (Value v : s.set(a, e)) items.push_back(valueToJson(m, info.valueType, v));
+        attrs[info.name] = items;
+      } else {
+        attrs[info.name] = valueToJson(m, info.valueType, s.atom(a, e));
+      }
+    }
+    entities[m.entities[e].name] = attrs;
+  }
+  return entities;
+}
+
+// Facts on which `belief` differs from `world`.
+json divergences(const Model& m, const State& world, const State& belief) {
+  json out = json::array();
+  for (EntityId e = 0; e < m.entities.size(); ++e)
+    for (AttrId a = 0; a < m.attributes.size(); ++a) {
+      const AttributeInfo& info = m.attributes[a];
+      if (!m.isInstance(e, info.owner)) continue;
+      if (info.isSet) {
+        auto w = world.set(a, e), b = belief.set(a, e);
+        if (std::equal(w.begin(), w.end(), b.begin(), b.end())) continue;
+        json wj = json::array(), bj = json::array();
+        for (Value v : w) wj.push_back(valueToJson(m, info.valueType, v));
+        for (Value v : b) bj.push_back(valueToJson(m, info.valueType, v));
+        out.push_back({{"entity", m.entities[e].name},
+                       {"attribute", info.name},
+                       {"world", wj},
+                       {"belief", bj}});
+      } else if (world.atom(a, e) != belief.atom(a, e)) {
+        out.push_back({{"entity", m.entities[e].name},
+                       {"attribute", info.name},
+                       {"world", valueToJson(m, info.valueType, world.atom(a, e))},
+                       {"belief", valueToJson(m, info.valueType, belief.atom(a, e))}});
+      }
+    }
+  return out;
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------ events
+
+uint64_t EventLog::publish(std::string type, json data) {
+  std::vector<std::function<void(const Event&)>> targets;
+  Event ev;
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return 0;
+    ev = Event{nextId_++, std::move(type), std::move(data)};
+    events_.push_back(ev);
+    while (events_.size() > keep_) events_.pop_front();
+    for (auto& [k, l] : listeners_) targets.push_back(l);
+  }
+  for (auto& l : targets) l(ev);
+  return ev.id;
+}
+
+uint64_t EventLog::subscribe(uint64_t afterId, std::function<void(const Event&)> listener,
+                             std::vector<Event>& backlog) {
+  std::lock_guard lock(mutex_);
+  for (const auto& e : events_)
+    if (e.id > afterId) backlog.push_back(e);
+  if (closed_) {
+    backlog.push_back({nextId_, "closed", json::object()});
+    return 0;
+  }
+  uint64_t token = nextToken_++;
+  listeners_[token] = std::move(listener);
+  return token;
+}
+
+void EventLog::unsubscribe(uint64_t token) {
+  std::lock_guard lock(mutex_);
+  listeners_.erase(token);
+}
+
+void EventLog::close() {
+  std::vector<std::function<void(const Event&)>> targets;
+  Event ev;
+  {
+    std::lock_guard lock(mutex_);
+    if (closed_) return;
+    closed_ = true;
+    ev = {nextId_++, "closed", json::object()};
+    for (auto& [k, l] : listeners_) targets.push_back(l);
+    listeners_.clear();
+  }
+  for (auto& l : targets) l(ev);
+}
+
+// ------------------------------------------------------------------ state
+
+struct Service::Domain {
+  std::string id, name, source;
+  int64_t createdMs = 0;
+  json summary;
+};
+
+struct Service::Session {
+  std::string id, name, domainId;
+  json spec;
+  int64_t createdMs = 0;
+  std::shared_ptr<const Model> model;
+  std::shared_ptr<EventLog> events;
+
+  std::mutex mutex;  // guards everything below
+  std::unique_ptr<State> world;
+  std::map<EntityId, std::unique_ptr<State>> beliefs;
+  int64_t lastSeq = 0;
+  // The plan being executed: its job, version, the goal, which actions are done.
+  std::string currentPlan;
+  std::string goalText;
+  json planOptions;
+  int version = 0;
+  std::vector<bool> done;
+  bool invalid = false;
+  int activeJobs = 0;
+};
+
+struct Service::Job {
+  std::string id, sessionId;
+  std::shared_ptr<const Model> model;
+  std::unique_ptr<State> state;
+  Goal goal;
+  std::string goalText;
+  json options;
+  SearchOptions search;
+  std::atomic<bool> cancel{false};
+  std::string status = "queued";  // queued, running, succeeded, failed, cancelled
+  json result;                    // the `hatp plan --json` object
+  int version = 0;
+  std::string replaces;  // the plan this one replaces (replanning)
+  int64_t createdMs = 0, startedMs = 0, finishedMs = 0;
+  std::vector<std::function<void(Response)>> waiters;
+  bool finished() const {
+    return status == "succeeded" || status == "failed" || status == "cancelled";
+  }
+};
+
+Service::Service(boost::asio::io_context& io, std::unique_ptr<Store> store, ServiceConfig config,
+                 FunctionRegistry registry)
+    : io_(io),
+      store_(std::move(store)),
+      config_(std::move(config)),
+      registry_(std::move(registry)) {
+  started_ = std::chrono::steady_clock::now();
+  for (size_t i = 0; i < std::max<size_t>(1, config_.workers); ++i)
+    workers_.emplace_back([this] { workerLoop(); });
+}
+
+Service::~Service() {
+  shutdown();
+}
+
+void Service::shutdown() {
+  {
+    std::lock_guard lock(queueMutex_);
+    if (stopping_ && workers_.empty()) return;
+    stopping_ = true;
+  }
+  {
+    std::lock_guard lock(mutex_);
+    for (auto& [id, job] : jobs_) job->cancel = true;
+  }
+  queueCv_.notify_all();
+  for (auto& t : workers_)
+    if (t.joinable()) t.join();
+  workers_.clear();
+  // Jobs still queued never ran: record them as cancelled.
+  std::deque<std::shared_ptr<Job>> left;
+  {
+    std::lock_guard lock(queueMutex_);
+    left.swap(queue_);
+  }
+  for (auto& job : left) {
+    {
+      std::lock_guard lock(mutex_);
+      job->status = "cancelled";
+      job->result = {{"status", "cancelled"}, {"reason", "server shutting down"}};
+    }
+    finishJob(job);
+  }
+}
+
+size_t Service::queuedJobs() const {
+  std::lock_guard lock(const_cast<std::mutex&>(queueMutex_));
+  return queue_.size();
+}
+
+std::string Service::newId(char prefix) {
+  std::lock_guard lock(mutex_);
+  return std::string(1, prefix) + std::to_string(nextId_++);
+}
+
+bool Service::authorized(const Request& r) const {
+  if (config_.authToken.empty()) return true;
+  return r.authorization == "Bearer " + config_.authToken;
+}
+
+// ------------------------------------------------------------------ recovery
+
+static uint64_t idNumber(const std::string& id) {
+  if (id.size() < 2) return 0;
+  try {
+    return std::stoull(id.substr(1));
+  } catch (...) {
+    return 0;
+  }
+}
+
+void Service::recover() {
+  uint64_t maxId = 0;
+  for (const auto& d : store_->domains()) {
+    Response err;
+    auto dom = compileDomain(d.id, d.name, d.source, &err);
+    if (!dom) {
+      spdlog::warn("recover: domain {} no longer compiles, skipped", d.id);
+      continue;
+    }
+    dom->createdMs = d.createdMs;
+    std::lock_guard lock(mutex_);
+    domains_[d.id] = dom;
+    maxId = std::max(maxId, idNumber(d.id));
+  }
+  for (const auto& stored : store_->sessions()) {
+    Response err;
+    auto s = buildSession(stored, &err);
+    maxId = std::max(maxId, idNumber(stored.id));
+    if (!s) {
+      spdlog::warn("recover: session {} cannot be rebuilt: {}", stored.id, err.body.dump());
+      continue;
+    }
+    // The plans first, so that action statuses in the journal find their plan.
+    std::vector<StoredPlan> plans = store_->plans(stored.id);
+    {
+      std::lock_guard lock(mutex_);
+      for (const auto& p : plans) {
+        auto job = std::make_shared<Job>();
+        job->id = p.id;
+        job->sessionId = p.sessionId;
+        job->model = s->model;
+        job->goalText = p.record.value("goal", "");
+        job->options = p.record.value("options", json::object());
+        job->version = p.record.value("version", 0);
+        job->status = p.record.value("status", "failed");
+        job->result = p.record.value("result", json());
+        if (!job->finished()) {
+          job->status = "cancelled";
+          job->result = {{"status", "cancelled"}, {"reason", "interrupted by a server restart"}};
+        }
+        jobs_[p.id] = job;
+        maxId = std::max(maxId, idNumber(p.id));
+        if (job->status == "succeeded" && job->version >= s->version) {
+          s->currentPlan = job->id;
+          s->goalText = job->goalText;
+          s->planOptions = job->options;
+          s->version = job->version;
+          s->done.assign(job->result.value("actions", json::array()).size(), false);
+          s->invalid = false;
+        }
+      }
+    }
+    for (const auto& u : store_->updates(stored.id, 0)) {
+      std::lock_guard lock(s->mutex);
+      if (auto e = applyUpdate(*s, u.body, true, nullptr))
+        spdlog::warn("recover: session {} update {} no longer applies: {}", stored.id, u.seq,
+                     e->body.dump());
+      s->world->commit();
+      for (auto& [a, b] : s->beliefs) b->commit();
+      s->lastSeq = std::max(s->lastSeq, u.seq);
+    }
+    std::lock_guard lock(mutex_);
+    sessions_[stored.id] = s;
+  }
+  for (const auto& p : store_->plans("")) maxId = std::max(maxId, idNumber(p.id));
+  std::lock_guard lock(mutex_);
+  nextId_ = std::max(nextId_, maxId + 1);
+  spdlog::info("recovered {} domains, {} sessions, {} plans", domains_.size(), sessions_.size(),
+               jobs_.size());
+}
+
+void Service::ensureDefault(const std::string& name, const std::string& domain,
+                            const std::string& state, const std::string& sessionName) {
+  {
+    std::lock_guard lock(mutex_);
+    for (auto& [id, d] : domains_)
+      if (d->name == name) return;
+  }
+  Response r = postDomain({{"name", name}, {"source", domain}});
+  if (r.status != 201) {
+    spdlog::error("default domain {} does not compile: {}", name, r.body.dump());
+    return;
+  }
+  Response s = postSession({{"domain", r.body["id"]}, {"name", sessionName}, {"state", state}});
+  if (s.status != 201) spdlog::error("default session {} failed: {}", sessionName, s.body.dump());
+}
+
+// ------------------------------------------------------------------ routing
+
+static std::vector<std::string> splitPath(const std::string& path) {
+  std::vector<std::string> parts;
+  size_t i = 0;
+  while (i < path.size()) {
+    while (i < path.size() && path[i] == '/') ++i;
+    size_t j = path.find('/', i);
+    if (j == std::string::npos) j = path.size();
+    if (j > i) parts.push_back(path.substr(i, j - i));
+    i = j;
+  }
+  return parts;
+}
+
+void Service::handle(const Request& req, std::function<void(Response)> done) {
+  auto parts = splitPath(req.path);
+  auto notFound = [&] {
+    done(errorResponse(404, "not_found", "no route " + req.method + " " + req.path));
+  };
+  if (parts.size() < 2 || parts[0] != "v1") return notFound();
+  const std::string& head = parts[1];
+  if (head == "health" && parts.size() == 2 && req.method == "GET") return done(health());
+  if (!authorized(req))
+    return done(errorResponse(401, "unauthorized", "missing or wrong bearer token"));
+  if (head == "version" && parts.size() == 2 && req.method == "GET")
+    return done(ok({{"name", "hatpd"}, {"version", "0.1.0"}, {"api", "v1"}}));
+
+  json body;
+  bool needsBody = req.method == "POST";
+  if (needsBody) {
+    body = json::parse(req.body, nullptr, false);
+    if (body.is_discarded())
+      return done(
+          errorResponse(400, "invalid_json", "request body is not valid JSON", {{"path", "/"}}));
+  }
+  auto validated = [&](const char* schema) -> bool {
+    if (auto v = validateRequest(schema, body)) {
+      done(invalidBody(*v));
+      return false;
+    }
+    return true;
+  };
+  const std::string& m = req.method;
+  size_t n = parts.size();
+  if (head == "domains") {
+    if (n == 2 && m == "POST") return validated("domain_request") ? done(postDomain(body)) : void();
+    if (n == 2 && m == "GET") return done(listDomains());
+    if (n == 3 && m == "GET") return done(getDomain(parts[2]));
+    if (n == 3 && m == "DELETE") return done(deleteDomain(parts[2]));
+  } else if (head == "sessions") {
+    if (n == 2 && m == "POST")
+      return validated("session_request") ? done(postSession(body)) : void();
+    if (n == 2 && m == "GET") return done(listSessions());
+    if (n == 3 && m == "GET") return done(getSession(parts[2]));
+    if (n == 3 && m == "DELETE") return done(deleteSession(parts[2]));
+    if (n == 5 && m == "GET" && parts[3] == "beliefs") return done(getBeliefs(parts[2], parts[4]));
+    if (n == 4 && m == "GET" && parts[3] == "divergences") return done(getDivergences(parts[2]));
+    if (n == 4 && m == "POST" && parts[3] == "updates")
+      return validated("update_request") ? done(postUpdate(parts[2], body)) : void();
+    if (n == 4 && m == "POST" && parts[3] == "plans")
+      return validated("plan_request") ? postPlan(parts[2], body, done) : void();
+  } else if (head == "plans") {
+    if (n == 3 && m == "GET") {
+      int64_t wait = 0;
+      auto it = req.query.find("wait_ms");
+      if (it != req.query.end()) {
+        try {
+          wait = std::stoll(it->second);
+        } catch (...) {
+          return done(errorResponse(400, "invalid_query", "wait_ms must be an integer",
+                                    {{"path", "?wait_ms"}}));
+        }
+      }
+      return getPlan(parts[2], std::clamp<int64_t>(wait, 0, config_.maxWaitMs), done);
+    }
+    if (n == 3 && m == "DELETE") return done(deletePlan(parts[2]));
+  } else if (head == "plan" && n == 2 && m == "POST") {
+    return validated("stateless_plan_request") ? postStatelessPlan(body, done) : void();
+  }
+  notFound();
+}
+
+Response Service::health() const {
+  double up = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+  return ok({{"status", "ok"}, {"uptime_s", up}, {"queued_jobs", queuedJobs()}});
+}
+
+// ------------------------------------------------------------------ domains
+
+std::shared_ptr<Service::Domain> Service::compileDomain(const std::string& id,
+                                                        const std::string& name,
+                                                        const std::string& source,
+                                                        Response* error) {
+  ModelInput in;
+  in.domainName = name.empty() ? "domain" : name;
+  in.domainText = source;
+  std::shared_ptr<const Model> model;
+  try {
+    model = compileModel(in, registry_);
+  } catch (const DiagnosticError& e) {
+    *error = errorResponse(400, "invalid_domain", "the domain has errors",
+                           {{"diagnostics", diagnosticsJson(e.diagnostics())}});
+    return nullptr;
+  }
+  auto d = std::make_shared<Domain>();
+  d->id = id;
+  d->name = name;
+  d->source = source;
+  json actions = json::array(), methods = json::array(), types = json::array();
+  for (const auto& a : model->actions) actions.push_back(a.name);
+  for (const auto& ct : model->compoundTasks) methods.push_back(ct.name);
+  for (const auto& t : model->types) types.push_back(t.name);
+  d->summary = {{"types", types},
+                {"actions", actions},
+                {"tasks", methods},
+                {"entities", model->entities.size()},
+                {"warnings", diagnosticsJson(model->warnings)}};
+  return d;
+}
+
+Response Service::postDomain(const json& body) {
+  std::string id = newId('d');
+  Response err;
+  auto d = compileDomain(id, body.value("name", id), body["source"].get<std::string>(), &err);
+  if (!d) return err;
+  d->createdMs = nowMs();
+  try {
+    store_->putDomain({d->id, d->name, d->source, d->createdMs});
+  } catch (const StoreError& e) {
+    return errorResponse(500, "storage_error", e.what());
+  }
+  std::lock_guard lock(mutex_);
+  domains_[id] = d;
+  json out = {{"id", id}, {"name", d->name}, {"summary", d->summary}};
+  return ok(out, 201);
+}
+
+Response Service::listDomains() {
+  std::lock_guard lock(mutex_);
+  json out = json::array();
+  for (auto& [id, d] : domains_) out.push_back({{"id", id}, {"name", d->name}});
+  return ok({{"domains", out}});
+}
+
+Response Service::getDomain(const std::string& id) {
+  std::lock_guard lock(mutex_);
+  auto it = domains_.find(id);
+  if (it == domains_.end()) return errorResponse(404, "not_found", "no domain " + id);
+  const Domain& d = *it->second;
+  return ok({{"id", d.id}, {"name", d.name}, {"source", d.source}, {"summary", d.summary}});
+}
+
+Response Service::deleteDomain(const std::string& id) {
+  std::lock_guard lock(mutex_);
+  if (!domains_.count(id)) return errorResponse(404, "not_found", "no domain " + id);
+  for (auto& [sid, s] : sessions_)
+    if (s->domainId == id)
+      return errorResponse(409, "in_use", "domain " + id + " is used by session " + sid,
+                           {{"session", sid}});
+  try {
+    store_->deleteDomain(id);
+  } catch (const StoreError& e) {
+    return errorResponse(500, "storage_error", e.what());
+  }
+  domains_.erase(id);
+  return ok({{"deleted", id}});
+}
+
+// ------------------------------------------------------------------ sessions
+
+// Applies {"entity", "attribute", "value"|"add"|"remove"} to `state`; "" or why not.
+static std::string applyChange(const Model& m, State& state, const json& c) {
+  std::string entity = c["entity"].get<std::string>(), attr = c["attribute"].get<std::string>();
+  EntityId e = m.findEntity(entity);
+  if (e == kNone) return "unknown entity '" + entity + "'";
+  AttrId a = m.findAttribute(m.entities[e].type, attr);
+  if (a == kNone)
+    return "type '" + m.types[m.entities[e].type].name + "' has no attribute '" + attr + "'";
+  const AttributeInfo& info = m.attributes[a];
+  int forms = c.contains("value") + c.contains("add") + c.contains("remove");
+  if (forms != 1) return "give exactly one of value, add, remove";
+  std::string why;
+  Value v;
+  if (c.contains("value")) {
+    if (info.isSet) {
+      if (!c["value"].is_array())
+        return "'" + attr + "' is a set: give an array, or use add/remove";
+      std::vector<Value> items;
+      for (const auto& item : c["value"]) {
+        if (!parseAttrValue(m, info.valueType, item, v, why) || v == kNull)
+          return "set elements must be " + (why.empty() ? std::string("non-null") : why);
+        items.push_back(v);
+      }
+      for (Value old : std::vector<Value>(state.set(a, e).begin(), state.set(a, e).end()))
+        state.erase(a, e, old);
+      for (Value item : items) state.insert(a, e, item);
+      return "";
+    }
+    if (!parseAttrValue(m, info.valueType, c["value"], v, why)) return "value must be " + why;
+    state.assign(a, e, v);
+    return "";
+  }
+  if (!info.isSet) return "'" + attr + "' is an atom: use value";
+  const json& item = c.contains("add") ? c["add"] : c["remove"];
+  if (!parseAttrValue(m, info.valueType, item, v, why) || v == kNull)
+    return "element must be " + (why.empty() ? std::string("non-null") : why);
+  if (c.contains("add"))
+    state.insert(a, e, v);
+  else
+    state.erase(a, e, v);
+  return "";
+}
+
+std::shared_ptr<Service::Session> Service::buildSession(const StoredSession& stored,
+                                                        Response* error) {
+  std::shared_ptr<Domain> domain;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = domains_.find(stored.domainId);
+    if (it == domains_.end()) {
+      *error =
+          errorResponse(404, "not_found", "no domain " + stored.domainId, {{"path", "/domain"}});
+      return nullptr;
+    }
+    domain = it->second;
+  }
+  ModelInput in;
+  in.domainName = domain->name;
+  in.domainText = domain->source;
+  if (stored.spec.contains("state"))
+    in.states.push_back({"state", stored.spec["state"].get<std::string>()});
+  auto s = std::make_shared<Session>();
+  try {
+    s->model = compileModel(in, registry_);
+  } catch (const DiagnosticError& e) {
+    *error = errorResponse(400, "invalid_state", "the state has errors",
+                           {{"path", "/state"}, {"diagnostics", diagnosticsJson(e.diagnostics())}});
+    return nullptr;
+  }
+  s->id = stored.id;
+  s->domainId = stored.domainId;
+  s->spec = stored.spec;
+  s->name = stored.spec.value("name", stored.id);
+  s->createdMs = stored.createdMs;
+  s->events = std::make_shared<EventLog>(config_.maxEventsKept);
+  s->world = std::make_unique<State>(*s->model);
+  const Model& m = *s->model;
+  // Every agent has a belief state, equal to the world unless the request says otherwise.
+  for (EntityId e = 0; e < m.entities.size(); ++e)
+    if (m.isAgent(e)) s->beliefs[e] = std::make_unique<State>(*s->world);
+  if (stored.spec.contains("agents"))
+    for (size_t i = 0; i < stored.spec["agents"].size(); ++i) {
+      std::string name = stored.spec["agents"][i].get<std::string>();
+      EntityId e = m.findEntity(name);
+      if (e == kNone || !m.isAgent(e)) {
+        *error =
+            errorResponse(400, "invalid_request", "'" + name + "' is not an agent of the state",
+                          {{"path", "/agents/" + std::to_string(i)}});
+        return nullptr;
+      }
+    }
+  if (stored.spec.contains("beliefs")) {
+    for (auto& [agent, changes] : stored.spec["beliefs"].items()) {
+      EntityId e = m.findEntity(agent);
+      if (e == kNone || !m.isAgent(e)) {
+        *error = errorResponse(400, "invalid_request", "'" + agent + "' is not an agent",
+                               {{"path", "/beliefs/" + agent}});
+        return nullptr;
+      }
+      for (size_t i = 0; i < changes.size(); ++i) {
+        std::string why = applyChange(m, *s->beliefs[e], changes[i]);
+        if (!why.empty()) {
+          *error = errorResponse(400, "invalid_request", why,
+                                 {{"path", "/beliefs/" + agent + "/" + std::to_string(i)}});
+          return nullptr;
+        }
+      }
+      s->beliefs[e]->commit();
+    }
+  }
+  return s;
+}
+
+Response Service::postSession(const json& body) {
+  StoredSession stored;
+  stored.id = newId('s');
+  stored.domainId = body["domain"].get<std::string>();
+  stored.spec = body;
+  stored.createdMs = nowMs();
+  Response err;
+  auto s = buildSession(stored, &err);
+  if (!s) return err;
+  try {
+    store_->putSession(stored);
+  } catch (const StoreError& e) {
+    return errorResponse(500, "storage_error", e.what());
+  }
+  {
+    std::lock_guard lock(mutex_);
+    sessions_[s->id] = s;
+  }
+  return ok({{"id", s->id},
+             {"name", s->name},
+             {"domain", s->domainId},
+             {"entities", s->model->entities.size()}},
+            201);
+}
+
+Response Service::listSessions() {
+  std::lock_guard lock(mutex_);
+  json out = json::array();
+  for (auto& [id, s] : sessions_)
+    out.push_back({{"id", id}, {"name", s->name}, {"domain", s->domainId}});
+  return ok({{"sessions", out}});
+}
+
+template <class T>
+static std::shared_ptr<T> findIn(std::map<std::string, std::shared_ptr<T>>& m,
+                                 const std::string& id) {
+  auto it = m.find(id);
+  return it == m.end() ? nullptr : it->second;
+}
+
+Response Service::getSession(const std::string& id) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, id);
+  }
+  if (!s) return errorResponse(404, "not_found", "no session " + id);
+  std::lock_guard lock(s->mutex);
+  json plan = nullptr;
+  if (!s->currentPlan.empty()) {
+    size_t doneCount = std::count(s->done.begin(), s->done.end(), true);
+    plan = {{"id", s->currentPlan},      {"version", s->version},     {"goal", s->goalText},
+            {"actions_done", doneCount}, {"actions", s->done.size()}, {"invalid", s->invalid}};
+  }
+  return ok({{"id", s->id},
+             {"name", s->name},
+             {"domain", s->domainId},
+             {"seq", s->lastSeq},
+             {"world", stateJson(*s->model, *s->world)},
+             {"current_plan", plan}});
+}
+
+Response Service::deleteSession(const std::string& id) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, id);
+    if (!s) return errorResponse(404, "not_found", "no session " + id);
+    for (auto& [jid, job] : jobs_)
+      if (job->sessionId == id) job->cancel = true;
+  }
+  try {
+    store_->deleteSession(id);
+  } catch (const StoreError& e) {
+    return errorResponse(500, "storage_error", e.what());
+  }
+  {
+    std::lock_guard lock(mutex_);
+    sessions_.erase(id);
+    for (auto it = jobs_.begin(); it != jobs_.end();)
+      it = it->second->sessionId == id && it->second->finished() ? jobs_.erase(it) : std::next(it);
+  }
+  s->events->close();
+  return ok({{"deleted", id}});
+}
+
+Response Service::getBeliefs(const std::string& id, const std::string& agent) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, id);
+  }
+  if (!s) return errorResponse(404, "not_found", "no session " + id);
+  EntityId e = s->model->findEntity(agent);
+  std::lock_guard lock(s->mutex);
+  auto it = s->beliefs.find(e);
+  if (e == kNone || it == s->beliefs.end())
+    return errorResponse(404, "not_found", "no agent " + agent + " in session " + id);
+  return ok({{"session", id},
+             {"agent", agent},
+             {"beliefs", stateJson(*s->model, *it->second)},
+             {"divergences", divergences(*s->model, *s->world, *it->second)}});
+}
+
+Response Service::getDivergences(const std::string& id) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, id);
+  }
+  if (!s) return errorResponse(404, "not_found", "no session " + id);
+  std::lock_guard lock(s->mutex);
+  json out = json::object();
+  for (auto& [agent, belief] : s->beliefs) {
+    json d = divergences(*s->model, *s->world, *belief);
+    if (!d.empty()) out[s->model->entities[agent].name] = d;
+  }
+  return ok({{"session", id}, {"divergences", out}});
+}
+
+// ------------------------------------------------------------------ updates
+
+std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool replaying,
+                                             json* summary) {
+  const Model& m = *s.model;
+  std::vector<size_t> marks;
+  size_t worldMark = s.world->mark();
+  for (auto& [a, b] : s.beliefs) marks.push_back(b->mark());
+  auto rollback = [&] {
+    s.world->undoTo(worldMark);
+    size_t i = 0;
+    for (auto& [a, b] : s.beliefs) b->undoTo(marks[i++]);
+  };
+  auto fail = [&](const std::string& path, const std::string& why) {
+    rollback();
+    return errorResponse(400, "invalid_update", why + " (at " + path + ")",
+                         {{"path", path}, {"expected", why}});
+  };
+  int changes = 0;
+  if (body.contains("changes")) {
+    for (size_t i = 0; i < body["changes"].size(); ++i) {
+      const json& c = body["changes"][i];
+      std::string path = "/changes/" + std::to_string(i);
+      std::string why = applyChange(m, *s.world, c);
+      if (!why.empty()) return fail(path, why);
+      std::vector<EntityId> observers;
+      if (c.contains("observed_by")) {
+        for (size_t k = 0; k < c["observed_by"].size(); ++k) {
+          EntityId e = m.findEntity(c["observed_by"][k].get<std::string>());
+          if (e == kNone || !s.beliefs.count(e))
+            return fail(path + "/observed_by/" + std::to_string(k), "an agent name");
+          observers.push_back(e);
+        }
+      } else {
+        for (auto& [a, b] : s.beliefs) observers.push_back(a);
+      }
+      for (EntityId o : observers) applyChange(m, *s.beliefs[o], c);
+      ++changes;
+    }
+  }
+  if (body.contains("observations")) {
+    for (size_t i = 0; i < body["observations"].size(); ++i) {
+      const json& o = body["observations"][i];
+      std::string path = "/observations/" + std::to_string(i);
+      EntityId agent = m.findEntity(o["agent"].get<std::string>());
+      if (agent == kNone || !s.beliefs.count(agent)) return fail(path + "/agent", "an agent name");
+      json change = o;
+      change.erase("agent");
+      std::string why = applyChange(m, *s.beliefs[agent], change);
+      if (!why.empty()) return fail(path, why);
+      ++changes;
+    }
+  }
+  json statusInfo = nullptr;
+  if (body.contains("action_status")) {
+    const json& st = body["action_status"];
+    std::string planId = st["plan"].get<std::string>();
+    size_t index = st["action"].get<size_t>();
+    std::string status = st["status"].get<std::string>();
+    if (planId != s.currentPlan) {
+      // Reports about an older plan version are recorded but change nothing.
+      statusInfo = {{"plan", planId},
+                    {"action", index},
+                    {"status", status},
+                    {"ignored", "not the current plan"}};
+    } else {
+      std::shared_ptr<Job> job;
+      {
+        std::lock_guard lock(mutex_);
+        auto it = jobs_.find(planId);
+        if (it != jobs_.end()) job = it->second;
+      }
+      const json& actions = job ? job->result["actions"] : json::array();
+      if (index >= actions.size())
+        return fail("/action_status/action", "an action index of plan " + planId);
+      if (status == "succeeded" && !s.done[index] && st.value("apply_effects", true)) {
+        const json& a = actions[index];
+        uint32_t actionId = m.findAction(a["name"].get<std::string>());
+        const ActionSchema& schema = m.actions[actionId];
+        std::vector<Value> frame(std::max<size_t>(schema.frameSize, schema.params.size()), kNull);
+        for (size_t k = 0; k < schema.params.size(); ++k) {
+          std::string why;
+          parseAttrValue(m, schema.params[k].type, a["args"][k], frame[k], why);
+        }
+        try {
+          Evaluator world(m, *s.world);
+          world.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
+          // Until observability rules exist (belief-aware planning), every agent observes
+          // every action's effects; beliefs diverge only through updates.
+          for (auto& [agent, belief] : s.beliefs) {
+            std::vector<Value> f2 = frame;
+            Evaluator bev(m, *belief);
+            bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
+          }
+        } catch (const EvalError& e) {
+          return fail("/action_status", std::string("the action's effects fail: ") + e.what());
+        }
+      }
+      if (status == "succeeded") s.done[index] = true;
+      statusInfo = {{"plan", planId}, {"action", index}, {"status", status}};
+      if (status == "failed") {
+        statusInfo["reason"] = st.value("reason", "");
+        if (!replaying) s.invalid = true;
+      }
+    }
+  }
+  if (summary) *summary = {{"changes", changes}, {"action_status", statusInfo}};
+  return std::nullopt;
+}
+
+Response Service::postUpdate(const std::string& id, const json& body) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, id);
+  }
+  if (!s) return errorResponse(404, "not_found", "no session " + id);
+  json summary;
+  int64_t seq;
+  bool failedAction = false;
+  {
+    std::lock_guard lock(s->mutex);
+    seq = body.contains("seq") ? body["seq"].get<int64_t>() : s->lastSeq + 1;
+    if (seq <= s->lastSeq)
+      return ok({{"applied", false},
+                 {"seq", seq},
+                 {"last_seq", s->lastSeq},
+                 {"reason", "duplicate or stale sequence number: already applied or superseded"}});
+    // Apply tentatively (the trails keep the old values), persist, then keep: a failure at
+    // either step changes nothing.
+    json stored = body;
+    stored["seq"] = seq;
+    size_t worldMark = s->world->mark();
+    std::vector<size_t> beliefMarks;
+    for (auto& [a, b] : s->beliefs) beliefMarks.push_back(b->mark());
+    std::vector<bool> doneBefore = s->done;
+    bool invalidBefore = s->invalid;
+    if (auto err = applyUpdate(*s, stored, false, &summary)) return *err;
+    bool stored_ok = false;
+    std::string storeError = "sequence number already stored";
+    try {
+      stored_ok = store_->appendUpdate({id, seq, stored, nowMs()});
+    } catch (const StoreError& e) {
+      storeError = e.what();
+    }
+    if (!stored_ok) {
+      s->world->undoTo(worldMark);
+      size_t i = 0;
+      for (auto& [a, b] : s->beliefs) b->undoTo(beliefMarks[i++]);
+      s->done = doneBefore;
+      s->invalid = invalidBefore;
+      return errorResponse(500, "storage_error", storeError);
+    }
+    s->world->commit();
+    for (auto& [a, b] : s->beliefs) b->commit();
+    s->lastSeq = seq;
+    failedAction = s->invalid;
+  }
+  json event = {{"seq", seq}};
+  for (auto& [k, v] : summary.items()) event[k] = v;
+  s->events->publish("update_applied", event);
+  checkPlanStillValid(s, failedAction ? "an action failed" : "world update");
+  json out = {{"applied", true}, {"seq", seq}};
+  for (auto& [k, v] : summary.items()) out[k] = v;
+  return ok(out);
+}
+
+// Replays the remaining actions of the current plan on copies of the world and of the actors'
+// beliefs; on the first broken precondition (or a failed action) the plan is invalidated and a
+// new version is planned from the current state.
+void Service::checkPlanStillValid(const std::shared_ptr<Session>& s, const std::string& reason) {
+  std::string planId, goalText, why;
+  json options;
+  int version;
+  std::unique_ptr<State> snapshot;
+  {
+    std::lock_guard lock(s->mutex);
+    if (s->currentPlan.empty()) return;
+    std::shared_ptr<Job> job;
+    {
+      std::lock_guard l2(mutex_);
+      auto it = jobs_.find(s->currentPlan);
+      if (it != jobs_.end()) job = it->second;
+    }
+    if (!job) return;
+    const Model& m = *s->model;
+    if (s->invalid) {
+      why = reason;
+    } else {
+      State world = *s->world;
+      std::map<EntityId, State> beliefs;
+      for (auto& [a, b] : s->beliefs) beliefs.emplace(a, *b);
+      const json& actions = job->result["actions"];
+      for (size_t i = 0; i < actions.size() && why.empty(); ++i) {
+        if (s->done[i]) continue;
+        uint32_t actionId = m.findAction(actions[i]["name"].get<std::string>());
+        const ActionSchema& schema = m.actions[actionId];
+        std::vector<Value> frame(std::max<size_t>(schema.frameSize, schema.params.size()), kNull);
+        for (size_t k = 0; k < schema.params.size(); ++k) {
+          std::string ignored;
+          parseAttrValue(m, schema.params[k].type, actions[i]["args"][k], frame[k], ignored);
+        }
+        try {
+          Evaluator ev(m, world);
+          if (!ev.test(schema.precondition, frame.data())) {
+            why = "action " + std::to_string(i) + " (" + schema.name +
+                  ") no longer applicable in the world";
+            break;
+          }
+          if (!schema.agentParams.empty()) {
+            auto it = beliefs.find(static_cast<EntityId>(frame[schema.agentParams[0]]));
+            if (it != beliefs.end()) {
+              std::vector<Value> f2 = frame;
+              Evaluator bev(m, it->second);
+              if (!bev.test(schema.precondition, f2.data())) {
+                why = "action " + std::to_string(i) + " (" + schema.name +
+                      ") not applicable in the beliefs of " +
+                      m.entities[frame[schema.agentParams[0]]].name;
+                break;
+              }
+            }
+          }
+          ev.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
+          for (auto& [agent, belief] : beliefs) {
+            std::vector<Value> f2 = frame;
+            Evaluator bev(m, belief);
+            bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
+          }
+        } catch (const EvalError& e) {
+          why = std::string("replay error: ") + e.what();
+        }
+      }
+    }
+    if (why.empty()) return;
+    s->invalid = true;
+    planId = s->currentPlan;
+    goalText = s->goalText;
+    options = s->planOptions;
+    version = s->version;
+    snapshot = std::make_unique<State>(*s->world);
+    snapshot->commit();
+  }
+  s->events->publish("plan_invalidated", {{"plan", planId}, {"version", version}, {"reason", why}});
+  if (!options.value("replan", true)) return;
+  Goal goal;
+  try {
+    goal = compileGoal(*s->model, goalText);
+  } catch (const DiagnosticError&) {
+    return;
+  }
+  Response err;
+  auto job = submit(s, s->model, std::move(snapshot), std::move(goal), goalText, options, &err);
+  if (!job) {
+    s->events->publish("replan_failed", {{"plan", planId}, {"reason", err.body.dump()}});
+    return;
+  }
+  std::lock_guard lock(mutex_);
+  job->replaces = planId;
+}
+
+// ------------------------------------------------------------------ plans
+
+static SearchOptions searchOptionsFrom(const json& o, const ServiceConfig& cfg) {
+  SearchOptions so;
+  so.mode = o.value("mode", "optimal") == "first" ? SearchMode::First : SearchMode::Optimal;
+  int64_t limit =
+      std::min<int64_t>(o.value("time_limit_ms", cfg.defaultTimeLimitMs), cfg.maxTimeLimitMs);
+  so.timeLimit = std::chrono::milliseconds(limit);
+  if (o.contains("node_limit")) so.nodeLimit = o["node_limit"].get<uint64_t>();
+  if (o.contains("depth_limit")) so.depthLimit = o["depth_limit"].get<uint32_t>();
+  return so;
+}
+
+std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
+                                              std::shared_ptr<const Model> model,
+                                              std::unique_ptr<State> state, Goal goal,
+                                              std::string goalText, const json& options,
+                                              Response* error) {
+  auto job = std::make_shared<Job>();
+  job->id = newId('p');
+  job->sessionId = session ? session->id : "";
+  job->model = std::move(model);
+  job->state = std::move(state);
+  job->goal = std::move(goal);
+  job->goalText = std::move(goalText);
+  job->options = options;
+  job->search = searchOptionsFrom(options, config_);
+  job->search.cancel = &job->cancel;
+  job->createdMs = nowMs();
+  {
+    std::lock_guard lock(queueMutex_);
+    if (stopping_) {
+      *error = errorResponse(503, "shutting_down", "the server is shutting down");
+      error->headers.push_back({"Retry-After", "5"});
+      return nullptr;
+    }
+    if (queue_.size() >= config_.maxQueuedJobs) {
+      *error = errorResponse(503, "queue_full", "too many plan jobs queued; retry later",
+                             {{"queued", queue_.size()}});
+      error->headers.push_back({"Retry-After", "1"});
+      return nullptr;
+    }
+    if (session) {
+      std::lock_guard sl(session->mutex);
+      if (session->activeJobs >= static_cast<int>(config_.maxJobsPerSession)) {
+        *error =
+            errorResponse(429, "too_many_jobs", "this session has too many plan jobs in progress");
+        error->headers.push_back({"Retry-After", "1"});
+        return nullptr;
+      }
+      ++session->activeJobs;
+      job->version = ++session->version;
+    }
+    {
+      std::lock_guard lock2(mutex_);
+      jobs_[job->id] = job;
+    }
+    queue_.push_back(job);
+  }
+  if (session) {
+    try {
+      store_->putPlan({job->id, job->sessionId, jobJson(*job), nowMs()});
+    } catch (const StoreError& e) {
+      spdlog::error("storing plan {}: {}", job->id, e.what());
+    }
+    session->events->publish(
+        "plan_queued", {{"plan", job->id}, {"version", job->version}, {"goal", job->goalText}});
+  }
+  queueCv_.notify_one();
+  return job;
+}
+
+void Service::workerLoop() {
+  while (true) {
+    std::shared_ptr<Job> job;
+    {
+      std::unique_lock lock(queueMutex_);
+      queueCv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+      if (stopping_) return;
+      job = queue_.front();
+      queue_.pop_front();
+    }
+    runJob(job);
+  }
+}
+
+void Service::runJob(const std::shared_ptr<Job>& job) {
+  std::shared_ptr<Session> session;
+  {
+    std::lock_guard lock(mutex_);
+    if (job->cancel) {
+      job->status = "cancelled";
+      job->result = {{"status", "cancelled"}};
+    } else {
+      job->status = "running";
+      job->startedMs = nowMs();
+    }
+    session = findIn(sessions_, job->sessionId);
+  }
+  if (job->status == "running") {
+    if (session) session->events->publish("progress", {{"plan", job->id}, {"status", "running"}});
+    SearchResult r = search(*job->model, *job->state, job->goal, job->search);
+    json result = resultToJson(*job->model, r);
+    result["goal"] = job->goalText;
+    std::lock_guard lock(mutex_);
+    job->result = std::move(result);
+    if (job->cancel && r.status == PlanStatus::Cancelled)
+      job->status = "cancelled";
+    else
+      job->status = r.plan ? "succeeded" : "failed";
+    job->finishedMs = nowMs();
+  }
+  finishJob(job);
+}
+
+void Service::finishJob(const std::shared_ptr<Job>& job) {
+  std::vector<std::function<void(Response)>> waiters;
+  std::shared_ptr<Session> session;
+  {
+    std::lock_guard lock(mutex_);
+    waiters.swap(job->waiters);
+    session = findIn(sessions_, job->sessionId);
+  }
+  json record = jobJson(*job);
+  if (!job->sessionId.empty() && session) {
+    try {
+      store_->putPlan({job->id, job->sessionId, record, nowMs()});
+    } catch (const StoreError& e) {
+      spdlog::error("storing plan {}: {}", job->id, e.what());
+    }
+  }
+  if (session) {
+    bool becameCurrent = false;
+    {
+      std::lock_guard lock(session->mutex);
+      --session->activeJobs;
+      // The newest successful version becomes the plan being executed.
+      if (job->status == "succeeded") {
+        std::shared_ptr<Job> current;
+        {
+          std::lock_guard l2(mutex_);
+          current = session->currentPlan.empty() ? nullptr : jobs_[session->currentPlan];
+        }
+        if (!current || current->version < job->version) {
+          session->currentPlan = job->id;
+          session->goalText = job->goalText;
+          session->planOptions = job->options;
+          session->done.assign(job->result["actions"].size(), false);
+          session->invalid = false;
+          becameCurrent = true;
+        }
+      }
+    }
+    json ev = {{"plan", job->id},
+               {"version", job->version},
+               {"status", job->status},
+               {"result_status", job->result.value("status", "")},
+               {"cost", job->result.value("cost", json())}};
+    if (job->status == "succeeded") {
+      session->events->publish("plan_found", ev);
+      if (!job->replaces.empty() && becameCurrent)
+        session->events->publish(
+            "replanned",
+            {{"plan", job->id}, {"replaces", job->replaces}, {"version", job->version}});
+    } else {
+      session->events->publish(job->status == "cancelled" ? "plan_cancelled" : "plan_failed", ev);
+    }
+  }
+  Response r = ok(record);
+  for (auto& w : waiters) boost::asio::post(io_, [w, r] { w(r); });
+}
+
+json Service::jobJson(const Job& job) const {
+  json out = {{"id", job.id},
+              {"status", job.status},
+              {"goal", job.goalText},
+              {"options", job.options},
+              {"created_ms", job.createdMs}};
+  if (!job.sessionId.empty()) {
+    out["session"] = job.sessionId;
+    out["version"] = job.version;
+  }
+  if (!job.replaces.empty()) out["replaces"] = job.replaces;
+  if (job.finished()) out["result"] = job.result;
+  return out;
+}
+
+void Service::postPlan(const std::string& sessionId, const json& body,
+                       std::function<void(Response)> done) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, sessionId);
+  }
+  if (!s) return done(errorResponse(404, "not_found", "no session " + sessionId));
+  std::string goalText = body["goal"].get<std::string>();
+  Goal goal;
+  try {
+    goal = compileGoal(*s->model, goalText);
+  } catch (const DiagnosticError& e) {
+    return done(
+        errorResponse(400, "invalid_goal", e.what(),
+                      {{"path", "/goal"}, {"diagnostics", diagnosticsJson(e.diagnostics())}}));
+  }
+  std::unique_ptr<State> snapshot;
+  {
+    std::lock_guard lock(s->mutex);
+    snapshot = std::make_unique<State>(*s->world);
+  }
+  Response err;
+  json options = body.value("options", json::object());
+  auto job = submit(s, s->model, std::move(snapshot), std::move(goal), goalText, options, &err);
+  if (!job) return done(err);
+  Response r =
+      ok({{"id", job->id}, {"status", "queued"}, {"version", job->version}, {"session", sessionId}},
+         202);
+  r.headers.push_back({"Location", "/v1/plans/" + job->id});
+  done(r);
+}
+
+void Service::getPlan(const std::string& id, int64_t waitMs, std::function<void(Response)> done) {
+  std::shared_ptr<Job> job;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = jobs_.find(id);
+    if (it == jobs_.end()) return done(errorResponse(404, "not_found", "no plan " + id));
+    job = it->second;
+    if (job->finished() || waitMs <= 0) return done(ok(jobJson(*job)));
+    // Long-poll: answer when the job finishes or the wait expires, whichever comes first.
+    auto answered = std::make_shared<std::atomic<bool>>(false);
+    auto timer =
+        std::make_shared<boost::asio::steady_timer>(io_, std::chrono::milliseconds(waitMs));
+    job->waiters.push_back([done, answered, timer](Response r) {
+      if (answered->exchange(true)) return;
+      timer->cancel();
+      done(std::move(r));
+    });
+    timer->async_wait([this, job, done, answered, timer](const boost::system::error_code&) {
+      if (answered->exchange(true)) return;
+      json body;
+      {
+        std::lock_guard lock(mutex_);
+        body = jobJson(*job);
+      }
+      done(ok(body));
+    });
+  }
+}
+
+Response Service::deletePlan(const std::string& id) {
+  std::lock_guard lock(mutex_);
+  auto it = jobs_.find(id);
+  if (it == jobs_.end()) return errorResponse(404, "not_found", "no plan " + id);
+  Job& job = *it->second;
+  if (job.finished())
+    return errorResponse(409, "finished", "plan " + id + " is already " + job.status,
+                         {{"status", job.status}});
+  job.cancel = true;
+  return ok({{"id", id}, {"status", "cancelling"}}, 202);
+}
+
+void Service::postStatelessPlan(const json& body, std::function<void(Response)> done) {
+  ModelInput in;
+  in.domainName = "domain";
+  in.domainText = body["domain"].get<std::string>();
+  if (body.contains("state")) in.states.push_back({"state", body["state"].get<std::string>()});
+  if (body.contains("functions"))
+    for (auto& [name, value] : body["functions"].items())
+      in.functionBindings.push_back(name + "=" +
+                                    (value.is_string() ? value.get<std::string>() : value.dump()));
+  std::shared_ptr<const Model> model;
+  try {
+    model = compileModel(in, registry_);
+  } catch (const DiagnosticError& e) {
+    return done(
+        errorResponse(400, "invalid_domain", "the domain or state has errors",
+                      {{"path", "/domain"}, {"diagnostics", diagnosticsJson(e.diagnostics())}}));
+  }
+  std::string goalText = body["goal"].get<std::string>();
+  Goal goal;
+  try {
+    goal = compileGoal(*model, goalText);
+  } catch (const DiagnosticError& e) {
+    return done(
+        errorResponse(400, "invalid_goal", e.what(),
+                      {{"path", "/goal"}, {"diagnostics", diagnosticsJson(e.diagnostics())}}));
+  }
+  auto state = std::make_unique<State>(*model);
+  Response err;
+  auto job = submit(nullptr, model, std::move(state), std::move(goal), goalText,
+                    body.value("options", json::object()), &err);
+  if (!job) return done(err);
+  // Answer with the plan itself when the job finishes; the job is then forgotten.
+  std::lock_guard lock(mutex_);
+  auto finishOnce = [this, done, id = job->id](Response r) {
+    Response plain = ok(r.body.value("result", json::object()));
+    {
+      std::lock_guard l(mutex_);
+      jobs_.erase(id);
+    }
+    done(plain);
+  };
+  if (job->finished()) {
+    Response r = ok(jobJson(*job));
+    boost::asio::post(io_, [finishOnce, r] { finishOnce(r); });
+  } else {
+    job->waiters.push_back(finishOnce);
+  }
+}
+
+std::shared_ptr<EventLog> Service::events(const std::string& sessionId) {
+  std::lock_guard lock(mutex_);
+  auto s = findIn(sessions_, sessionId);
+  return s ? s->events : nullptr;
+}
+
+}  // namespace hatp::server

@@ -1,0 +1,12 @@
+add_executable(server_tests store_test.cpp)
+target_link_libraries(server_tests PRIVATE hatp_server SQLite::SQLite3 GTest::gtest_main)
+gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60)
+
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_test(NAME server_integration
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/integration_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_integration PROPERTIES TIMEOUT 300)
+
+# Throughput of the update journal (a benchmark, not a test).
+add_executable(store_bench store_bench.cpp)
+target_link_libraries(store_bench PRIVATE hatp_server)

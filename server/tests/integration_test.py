@@ -1,0 +1,493 @@
+#!/usr/bin/env python3
+"""Integration tests: start hatpd on an ephemeral port with a temporary data directory and
+drive it over real HTTP. Usage: integration_test.py PATH_TO_HATPD [unittest args]."""
+import http.client
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import unittest
+
+HATPD = None
+
+DWR_GOAL = "Transport(C1,P21); Transport(C2,P22)"
+
+LOOP_DOMAIN = """
+factdatabase { define entityAttributes Agent { dynamic atom int n; } X = new Agent; }
+HTN {
+  action step(Agent X) { preconditions {}; effects { X.n = X.n + 1; }; }
+  method Forever(Agent X) { goal { false; };
+    { preconditions {}; subtasks { 1: step(X); 2: Forever(X) > 1; }; }
+    { preconditions {}; subtasks { 1: step(X); 2: step(X) > 1; 3: Forever(X) > 2; }; } }
+}
+"""
+
+
+class Server:
+    def __init__(self, *extra, data_dir=None):
+        self.data_dir = data_dir or tempfile.mkdtemp(prefix="hatpd-test-")
+        self.extra = list(extra)
+        self.proc = None
+        self.port = None
+
+    def start(self):
+        port_file = os.path.join(self.data_dir, "port")
+        if os.path.exists(port_file):
+            os.unlink(port_file)
+        self.log = open(os.path.join(self.data_dir, "log.txt"), "a")
+        self.proc = subprocess.Popen(
+            [HATPD, "--listen", "127.0.0.1:0", "--data-dir", self.data_dir, "--port-file", port_file] + self.extra,
+            stdout=self.log, stderr=subprocess.STDOUT)
+        deadline = time.time() + 20
+        while time.time() < deadline:
+            if os.path.exists(port_file):
+                with open(port_file) as f:
+                    text = f.read().strip()
+                if text:
+                    self.port = int(text)
+                    return self
+            if self.proc.poll() is not None:
+                raise RuntimeError("hatpd exited: " + open(os.path.join(self.data_dir, "log.txt")).read())
+            time.sleep(0.02)
+        raise RuntimeError("hatpd did not start")
+
+    def stop(self, sig=signal.SIGTERM):
+        if self.proc and self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            self.proc.wait(timeout=20)
+        self.log.close()
+
+    def request(self, method, path, body=None, headers=None, raw=None, timeout=30):
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=timeout)
+        data = raw if raw is not None else (json.dumps(body) if body is not None else None)
+        h = {"Content-Type": "application/json"}
+        h.update(headers or {})
+        conn.request(method, path, body=data, headers=h)
+        resp = conn.getresponse()
+        text = resp.read().decode()
+        conn.close()
+        try:
+            parsed = json.loads(text) if text else None
+        except ValueError:
+            parsed = text
+        return resp.status, parsed, dict(resp.getheaders())
+
+    def wait_plan(self, plan_id, wait_ms=10000):
+        status, body, _ = self.request("GET", "/v1/plans/%s?wait_ms=%d" % (plan_id, wait_ms))
+        assert status == 200, body
+        return body
+
+
+class EventReader:
+    """Reads a server-sent event stream on a thread into a list."""
+
+    def __init__(self, server, session, last_event_id=None):
+        self.events = []
+        self.comments = 0
+        self.lock = threading.Lock()
+        self.sock = socket.create_connection(("127.0.0.1", server.port), timeout=30)
+        head = "GET /v1/sessions/%s/events HTTP/1.1\r\nHost: x\r\n" % session
+        if last_event_id is not None:
+            head += "Last-Event-ID: %s\r\n" % last_event_id
+        self.sock.sendall((head + "\r\n").encode())
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        buf = b""
+        try:
+            while True:
+                chunk = self.sock.recv(65536)
+                if not chunk:
+                    return
+                buf += chunk
+                while b"\n\n" in buf:
+                    block, buf = buf.split(b"\n\n", 1)
+                    self._parse(block.decode())
+        except OSError:
+            return
+
+    def _parse(self, block):
+        if block.startswith("HTTP/1.1"):
+            block = block.split("\r\n\r\n", 1)[1] if "\r\n\r\n" in block else ""
+        ev = {}
+        for line in block.split("\n"):
+            if line.startswith(":"):
+                with self.lock:
+                    self.comments += 1
+            elif line.startswith("id: "):
+                ev["id"] = int(line[4:])
+            elif line.startswith("event: "):
+                ev["type"] = line[7:]
+            elif line.startswith("data: "):
+                ev["data"] = json.loads(line[6:])
+        if "type" in ev:
+            with self.lock:
+                self.events.append(ev)
+
+    def wait_for(self, predicate, timeout=10):
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            with self.lock:
+                for e in self.events:
+                    if predicate(e):
+                        return e
+            time.sleep(0.01)
+        raise AssertionError("event not received; got %s" % [e.get("type") for e in self.events])
+
+    def close(self):
+        try:
+            self.sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        self.sock.close()
+
+
+def session_id(server, name):
+    status, body, _ = server.request("GET", "/v1/sessions")
+    for s in body["sessions"]:
+        if s["name"] == name:
+            return s["id"]
+    raise AssertionError("no session " + name)
+
+
+class ServerTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.server = Server("--heartbeat-ms", "200").start()
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.server.stop()
+        shutil.rmtree(cls.server.data_dir, ignore_errors=True)
+
+    def new_dwr_session(self):
+        s = self.server
+        dwr = session_id(s, "dwr")
+        _, sess, _ = s.request("GET", "/v1/sessions/" + dwr)
+        status, body, _ = s.request("POST", "/v1/sessions", {"domain": sess["domain"], "state": self.dwr_state()})
+        self.assertEqual(status, 201, body)
+        return body["id"]
+
+    @staticmethod
+    def dwr_state():
+        here = os.path.dirname(os.path.abspath(__file__))
+        with open(os.path.join(here, "..", "..", "examples", "dwr", "problem.hatp")) as f:
+            return f.read()
+
+    def test_health_and_version(self):
+        status, body, _ = self.server.request("GET", "/v1/health")
+        self.assertEqual(status, 200)
+        self.assertEqual(body["status"], "ok")
+        status, body, _ = self.server.request("GET", "/v1/version")
+        self.assertEqual(body["api"], "v1")
+
+    def test_default_sessions_are_ready(self):
+        status, body, _ = self.server.request("GET", "/v1/sessions")
+        names = {s["name"] for s in body["sessions"]}
+        self.assertTrue({"dwr", "cleantable"} <= names, names)
+
+    def test_domains_lifecycle_and_diagnostics(self):
+        s = self.server
+        status, body, _ = s.request("POST", "/v1/domains", {"name": "loop", "source": LOOP_DOMAIN})
+        self.assertEqual(status, 201, body)
+        did = body["id"]
+        self.assertIn("Forever", body["summary"]["tasks"])
+        status, body, _ = s.request("GET", "/v1/domains/" + did)
+        self.assertEqual(body["source"], LOOP_DOMAIN)
+        status, body, _ = s.request("GET", "/v1/domains")
+        self.assertIn(did, [d["id"] for d in body["domains"]])
+        status, body, _ = s.request("POST", "/v1/domains", {"name": "bad", "source": "factdatabase {\n  define entityType A\n}"})
+        self.assertEqual(status, 400)
+        diag = body["error"]["details"]["diagnostics"][0]
+        self.assertEqual((diag["line"], diag["column"]), (3, 1))
+        self.assertIn("expected ';'", diag["message"])
+        status, body, _ = s.request("DELETE", "/v1/domains/" + did)
+        self.assertEqual(status, 200)
+        status, body, _ = s.request("GET", "/v1/domains/" + did)
+        self.assertEqual(status, 404)
+        # A domain used by a session cannot be deleted.
+        dwr = session_id(s, "dwr")
+        _, sess, _ = s.request("GET", "/v1/sessions/" + dwr)
+        status, body, _ = s.request("DELETE", "/v1/domains/" + sess["domain"])
+        self.assertEqual(status, 409)
+
+    def test_plan_job_long_poll_and_result(self):
+        s = self.server
+        sid = self.new_dwr_session()
+        status, body, headers = s.request("POST", "/v1/sessions/%s/plans" % sid, {"goal": DWR_GOAL})
+        self.assertEqual(status, 202, body)
+        self.assertEqual(headers["Location"], "/v1/plans/" + body["id"])
+        plan = s.wait_plan(body["id"])
+        self.assertEqual(plan["status"], "succeeded")
+        self.assertEqual(plan["result"]["status"], "optimal")
+        self.assertEqual(plan["result"]["cost"], 21)
+        self.assertEqual(len(plan["result"]["actions"]), 11)
+        self.assertEqual(plan["result"]["actions"][1]["agents"], ["K1", "R1"])
+        status, body, _ = s.request("DELETE", "/v1/plans/" + plan["id"])
+        self.assertEqual(status, 409)
+        status, body, _ = s.request("GET", "/v1/plans/nope")
+        self.assertEqual(status, 404)
+
+    def test_stateless_plan_matches_cli_shape(self):
+        here = os.path.dirname(os.path.abspath(__file__))
+        with open(os.path.join(here, "..", "..", "examples", "dwr", "dwr.hatp")) as f:
+            domain = f.read()
+        status, body, _ = self.server.request("POST", "/v1/plan", {"domain": domain, "state": self.dwr_state(), "goal": DWR_GOAL})
+        self.assertEqual(status, 200, body)
+        for key in ("status", "cost", "actions", "tree", "stats"):
+            self.assertIn(key, body)
+        self.assertEqual(body["cost"], 21)
+        self.assertEqual(body["actions"][0]["name"], "Take")
+        status, body, _ = self.server.request("POST", "/v1/plan", {"domain": domain, "state": self.dwr_state(), "goal": DWR_GOAL, "functions": {"costToMove": 0}})
+        self.assertEqual(body["cost"], 12)
+        status, body, _ = self.server.request("POST", "/v1/plan", {"domain": domain, "state": self.dwr_state(), "goal": "Nope(C1)"})
+        self.assertEqual(status, 400)
+        self.assertEqual(body["error"]["details"]["path"], "/goal")
+
+    def test_cancel_really_stops_the_search(self):
+        s = self.server
+        status, body, _ = s.request("POST", "/v1/domains", {"name": "loop2", "source": LOOP_DOMAIN})
+        status, sess, _ = s.request("POST", "/v1/sessions", {"domain": body["id"]})
+        self.assertEqual(status, 201, sess)
+        status, job, _ = s.request("POST", "/v1/sessions/%s/plans" % sess["id"],
+                                   {"goal": "Forever(X)", "options": {"time_limit_ms": 60000, "depth_limit": 1000000}})
+        self.assertEqual(status, 202)
+        time.sleep(0.3)
+        t0 = time.time()
+        status, body, _ = s.request("DELETE", "/v1/plans/" + job["id"])
+        self.assertEqual(status, 202, body)
+        plan = s.wait_plan(job["id"], 5000)
+        self.assertEqual(plan["status"], "cancelled")
+        self.assertLess(time.time() - t0, 3)
+
+    def test_concurrent_plan_jobs(self):
+        s = self.server
+        sids = [self.new_dwr_session() for _ in range(4)]
+        results = []
+
+        def run(sid):
+            st, body, _ = s.request("POST", "/v1/sessions/%s/plans" % sid, {"goal": DWR_GOAL})
+            results.append(s.wait_plan(body["id"]))
+
+        threads = [threading.Thread(target=run, args=(sid,)) for sid in sids for _ in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        self.assertEqual(len(results), 8)
+        self.assertTrue(all(r["status"] == "succeeded" and r["result"]["cost"] == 21 for r in results))
+
+    def test_updates_sequence_numbers_and_errors(self):
+        s = self.server
+        sid = self.new_dwr_session()
+        status, body, _ = s.request("POST", "/v1/sessions/%s/updates" % sid,
+                                    {"seq": 1, "changes": [{"entity": "L2", "attribute": "occupied", "value": True}]})
+        self.assertEqual(status, 200, body)
+        self.assertTrue(body["applied"])
+        # The same sequence number again: ignored, never applied twice.
+        status, body, _ = s.request("POST", "/v1/sessions/%s/updates" % sid,
+                                    {"seq": 1, "changes": [{"entity": "L2", "attribute": "occupied", "value": False}]})
+        self.assertFalse(body["applied"])
+        _, sess, _ = s.request("GET", "/v1/sessions/" + sid)
+        self.assertEqual(sess["world"]["L2"]["occupied"], True)
+        self.assertEqual(sess["seq"], 1)
+        # A bad change names its JSON path and changes nothing (atomic).
+        status, body, _ = s.request("POST", "/v1/sessions/%s/updates" % sid,
+                                    {"seq": 2, "changes": [{"entity": "L2", "attribute": "occupied", "value": False},
+                                                           {"entity": "NOPE", "attribute": "at", "value": "L1"}]})
+        self.assertEqual(status, 400)
+        self.assertEqual(body["error"]["details"]["path"], "/changes/1")
+        _, sess, _ = s.request("GET", "/v1/sessions/" + sid)
+        self.assertEqual(sess["world"]["L2"]["occupied"], True)
+        # Type errors.
+        status, body, _ = s.request("POST", "/v1/sessions/%s/updates" % sid,
+                                    {"changes": [{"entity": "R1", "attribute": "at", "value": 3}]})
+        self.assertEqual(status, 400)
+        self.assertEqual(body["error"]["details"]["path"], "/changes/0")
+        self.assertIn("entity", body["error"]["message"])
+        # Observations change one agent's beliefs only.
+        status, body, _ = s.request("POST", "/v1/sessions/%s/updates" % sid,
+                                    {"observations": [{"agent": "K2", "entity": "C1", "attribute": "in", "value": "L2"}]})
+        self.assertEqual(status, 200, body)
+        _, beliefs, _ = s.request("GET", "/v1/sessions/%s/beliefs/K2" % sid)
+        self.assertEqual(beliefs["beliefs"]["C1"]["in"], "L2")
+        self.assertEqual(beliefs["divergences"], [{"entity": "C1", "attribute": "in", "world": "L1", "belief": "L2"}])
+        _, div, _ = s.request("GET", "/v1/sessions/%s/divergences" % sid)
+        self.assertEqual(list(div["divergences"].keys()), ["K2"])
+        status, _, _ = s.request("GET", "/v1/sessions/%s/beliefs/NOPE" % sid)
+        self.assertEqual(status, 404)
+
+    def test_error_codes(self):
+        s = self.server
+        status, body, _ = s.request("GET", "/v1/nothing")
+        self.assertEqual(status, 404)
+        self.assertEqual(body["error"]["code"], "not_found")
+        status, body, _ = s.request("POST", "/v1/domains", raw="{not json")
+        self.assertEqual(status, 400)
+        self.assertEqual(body["error"]["code"], "invalid_json")
+        status, body, _ = s.request("POST", "/v1/domains", {"source": 42})
+        self.assertEqual(status, 400)
+        self.assertEqual(body["error"]["details"]["path"], "/source")
+        status, body, _ = s.request("POST", "/v1/sessions/%s/updates" % session_id(s, "dwr"),
+                                    {"changes": [{"entity": "R1"}]})
+        self.assertEqual(status, 400)
+        self.assertTrue(body["error"]["details"]["path"].startswith("/changes/0"), body)
+        # Announce a 9 MiB body: the server answers 413 without reading it.
+        conn = http.client.HTTPConnection("127.0.0.1", s.port, timeout=10)
+        conn.putrequest("POST", "/v1/domains")
+        conn.putheader("Content-Type", "application/json")
+        conn.putheader("Content-Length", str(9 * 1024 * 1024))
+        conn.endheaders()
+        conn.send(b'{"source": "' + b"x" * 1000)
+        resp = conn.getresponse()
+        self.assertEqual(resp.status, 413)
+        self.assertEqual(json.loads(resp.read())["error"]["code"], "too_large")
+        conn.close()
+        status, body, _ = s.request("GET", "/v1/plans/x?wait_ms=abc")
+        self.assertEqual(status, 400)
+
+    def test_event_stream_with_resume_and_heartbeat(self):
+        s = self.server
+        sid = self.new_dwr_session()
+        reader = EventReader(s, sid)
+        time.sleep(0.1)
+        s.request("POST", "/v1/sessions/%s/updates" % sid, {"changes": [{"entity": "L1", "attribute": "occupied", "value": True}]})
+        first = reader.wait_for(lambda e: e["type"] == "update_applied")
+        st, job, _ = s.request("POST", "/v1/sessions/%s/plans" % sid, {"goal": DWR_GOAL})
+        reader.wait_for(lambda e: e["type"] == "plan_found" and e["data"]["plan"] == job["id"])
+        time.sleep(0.5)
+        self.assertGreater(reader.comments, 1)  # heartbeats
+        reader.close()
+        # Resume: only the events after the given id.
+        resumed = EventReader(s, sid, last_event_id=first["id"])
+        e = resumed.wait_for(lambda e: e["type"] == "plan_queued")
+        time.sleep(0.2)
+        with resumed.lock:
+            ids = [x["id"] for x in resumed.events]
+        self.assertTrue(all(i > first["id"] for i in ids), ids)
+        self.assertEqual(len(ids), len(set(ids)))
+        resumed.close()
+        # Health stays fast while streams are open.
+        t0 = time.time()
+        status, _, _ = s.request("GET", "/v1/health")
+        self.assertEqual(status, 200)
+        self.assertLess(time.time() - t0, 1)
+
+    def test_invalidating_update_triggers_replan(self):
+        s = self.server
+        sid = self.new_dwr_session()
+        reader = EventReader(s, sid)
+        st, job, _ = s.request("POST", "/v1/sessions/%s/plans" % sid, {"goal": DWR_GOAL})
+        plan = s.wait_plan(job["id"])
+        self.assertEqual(plan["status"], "succeeded")
+        # The executor reports the first action done: its effects reach the world.
+        st, body, _ = s.request("POST", "/v1/sessions/%s/updates" % sid,
+                                {"action_status": {"plan": job["id"], "action": 0, "status": "succeeded"}})
+        self.assertEqual(st, 200, body)
+        _, sess, _ = s.request("GET", "/v1/sessions/" + sid)
+        self.assertEqual(sess["world"]["K1"]["holding"], "C1")
+        self.assertEqual(sess["current_plan"]["actions_done"], 1)
+        # Someone puts C2 on P22 by hand: the plan's Take(K1, C2, P12) no longer applies.
+        changes = [
+            {"entity": "C2", "attribute": "pile", "value": "P22"},
+            {"entity": "C2", "attribute": "in", "value": "L2"},
+            {"entity": "P12", "attribute": "contains", "remove": "C2"},
+            {"entity": "P12", "attribute": "top", "value": None},
+            {"entity": "P22", "attribute": "contains", "add": "C2"},
+            {"entity": "P22", "attribute": "top", "value": "C2"},
+        ]
+        st, body, _ = s.request("POST", "/v1/sessions/%s/updates" % sid, {"changes": changes})
+        self.assertEqual(st, 200, body)
+        inv = reader.wait_for(lambda e: e["type"] == "plan_invalidated")
+        self.assertEqual(inv["data"]["plan"], job["id"])
+        rep = reader.wait_for(lambda e: e["type"] == "replanned")
+        self.assertEqual(rep["data"]["replaces"], job["id"])
+        new = s.wait_plan(rep["data"]["plan"])
+        names = [a["name"] for a in new["result"]["actions"]]
+        # The crane already holds C1: the new plan loads it, and leaves C2 where it is.
+        self.assertEqual(names, ["Load", "Move", "Unload", "Put"])
+        self.assertEqual(new["version"], 2)
+        reader.close()
+
+    def test_restart_after_kill_keeps_every_acknowledged_update(self):
+        server = Server("--no-defaults").start()
+        try:
+            st, dom, _ = server.request("POST", "/v1/domains", {"name": "loop", "source": LOOP_DOMAIN})
+            st, sess, _ = server.request("POST", "/v1/sessions", {"domain": dom["id"]})
+            acked = 0
+            for i in range(1, 41):
+                st, body, _ = server.request("POST", "/v1/sessions/%s/updates" % sess["id"],
+                                             {"seq": i, "changes": [{"entity": "X", "attribute": "n", "value": i}]})
+                self.assertEqual(st, 200)
+                acked = i
+            st, job, _ = server.request("POST", "/v1/sessions/%s/plans" % sess["id"], {"goal": "step(X); step(X)"})
+            done = server.wait_plan(job["id"])
+            server.stop(signal.SIGKILL)
+            server.start()
+            st, after, _ = server.request("GET", "/v1/sessions/" + sess["id"])
+            self.assertEqual(st, 200, after)
+            self.assertEqual(after["seq"], acked)
+            self.assertEqual(after["world"]["X"]["n"], acked)
+            st, plan, _ = server.request("GET", "/v1/plans/" + job["id"])
+            self.assertEqual(plan["status"], done["status"])
+            # Replaying a journal entry after the restart is refused, not applied twice.
+            st, body, _ = server.request("POST", "/v1/sessions/%s/updates" % sess["id"],
+                                         {"seq": acked, "changes": [{"entity": "X", "attribute": "n", "value": 0}]})
+            self.assertFalse(body["applied"])
+            # New ids do not collide with old ones.
+            st, sess2, _ = server.request("POST", "/v1/sessions", {"domain": dom["id"]})
+            self.assertNotEqual(sess2["id"], sess["id"])
+        finally:
+            server.stop()
+            shutil.rmtree(server.data_dir, ignore_errors=True)
+
+
+class LimitsTest(unittest.TestCase):
+    def test_bearer_token(self):
+        env_token = "s3cret"
+        os.environ["HATPD_TOKEN"] = env_token
+        try:
+            server = Server("--no-defaults").start()
+            st, _, _ = server.request("GET", "/v1/health")
+            self.assertEqual(st, 200)
+            st, body, _ = server.request("GET", "/v1/sessions")
+            self.assertEqual(st, 401)
+            st, body, _ = server.request("GET", "/v1/sessions", headers={"Authorization": "Bearer " + env_token})
+            self.assertEqual(st, 200)
+        finally:
+            del os.environ["HATPD_TOKEN"]
+            server.stop()
+
+    def test_queue_full_and_per_session_limit(self):
+        server = Server("--no-defaults", "--workers", "1", "--max-queue", "1", "--max-jobs-per-session", "2").start()
+        try:
+            st, dom, _ = server.request("POST", "/v1/domains", {"name": "loop", "source": LOOP_DOMAIN})
+            st, sess, _ = server.request("POST", "/v1/sessions", {"domain": dom["id"]})
+            slow = {"goal": "Forever(X)", "options": {"time_limit_ms": 3000, "depth_limit": 1000000}}
+            codes = []
+            for _ in range(4):
+                st, body, headers = server.request("POST", "/v1/sessions/%s/plans" % sess["id"], slow)
+                codes.append(st)
+                if st in (429, 503):
+                    self.assertIn("Retry-After", headers)
+                time.sleep(0.1)
+            self.assertEqual(codes[0], 202)
+            self.assertIn(codes[2], (429, 503))
+            st, sess2, _ = server.request("POST", "/v1/sessions", {"domain": dom["id"]})
+            st, body, headers = server.request("POST", "/v1/sessions/%s/plans" % sess2["id"], slow)
+            self.assertEqual(st, 503)
+            self.assertEqual(body["error"]["code"], "queue_full")
+        finally:
+            server.stop()
+
+
+if __name__ == "__main__":
+    HATPD = sys.argv[1]
+    unittest.main(argv=[sys.argv[0]] + sys.argv[2:], verbosity=2)

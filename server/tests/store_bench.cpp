@@ -1,0 +1,172 @@
+// Throughput of Store::appendUpdate with 1 KiB bodies, single-threaded: the SQLite store with
+// synchronous=NORMAL and FULL (through HATP_SQLITE_SYNC), the memory store for reference, and
+// raw SQLite inserts grouped N per transaction to size a group-commit design.
+//
+// Usage: store_bench [directory] [seconds per row]   (defaults: the temp directory, 2 s). The
+// files go to a fresh subdirectory, removed at the end.
+#include <sqlite3.h>
+#include <stdlib.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "hatp/server/store.hpp"
+
+using hatp::server::StoredUpdate;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// A body whose JSON text is exactly 1024 bytes.
+json body(int64_t seq) {
+  json b = {{"type", "facts"}, {"seq", seq}, {"data", ""}};
+  size_t base = b.dump().size();
+  b["data"] = std::string(1024 - base, 'x');
+  return b;
+}
+
+struct Row {
+  std::string what;
+  std::string sync;
+  double perSecond = 0;
+  double p50Us = 0;
+  double p99Us = 0;
+  double maxUs = 0;
+};
+
+double percentile(std::vector<double>& v, double q) {
+  if (v.empty()) return 0;
+  size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(i), v.end());
+  return v[i];
+}
+
+// Appends for about `seconds`, timing each call.
+Row measureStore(hatp::server::Store& store, const std::string& what, const std::string& sync,
+                 double seconds) {
+  std::vector<json> bodies;
+  for (int i = 0; i < 64; ++i) bodies.push_back(body(i));
+  std::vector<double> lat;
+  auto start = Clock::now();
+  auto deadline = start + std::chrono::duration<double>(seconds);
+  int64_t seq = 0;
+  while (Clock::now() < deadline) {
+    for (int k = 0; k < 50; ++k) {
+      ++seq;
+      auto t0 = Clock::now();
+      store.appendUpdate({"bench", seq, bodies[seq % 64], seq});
+      lat.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+    }
+  }
+  double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  Row r{what, sync, static_cast<double>(seq) / elapsed, 0, 0, 0};
+  r.maxUs = *std::max_element(lat.begin(), lat.end());
+  r.p99Us = percentile(lat, 0.99);
+  r.p50Us = percentile(lat, 0.50);
+  return r;
+}
+
+// Raw SQLite on the store's schema: `batch` inserts per transaction.
+Row measureRawBatch(const std::string& path, const std::string& sync, int batch, double seconds) {
+  sqlite3* db = nullptr;
+  sqlite3_open(path.c_str(), &db);
+  sqlite3_exec(db, ("PRAGMA journal_mode=WAL; PRAGMA synchronous=" + sync).c_str(), nullptr,
+               nullptr, nullptr);
+  sqlite3_stmt* ins = nullptr;
+  sqlite3_prepare_v2(db,
+                     "INSERT INTO updates(session_id, seq, body, received_ms) VALUES(?1, ?2, ?3, "
+                     "?4) ON CONFLICT(session_id, seq) DO NOTHING",
+                     -1, &ins, nullptr);
+  std::vector<std::string> texts;
+  for (int i = 0; i < 64; ++i) texts.push_back(body(i).dump());
+  std::vector<double> lat;
+  auto start = Clock::now();
+  auto deadline = start + std::chrono::duration<double>(seconds);
+  int64_t seq = 0;
+  while (Clock::now() < deadline) {
+    auto t0 = Clock::now();
+    sqlite3_exec(db, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr);
+    for (int k = 0; k < batch; ++k) {
+      ++seq;
+      const std::string& t = texts[seq % 64];
+      sqlite3_bind_text(ins, 1, "raw", -1, SQLITE_STATIC);
+      sqlite3_bind_int64(ins, 2, seq);
+      sqlite3_bind_text(ins, 3, t.data(), static_cast<int>(t.size()), SQLITE_STATIC);
+      sqlite3_bind_int64(ins, 4, seq);
+      if (sqlite3_step(ins) != SQLITE_DONE) std::fprintf(stderr, "%s\n", sqlite3_errmsg(db));
+      sqlite3_reset(ins);
+    }
+    sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr);
+    lat.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+  }
+  double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  sqlite3_finalize(ins);
+  sqlite3_close(db);
+  Row r{"raw SQLite, " + std::to_string(batch) + " per commit",
+        sync,
+        static_cast<double>(seq) / elapsed,
+        0,
+        0,
+        0};
+  r.maxUs = *std::max_element(lat.begin(), lat.end());
+  r.p99Us = percentile(lat, 0.99);
+  r.p50Us = percentile(lat, 0.50);
+  return r;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  // All files go to a fresh directory (inside the given one, if any), removed at the end.
+  std::filesystem::path parent = argc > 1 && *argv[1] ? std::filesystem::path(argv[1])
+                                                      : std::filesystem::temp_directory_path();
+  std::string tmpl = (parent / "hatp-bench-XXXXXX").string();
+  if (!mkdtemp(tmpl.data())) {
+    std::perror(("store_bench: mkdtemp in " + parent.string()).c_str());
+    return 1;
+  }
+  const std::string dir = tmpl;
+  double seconds = argc > 2 ? std::stod(argv[2]) : 2.0;
+  std::printf("store_bench: 1 KiB bodies, single thread, %.1f s per row, in %s\n", seconds,
+              dir.c_str());
+
+  std::vector<Row> rows;
+  try {
+    int n = 0;
+    for (const char* sync : {"NORMAL", "FULL"}) {
+      std::string path = dir + "/bench-" + std::to_string(n++) + ".db";
+      setenv("HATP_SQLITE_SYNC", sync, 1);
+      auto store = hatp::server::openSqliteStore(path);
+      rows.push_back(measureStore(*store, "SqliteStore::appendUpdate", sync, seconds));
+      std::fflush(stdout);
+    }
+    unsetenv("HATP_SQLITE_SYNC");
+    for (const char* sync : {"NORMAL", "FULL"}) {
+      for (int batch : {1, 10, 100}) {
+        std::string path = dir + "/bench-" + std::to_string(n++) + ".db";
+        hatp::server::openSqliteStore(path);  // creates the schema
+        rows.push_back(measureRawBatch(path, sync, batch, seconds));
+      }
+    }
+    auto mem = hatp::server::openMemoryStore();
+    rows.push_back(measureStore(*mem, "MemoryStore::appendUpdate", "-", seconds));
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "store_bench: %s\n", e.what());
+    std::filesystem::remove_all(dir);
+    return 1;
+  }
+
+  std::printf("\n%-30s %-7s %12s %12s %12s %12s\n", "what", "sync", "updates/s", "p50 us", "p99 us",
+              "max us");
+  for (const auto& r : rows)
+    std::printf("%-30s %-7s %12.0f %12.1f %12.1f %12.1f\n", r.what.c_str(), r.sync.c_str(),
+                r.perSecond, r.p50Us, r.p99Us, r.maxUs);
+  std::printf("(raw rows: latency is per commit, not per update)\n");
+  std::filesystem::remove_all(dir);
+  return 0;
+}

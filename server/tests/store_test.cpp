@@ -1,0 +1,732 @@
+// Tests of the Store implementations: the shared semantics run against both the memory and the
+// SQLite store; persistence, crash safety (kill -9) and file handling against SQLite only.
+#include "hatp/server/store.hpp"
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <ostream>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace hatp::server {
+
+// Printers for readable failure messages.
+std::ostream& operator<<(std::ostream& os, const StoredDomain& d) {
+  return os << "domain{" << d.id << ", " << d.name << ", " << d.source.size() << " bytes, "
+            << d.createdMs << "}";
+}
+std::ostream& operator<<(std::ostream& os, const StoredSession& s) {
+  return os << "session{" << s.id << ", " << s.domainId << ", " << s.spec.dump() << ", "
+            << s.createdMs << "}";
+}
+std::ostream& operator<<(std::ostream& os, const StoredUpdate& u) {
+  return os << "update{" << u.sessionId << ", " << u.seq << ", " << u.body.dump().substr(0, 80)
+            << ", " << u.receivedMs << "}";
+}
+std::ostream& operator<<(std::ostream& os, const StoredPlan& p) {
+  return os << "plan{" << p.id << ", " << p.sessionId << ", " << p.record.dump().substr(0, 80)
+            << ", " << p.updatedMs << "}";
+}
+
+namespace {
+
+using nlohmann::json;
+using namespace std::string_literals;
+
+bool same(const StoredDomain& a, const StoredDomain& b) {
+  return a.id == b.id && a.name == b.name && a.source == b.source && a.createdMs == b.createdMs;
+}
+bool same(const StoredSession& a, const StoredSession& b) {
+  return a.id == b.id && a.domainId == b.domainId && a.spec == b.spec && a.createdMs == b.createdMs;
+}
+bool same(const StoredUpdate& a, const StoredUpdate& b) {
+  return a.sessionId == b.sessionId && a.seq == b.seq && a.body == b.body &&
+         a.receivedMs == b.receivedMs;
+}
+bool same(const StoredPlan& a, const StoredPlan& b) {
+  return a.id == b.id && a.sessionId == b.sessionId && a.record == b.record &&
+         a.updatedMs == b.updatedMs;
+}
+
+template <typename T>
+::testing::AssertionResult sameList(const std::vector<T>& actual, const std::vector<T>& expected) {
+  if (actual.size() != expected.size())
+    return ::testing::AssertionFailure()
+           << "got " << actual.size() << " records, expected " << expected.size();
+  for (size_t i = 0; i < actual.size(); ++i)
+    if (!same(actual[i], expected[i]))
+      return ::testing::AssertionFailure()
+             << "record " << i << ": got " << actual[i] << ", expected " << expected[i];
+  return ::testing::AssertionSuccess();
+}
+
+std::vector<int64_t> seqs(const std::vector<StoredUpdate>& us) {
+  std::vector<int64_t> out;
+  for (const auto& u : us) out.push_back(u.seq);
+  return out;
+}
+
+// A fresh directory, removed with its contents at the end.
+class TempDir {
+ public:
+  TempDir() {
+    std::string tmpl = (std::filesystem::temp_directory_path() / "hatp-store-XXXXXX").string();
+    if (!mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp failed");
+    path_ = tmpl;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+StoredUpdate update(const std::string& session, int64_t seq, json body = nullptr) {
+  if (body.is_null()) body = {{"seq", seq}, {"kind", "fact"}};
+  return {session, seq, std::move(body), 1000 + seq % 1000000};
+}
+
+// ---------------------------------------------------------------------------------------------
+// Shared semantics, run against both stores.
+
+struct StoreKind {
+  const char* name;
+  bool sqlite;
+};
+
+class StoreTest : public ::testing::TestWithParam<StoreKind> {
+ protected:
+  void SetUp() override { store_ = open(); }
+  std::unique_ptr<Store> open() {
+    return GetParam().sqlite ? openSqliteStore(dir_.path() + "/hatp.db") : openMemoryStore();
+  }
+  TempDir dir_;
+  std::unique_ptr<Store> store_;
+};
+
+INSTANTIATE_TEST_SUITE_P(Stores, StoreTest,
+                         ::testing::Values(StoreKind{"Memory", false}, StoreKind{"Sqlite", true}),
+                         [](const auto& p) { return std::string(p.param.name); });
+
+TEST_P(StoreTest, StartsEmpty) {
+  EXPECT_TRUE(store_->domains().empty());
+  EXPECT_TRUE(store_->sessions().empty());
+  EXPECT_TRUE(store_->updates("s", 0).empty());
+  EXPECT_EQ(store_->lastSeq("s"), 0);
+  EXPECT_FALSE(store_->plan("p").has_value());
+  EXPECT_TRUE(store_->plans("s").empty());
+  EXPECT_TRUE(store_->plans("").empty());
+}
+
+TEST_P(StoreTest, DomainsPutReplaceDeleteKeepCreationOrder) {
+  StoredDomain a{"dom-b", "Blocks", "(domain b)", 30};
+  StoredDomain b{"dom-a", "Assembly", "(domain a)", 10};  // ids not in creation order
+  StoredDomain c{"dom-c", "Cleaning", "(domain c)", 20};  // nor are the timestamps
+  store_->putDomain(a);
+  store_->putDomain(b);
+  store_->putDomain(c);
+  EXPECT_TRUE(sameList(store_->domains(), {a, b, c}));
+
+  // A replacement changes every field but keeps the record's place.
+  StoredDomain b2{"dom-a", "Assembly v2", "(domain a2)", 99};
+  store_->putDomain(b2);
+  EXPECT_TRUE(sameList(store_->domains(), {a, b2, c}));
+
+  EXPECT_TRUE(store_->deleteDomain("dom-a"));
+  EXPECT_FALSE(store_->deleteDomain("dom-a"));
+  EXPECT_FALSE(store_->deleteDomain("missing"));
+  EXPECT_TRUE(sameList(store_->domains(), {a, c}));
+
+  // Re-created after deletion: a new record, so it goes last.
+  store_->putDomain(b);
+  EXPECT_TRUE(sameList(store_->domains(), {a, c, b}));
+  // Deleting the last one and adding another still lists in creation order.
+  EXPECT_TRUE(store_->deleteDomain("dom-a"));
+  StoredDomain d{"dom-d", "D", "", 0};
+  store_->putDomain(d);
+  EXPECT_TRUE(sameList(store_->domains(), {a, c, d}));
+}
+
+TEST_P(StoreTest, DomainSourceKeepsEveryByte) {
+  std::string source = "(domain \"caf\xc3\xa9\" \xe2\x86\x92 \xf0\x9f\xa4\x96)\n";
+  source += "nul:\0:end"s;
+  source += std::string(300000, 'x');
+  StoredDomain d{"d", "n\xc3\xa4me", source, 1};
+  store_->putDomain(d);
+  ASSERT_EQ(store_->domains().size(), 1u);
+  EXPECT_TRUE(same(store_->domains()[0], d));
+}
+
+TEST_P(StoreTest, SessionsPutReplaceDeleteKeepCreationOrder) {
+  StoredSession s1{"s1", "dom", {{"state", "(at r1 l1)"}, {"agents", {"r1", "h1"}}}, 5};
+  StoredSession s2{"s2", "dom", {{"state", ""}}, 4};
+  StoredSession s3{"s3", "other", json::object(), 6};
+  store_->putSession(s1);
+  store_->putSession(s2);
+  store_->putSession(s3);
+  EXPECT_TRUE(sameList(store_->sessions(), {s1, s2, s3}));
+
+  StoredSession s1b{"s1", "dom2", {{"state", "(at r1 l2)"}}, 7};
+  store_->putSession(s1b);
+  EXPECT_TRUE(sameList(store_->sessions(), {s1b, s2, s3}));
+
+  EXPECT_TRUE(store_->deleteSession("s2"));
+  EXPECT_FALSE(store_->deleteSession("s2"));
+  EXPECT_TRUE(sameList(store_->sessions(), {s1b, s3}));
+}
+
+TEST_P(StoreTest, AppendUpdateRefusesDuplicates) {
+  StoredUpdate u = update("s", 1, {{"v", "first"}});
+  EXPECT_TRUE(store_->appendUpdate(u));
+  StoredUpdate again = update("s", 1, {{"v", "second"}});
+  EXPECT_FALSE(store_->appendUpdate(again));
+  EXPECT_FALSE(store_->appendUpdate(u));
+  // The original is kept, once.
+  EXPECT_TRUE(sameList(store_->updates("s", 0), {u}));
+  // The same seq in another session is another update.
+  StoredUpdate other = update("t", 1);
+  EXPECT_TRUE(store_->appendUpdate(other));
+  EXPECT_TRUE(sameList(store_->updates("t", 0), {other}));
+  EXPECT_TRUE(sameList(store_->updates("s", 0), {u}));
+}
+
+TEST_P(StoreTest, UpdatesAfterSeqInSeqOrder) {
+  for (int64_t seq : {3, 1, 2, 10, 5}) ASSERT_TRUE(store_->appendUpdate(update("s", seq)));
+  EXPECT_EQ(seqs(store_->updates("s", 0)), (std::vector<int64_t>{1, 2, 3, 5, 10}));
+  EXPECT_EQ(seqs(store_->updates("s", 2)), (std::vector<int64_t>{3, 5, 10}));
+  EXPECT_EQ(seqs(store_->updates("s", 4)), (std::vector<int64_t>{5, 10}));
+  EXPECT_TRUE(store_->updates("s", 10).empty());
+  EXPECT_TRUE(store_->updates("s", 1000).empty());
+  EXPECT_EQ(seqs(store_->updates("s", -5)), (std::vector<int64_t>{1, 2, 3, 5, 10}));
+  auto all = store_->updates("s", 0);
+  ASSERT_EQ(all.size(), 5u);
+  EXPECT_TRUE(same(all[2], update("s", 3)));
+  EXPECT_TRUE(store_->updates("none", 0).empty());
+}
+
+TEST_P(StoreTest, ManyUpdatesKeepOrder) {
+  for (int64_t seq = 1; seq <= 2000; ++seq) ASSERT_TRUE(store_->appendUpdate(update("s", seq)));
+  auto all = store_->updates("s", 0);
+  ASSERT_EQ(all.size(), 2000u);
+  for (size_t i = 0; i < all.size(); ++i) ASSERT_EQ(all[i].seq, static_cast<int64_t>(i + 1));
+  EXPECT_EQ(store_->updates("s", 1990).size(), 10u);
+}
+
+TEST_P(StoreTest, LastSeq) {
+  EXPECT_EQ(store_->lastSeq("s"), 0);
+  ASSERT_TRUE(store_->appendUpdate(update("s", 4)));
+  EXPECT_EQ(store_->lastSeq("s"), 4);
+  ASSERT_TRUE(store_->appendUpdate(update("s", 2)));
+  EXPECT_EQ(store_->lastSeq("s"), 4);
+  ASSERT_TRUE(store_->appendUpdate(update("s", 9)));
+  EXPECT_EQ(store_->lastSeq("s"), 9);
+  EXPECT_FALSE(store_->appendUpdate(update("s", 9)));
+  EXPECT_EQ(store_->lastSeq("s"), 9);
+  EXPECT_EQ(store_->lastSeq("t"), 0);
+  int64_t big = std::numeric_limits<int64_t>::max();
+  ASSERT_TRUE(store_->appendUpdate(update("t", big)));
+  EXPECT_EQ(store_->lastSeq("t"), big);
+}
+
+TEST_P(StoreTest, DeleteSessionCascades) {
+  store_->putSession({"s1", "d", {{"n", 1}}, 1});
+  store_->putSession({"s2", "d", {{"n", 2}}, 2});
+  for (int64_t seq = 1; seq <= 5; ++seq) {
+    ASSERT_TRUE(store_->appendUpdate(update("s1", seq)));
+    ASSERT_TRUE(store_->appendUpdate(update("s2", seq)));
+  }
+  StoredPlan p1{"p1", "s1", {{"status", "done"}}, 1};
+  StoredPlan p2{"p2", "s2", {{"status", "done"}}, 2};
+  StoredPlan p3{"p3", "s1", {{"status", "running"}}, 3};
+  StoredPlan stateless{"p4", "", {{"status", "done"}}, 4};
+  for (const auto& p : {p1, p2, p3, stateless}) store_->putPlan(p);
+
+  EXPECT_TRUE(store_->deleteSession("s1"));
+  EXPECT_TRUE(store_->updates("s1", 0).empty());
+  EXPECT_EQ(store_->lastSeq("s1"), 0);
+  EXPECT_TRUE(store_->plans("s1").empty());
+  EXPECT_FALSE(store_->plan("p1").has_value());
+  EXPECT_FALSE(store_->plan("p3").has_value());
+  // Nothing else is touched.
+  ASSERT_EQ(store_->sessions().size(), 1u);
+  EXPECT_EQ(store_->sessions()[0].id, "s2");
+  EXPECT_EQ(store_->updates("s2", 0).size(), 5u);
+  EXPECT_TRUE(sameList(store_->plans("s2"), {p2}));
+  EXPECT_TRUE(sameList(store_->plans(""), {stateless}));
+
+  // A session of the same id starts a fresh journal.
+  EXPECT_FALSE(store_->deleteSession("s1"));
+  store_->putSession({"s1", "d", {{"n", 3}}, 3});
+  EXPECT_TRUE(store_->appendUpdate(update("s1", 1)));
+  EXPECT_EQ(store_->lastSeq("s1"), 1);
+  // Orphan updates (no session record) are removed too, though the call reports no session.
+  ASSERT_TRUE(store_->appendUpdate(update("ghost", 1)));
+  EXPECT_FALSE(store_->deleteSession("ghost"));
+  EXPECT_TRUE(store_->updates("ghost", 0).empty());
+}
+
+TEST_P(StoreTest, PlansPutGetList) {
+  EXPECT_FALSE(store_->plan("p1").has_value());
+  StoredPlan p1{"p1", "s", {{"status", "queued"}}, 10};
+  StoredPlan p2{"p2", "s", {{"status", "queued"}}, 11};
+  StoredPlan p3{"p3", "", {{"status", "done"}, {"result", {{"cost", 3.5}}}}, 12};
+  StoredPlan p4{"p4", "t", {{"status", "failed"}}, 13};
+  for (const auto& p : {p1, p2, p3, p4}) store_->putPlan(p);
+
+  auto got = store_->plan("p1");
+  ASSERT_TRUE(got.has_value());
+  EXPECT_TRUE(same(*got, p1));
+  EXPECT_TRUE(sameList(store_->plans("s"), {p1, p2}));
+  EXPECT_TRUE(sameList(store_->plans(""), {p3}));
+  EXPECT_TRUE(sameList(store_->plans("t"), {p4}));
+  EXPECT_TRUE(store_->plans("u").empty());
+
+  // Updating a plan's record (queued -> done) keeps its place in the listing.
+  StoredPlan p1done{"p1", "s", {{"status", "done"}, {"result", {{"steps", json::array()}}}}, 20};
+  store_->putPlan(p1done);
+  EXPECT_TRUE(sameList(store_->plans("s"), {p1done, p2}));
+  got = store_->plan("p1");
+  ASSERT_TRUE(got.has_value());
+  EXPECT_TRUE(same(*got, p1done));
+}
+
+TEST_P(StoreTest, JsonRoundTripUnicodeAndLargeBodies) {
+  json body = {
+      {"ascii", "plain"},
+      {"latin", "caf\xc3\xa9 na\xc3\xafve"},
+      {"cjk", "\xe8\xa8\x88\xe7\x94\xbb"},
+      {"emoji", "\xf0\x9f\xa4\x96\xf0\x9f\x91\x8b"},
+      {"escapes", "quote\" backslash\\ tab\t newline\n nul\0 end"s},
+      {"\xc3\xa9t\xc3\xa9", "unicode key"},
+      {"ints", {0, -1, std::numeric_limits<int64_t>::min(), std::numeric_limits<int64_t>::max()}},
+      {"unsigned", std::numeric_limits<uint64_t>::max()},
+      {"doubles", {0.1, -2.5e-300, 1e300, 3.141592653589793}},
+      {"nested", {{"a", {{"b", {{"c", json::array({true, false, nullptr})}}}}}}},
+      {"empty", {{"obj", json::object()}, {"arr", json::array()}, {"str", ""}}},
+  };
+  // About 4 MiB of text spread over many elements plus one long string.
+  json big = json::array();
+  for (int i = 0; i < 20000; ++i)
+    big.push_back({{"i", i}, {"pad", std::string(100, 'a' + i % 26)}});
+  body["big"] = big;
+  body["long"] = std::string(2 << 20, 'z');
+
+  ASSERT_TRUE(store_->appendUpdate({"s", 1, body, 7}));
+  store_->putSession({"s", "d", body, 8});
+  store_->putPlan({"p", "s", body, 9});
+
+  auto us = store_->updates("s", 0);
+  ASSERT_EQ(us.size(), 1u);
+  EXPECT_TRUE(us[0].body == body);
+  EXPECT_EQ(us[0].body.dump(), body.dump());
+  EXPECT_EQ(us[0].body["emoji"].get<std::string>(), "\xf0\x9f\xa4\x96\xf0\x9f\x91\x8b");
+  EXPECT_EQ(us[0].body["unsigned"].get<uint64_t>(), std::numeric_limits<uint64_t>::max());
+  EXPECT_EQ(us[0].body["doubles"][0].get<double>(), 0.1);
+  ASSERT_EQ(store_->sessions().size(), 1u);
+  EXPECT_TRUE(store_->sessions()[0].spec == body);
+  auto p = store_->plan("p");
+  ASSERT_TRUE(p.has_value());
+  EXPECT_TRUE(p->record == body);
+  // Scalars and arrays are bodies too.
+  ASSERT_TRUE(store_->appendUpdate({"s", 2, "just a string", 0}));
+  ASSERT_TRUE(store_->appendUpdate({"s", 3, json::array({1, 2}), 0}));
+  ASSERT_TRUE(store_->appendUpdate({"s", 4, nullptr, 0}));
+  us = store_->updates("s", 1);
+  ASSERT_EQ(us.size(), 3u);
+  EXPECT_EQ(us[0].body, json("just a string"));
+  EXPECT_EQ(us[1].body, json::array({1, 2}));
+  EXPECT_TRUE(us[2].body.is_null());
+}
+
+TEST_P(StoreTest, NonFiniteNumbersBecomeNull) {
+  // JSON text has no NaN or infinity: both stores store them as null.
+  json body = {{"nan", std::nan("")}, {"inf", std::numeric_limits<double>::infinity()}};
+  ASSERT_TRUE(store_->appendUpdate({"s", 1, body, 0}));
+  auto us = store_->updates("s", 0);
+  ASSERT_EQ(us.size(), 1u);
+  EXPECT_TRUE(us[0].body["nan"].is_null());
+  EXPECT_TRUE(us[0].body["inf"].is_null());
+}
+
+TEST_P(StoreTest, InvalidUtf8IsRefusedWithStoreError) {
+  json bad = {{"text", "\xff\xfe broken"}};
+  EXPECT_THROW(store_->appendUpdate({"s", 1, bad, 0}), StoreError);
+  EXPECT_THROW(store_->putSession({"s", "d", bad, 0}), StoreError);
+  EXPECT_THROW(store_->putPlan({"p", "s", bad, 0}), StoreError);
+  EXPECT_THROW(store_->appendUpdate({"s", 2, json(json::value_t::discarded), 0}), StoreError);
+  try {
+    store_->appendUpdate({"s", 1, bad, 0});
+  } catch (const StoreError& e) {
+    EXPECT_NE(std::string(e.what()).find("appendUpdate"), std::string::npos) << e.what();
+  }
+  // Nothing was stored, and the store still works.
+  EXPECT_TRUE(store_->updates("s", 0).empty());
+  EXPECT_TRUE(store_->sessions().empty());
+  EXPECT_FALSE(store_->plan("p").has_value());
+  EXPECT_TRUE(store_->appendUpdate(update("s", 1)));
+}
+
+TEST_P(StoreTest, ConcurrentAppendsToDifferentSessions) {
+  constexpr int kThreads = 4;
+  constexpr int64_t kPerThread = 500;
+  std::atomic<int> refused{0};
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> writers;
+  for (int t = 0; t < kThreads; ++t) {
+    writers.emplace_back([&, t] {
+      std::string session = "s" + std::to_string(t);
+      try {
+        store_->putSession({session, "d", {{"thread", t}}, t});
+        for (int64_t seq = 1; seq <= kPerThread; ++seq) {
+          if (!store_->appendUpdate(update(session, seq, {{"t", t}, {"seq", seq}}))) ++refused;
+          if (seq % 100 == 0)
+            store_->putPlan({session + "-p" + std::to_string(seq), session, {{"seq", seq}}, seq});
+        }
+      } catch (const std::exception&) {
+        ++refused;
+      }
+    });
+  }
+  // A reader running alongside sees each journal as a gapless prefix.
+  std::atomic<int> badReads{0};
+  std::thread reader([&] {
+    while (!stop) {
+      for (int t = 0; t < kThreads; ++t) {
+        std::string session = "s" + std::to_string(t);
+        int64_t last = store_->lastSeq(session);
+        auto us = store_->updates(session, 0);
+        if (static_cast<int64_t>(us.size()) < last) ++badReads;
+        for (size_t i = 0; i < us.size(); ++i)
+          if (us[i].seq != static_cast<int64_t>(i + 1)) ++badReads;
+      }
+    }
+  });
+  for (auto& w : writers) w.join();
+  stop = true;
+  reader.join();
+  EXPECT_EQ(refused, 0);
+  EXPECT_EQ(badReads, 0);
+  EXPECT_EQ(store_->sessions().size(), static_cast<size_t>(kThreads));
+  for (int t = 0; t < kThreads; ++t) {
+    std::string session = "s" + std::to_string(t);
+    auto us = store_->updates(session, 0);
+    ASSERT_EQ(us.size(), static_cast<size_t>(kPerThread));
+    for (int64_t i = 0; i < kPerThread; ++i) {
+      ASSERT_EQ(us[i].seq, i + 1);
+      ASSERT_EQ(us[i].body["t"], t);
+    }
+    EXPECT_EQ(store_->lastSeq(session), kPerThread);
+    EXPECT_EQ(store_->plans(session).size(), 5u);
+  }
+}
+
+TEST_P(StoreTest, ConcurrentDuplicateAppendsStoreEachSeqOnce) {
+  constexpr int kThreads = 4;
+  constexpr int64_t kSeqs = 300;
+  std::atomic<int> accepted{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t)
+    threads.emplace_back([&, t] {
+      for (int64_t seq = 1; seq <= kSeqs; ++seq)
+        if (store_->appendUpdate(update("s", seq, {{"by", t}}))) ++accepted;
+    });
+  for (auto& th : threads) th.join();
+  EXPECT_EQ(accepted, kSeqs);
+  auto us = store_->updates("s", 0);
+  ASSERT_EQ(us.size(), static_cast<size_t>(kSeqs));
+  for (int64_t i = 0; i < kSeqs; ++i) EXPECT_EQ(us[i].seq, i + 1);
+}
+
+// ---------------------------------------------------------------------------------------------
+// SQLite only.
+
+class SqliteStoreTest : public ::testing::Test {
+ protected:
+  std::string dbPath() const { return dir_.path() + "/hatp.db"; }
+  // Runs SQL on the file with a separate raw connection.
+  void rawExec(const std::string& sql) {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(dbPath().c_str(), &db), SQLITE_OK);
+    char* err = nullptr;
+    int rc = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &err);
+    std::string msg = err ? err : "";
+    sqlite3_free(err);
+    sqlite3_close(db);
+    ASSERT_EQ(rc, SQLITE_OK) << msg;
+  }
+  std::string rawQuery(const std::string& sql) {
+    sqlite3* db = nullptr;
+    std::string out;
+    if (sqlite3_open(dbPath().c_str(), &db) == SQLITE_OK) {
+      sqlite3_stmt* st = nullptr;
+      if (sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr) == SQLITE_OK &&
+          sqlite3_step(st) == SQLITE_ROW) {
+        auto* p = reinterpret_cast<const char*>(sqlite3_column_text(st, 0));
+        out = p ? p : "";
+      }
+      sqlite3_finalize(st);
+    }
+    sqlite3_close(db);
+    return out;
+  }
+  TempDir dir_;
+};
+
+TEST_F(SqliteStoreTest, DataSurvivesCloseAndReopen) {
+  StoredDomain d1{"d1", "One", "(domain one)", 1};
+  StoredDomain d2{"d2", "Two", "(domain two \xe2\x9c\x93)", 2};
+  StoredSession s1{"s1", "d1", {{"state", "(at r l)"}, {"agents", {"r"}}}, 3};
+  StoredSession s2{"s2", "d2", {{"state", ""}}, 4};
+  StoredPlan p1{"p1", "s1", {{"status", "done"}, {"cost", 2}}, 5};
+  StoredPlan p2{"p2", "", {{"status", "failed"}}, 6};
+  {
+    auto store = openSqliteStore(dbPath());
+    store->putDomain(d2);
+    store->putDomain(d1);
+    store->putSession(s1);
+    store->putSession(s2);
+    for (int64_t seq = 1; seq <= 50; ++seq) ASSERT_TRUE(store->appendUpdate(update("s1", seq)));
+    ASSERT_TRUE(store->appendUpdate(update("s2", 7)));
+    store->putPlan(p1);
+    store->putPlan(p2);
+  }
+  {
+    auto store = openSqliteStore(dbPath());
+    EXPECT_TRUE(sameList(store->domains(), {d2, d1}));
+    EXPECT_TRUE(sameList(store->sessions(), {s1, s2}));
+    EXPECT_EQ(store->lastSeq("s1"), 50);
+    EXPECT_EQ(store->updates("s1", 0).size(), 50u);
+    EXPECT_TRUE(same(store->updates("s1", 49).at(0), update("s1", 50)));
+    EXPECT_TRUE(sameList(store->updates("s2", 0), {update("s2", 7)}));
+    EXPECT_FALSE(store->appendUpdate(update("s1", 50)));  // duplicates still refused
+    EXPECT_TRUE(sameList(store->plans("s1"), {p1}));
+    EXPECT_TRUE(sameList(store->plans(""), {p2}));
+    // Changes after the reopen are kept in order too.
+    StoredDomain d3{"d3", "Three", "", 7};
+    store->putDomain(d3);
+    EXPECT_TRUE(store->deleteSession("s1"));
+    EXPECT_TRUE(sameList(store->domains(), {d2, d1, d3}));
+  }
+  {
+    auto store = openSqliteStore(dbPath());
+    EXPECT_EQ(store->domains().size(), 3u);
+    EXPECT_TRUE(sameList(store->sessions(), {s2}));
+    EXPECT_TRUE(store->updates("s1", 0).empty());
+    EXPECT_FALSE(store->plan("p1").has_value());
+  }
+}
+
+TEST_F(SqliteStoreTest, UsesWalModeAndSchemaVersion) {
+  openSqliteStore(dbPath());
+  EXPECT_EQ(rawQuery("PRAGMA journal_mode"), "wal");  // WAL mode is persistent
+  EXPECT_EQ(rawQuery("PRAGMA user_version"), "1");
+  EXPECT_EQ(rawQuery("PRAGMA application_id"), std::to_string(0x48415450));
+}
+
+TEST_F(SqliteStoreTest, TwoStoresOnOneFileSeeEachOther) {
+  auto a = openSqliteStore(dbPath());
+  auto b = openSqliteStore(dbPath());
+  ASSERT_TRUE(a->appendUpdate(update("s", 1)));
+  EXPECT_FALSE(b->appendUpdate(update("s", 1)));
+  ASSERT_TRUE(b->appendUpdate(update("s", 2)));
+  EXPECT_EQ(a->lastSeq("s"), 2);
+}
+
+TEST_F(SqliteStoreTest, MissingDirectoryThrowsAndCreatesNothing) {
+  std::string missing = dir_.path() + "/no/such/dir";
+  try {
+    openSqliteStore(missing + "/hatp.db");
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    std::string what = e.what();
+    EXPECT_NE(what.find("does not exist"), std::string::npos) << what;
+    EXPECT_NE(what.find(dir_.path() + "/no/such/dir"), std::string::npos) << what;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir_.path() + "/no"));
+  EXPECT_TRUE(std::filesystem::is_empty(dir_.path()));
+  EXPECT_THROW(openSqliteStore(""), StoreError);
+}
+
+TEST_F(SqliteStoreTest, PathThatIsADirectoryThrows) {
+  std::filesystem::create_directory(dbPath());
+  EXPECT_THROW(openSqliteStore(dbPath()), StoreError);
+}
+
+TEST_F(SqliteStoreTest, FileThatIsNotADatabaseThrows) {
+  {
+    std::ofstream f(dbPath());
+    f << "this is not an SQLite database, it is a text file long enough to have a header\n";
+    f << std::string(200, '#');
+  }
+  try {
+    openSqliteStore(dbPath());
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    std::string what = e.what();
+    EXPECT_NE(what.find("openSqliteStore"), std::string::npos) << what;
+    EXPECT_NE(what.find("not a database"), std::string::npos) << what;
+  }
+}
+
+TEST_F(SqliteStoreTest, ForeignDatabaseIsRefused) {
+  rawExec("CREATE TABLE customers(id INTEGER PRIMARY KEY, name TEXT)");
+  try {
+    openSqliteStore(dbPath());
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    EXPECT_NE(std::string(e.what()).find("not a hatp store"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(rawQuery("SELECT count(*) FROM sqlite_schema"), "1");  // left as it was
+}
+
+TEST_F(SqliteStoreTest, NewerSchemaVersionIsRefused) {
+  { openSqliteStore(dbPath())->putDomain({"d", "n", "s", 1}); }
+  rawExec("PRAGMA user_version=2");
+  try {
+    openSqliteStore(dbPath());
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    EXPECT_NE(std::string(e.what()).find("schema version 2"), std::string::npos) << e.what();
+  }
+  rawExec("PRAGMA user_version=1");
+  EXPECT_EQ(openSqliteStore(dbPath())->domains().size(), 1u);
+}
+
+TEST_F(SqliteStoreTest, ErrorsNameTheOperationAndTheSqliteMessage) {
+  auto store = openSqliteStore(dbPath());
+  rawExec("DROP TABLE plans");  // sabotage: the cached statement now fails
+  try {
+    store->putPlan({"p", "s", {{"a", 1}}, 0});
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    std::string what = e.what();
+    EXPECT_NE(what.find("putPlan"), std::string::npos) << what;
+    EXPECT_NE(what.find("no such table"), std::string::npos) << what;
+  }
+  // Other tables still work.
+  EXPECT_TRUE(store->appendUpdate(update("s", 1)));
+  // A failure inside deleteSession rolls it back: the updates stay.
+  EXPECT_THROW(store->deleteSession("s"), StoreError);
+  EXPECT_EQ(store->lastSeq("s"), 1);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Crash safety: a child appends and acknowledges each update on a pipe; the parent kills it with
+// SIGKILL at a random moment and checks that every acknowledged update is there exactly once.
+
+json crashBody(int64_t seq) {
+  return {{"seq", seq}, {"pad", std::string(1000, static_cast<char>('a' + seq % 26))}};
+}
+
+[[noreturn]] void crashChild(const std::string& path, int fd) {
+  int code = 0;
+  try {
+    auto store = openSqliteStore(path);
+    int64_t seq = store->lastSeq("s");
+    for (;;) {
+      ++seq;
+      if (!store->appendUpdate({"s", seq, crashBody(seq), seq})) {
+        code = 4;
+        break;
+      }
+      std::string line = std::to_string(seq) + "\n";
+      if (write(fd, line.data(), line.size()) != static_cast<ssize_t>(line.size())) {
+        code = 5;
+        break;
+      }
+    }
+  } catch (...) {
+    code = 3;
+  }
+  _exit(code);
+}
+
+TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
+  unsigned seed = std::random_device{}();
+  SCOPED_TRACE("seed " + std::to_string(seed));
+  std::mt19937 rng(seed);
+  int64_t stored = 0;  // updates 1..stored are in the store after the previous round
+  for (int round = 0; round < 4; ++round) {
+    SCOPED_TRACE("round " + std::to_string(round));
+    int fds[2];
+    ASSERT_EQ(pipe(fds), 0);
+    pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      close(fds[0]);
+      crashChild(dbPath(), fds[1]);
+    }
+    close(fds[1]);
+    const int killAfter = 200 + static_cast<int>(rng() % 400);
+    const int delayUs = static_cast<int>(rng() % 3000);
+    std::vector<int64_t> acks;
+    std::string pending;
+    bool killed = false;
+    char buf[4096];
+    for (;;) {
+      ssize_t n = read(fds[0], buf, sizeof buf);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) break;  // EOF: the child is gone
+      pending.append(buf, static_cast<size_t>(n));
+      size_t nl;
+      while ((nl = pending.find('\n')) != std::string::npos) {
+        acks.push_back(std::stoll(pending.substr(0, nl)));
+        pending.erase(0, nl + 1);
+      }
+      if (!killed && static_cast<int>(acks.size()) >= killAfter) {
+        usleep(static_cast<useconds_t>(delayUs));  // land at an arbitrary point in an append
+        kill(pid, SIGKILL);
+        killed = true;
+      }
+    }
+    close(fds[0]);
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)
+        << "child exited on its own, status " << status;
+    EXPECT_TRUE(pending.empty()) << "partial ack line";
+
+    // The acks are the seqs after the previous round's, in order.
+    ASSERT_GE(acks.size(), static_cast<size_t>(killAfter));
+    for (size_t i = 0; i < acks.size(); ++i)
+      ASSERT_EQ(acks[i], stored + 1 + static_cast<int64_t>(i));
+    const int64_t lastAcked = acks.back();
+
+    auto store = openSqliteStore(dbPath());
+    auto us = store->updates("s", 0);
+    // Everything acknowledged, each once; at most the one in flight beyond it.
+    ASSERT_GE(static_cast<int64_t>(us.size()), lastAcked);
+    ASSERT_LE(static_cast<int64_t>(us.size()), lastAcked + 1);
+    for (size_t i = 0; i < us.size(); ++i) {
+      int64_t seq = static_cast<int64_t>(i + 1);
+      ASSERT_EQ(us[i].seq, seq);
+      ASSERT_EQ(us[i].receivedMs, seq);
+      ASSERT_TRUE(us[i].body == crashBody(seq)) << "seq " << seq;
+    }
+    EXPECT_EQ(store->lastSeq("s"), static_cast<int64_t>(us.size()));
+    stored = static_cast<int64_t>(us.size());
+    // The store is healthy: it takes new updates and refuses old ones.
+    EXPECT_FALSE(store->appendUpdate({"s", 1, crashBody(1), 1}));
+  }
+}
+
+}  // namespace
+}  // namespace hatp::server
