@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One entry point for a fresh Debian 12 machine (run as root):
-#   scripts/setup.sh run    install what is missing, build, plan the embedded DWR example
+#   scripts/setup.sh run    install what is missing, build, plan the embedded DWR example,
+#                           then start hatpd on 127.0.0.1:8080 with the example sessions
 #   scripts/setup.sh test   install what is missing, build, run the whole test suite
 #   scripts/setup.sh build  install and build only
 #   scripts/setup.sh bench  install, build (Release) and run the benchmarks
@@ -47,7 +48,10 @@ case "$cmd" in
   build) build ;;
   run)
     build
-    "$BUILD_DIR/cli/hatp" demo "$@"
+    "$BUILD_DIR/cli/hatp" demo
+    echo
+    echo "Starting hatpd on 127.0.0.1:8080 (Ctrl-C to stop). Try: curl -s localhost:8080/v1/sessions"
+    exec "$BUILD_DIR/server/hatpd" "$@"
     ;;
   test)
     build
