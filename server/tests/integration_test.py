@@ -58,10 +58,12 @@ class Server:
         raise RuntimeError("hatpd did not start")
 
     def stop(self, sig=signal.SIGTERM):
+        code = None
         if self.proc and self.proc.poll() is None:
             self.proc.send_signal(sig)
-            self.proc.wait(timeout=20)
+            code = self.proc.wait(timeout=20)
         self.log.close()
+        return code
 
     def request(self, method, path, body=None, headers=None, raw=None, timeout=30):
         conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=timeout)
@@ -450,6 +452,28 @@ class ServerTest(unittest.TestCase):
 
 
 class LimitsTest(unittest.TestCase):
+    def test_sigterm_cancels_jobs_and_exits_cleanly(self):
+        server = Server("--no-defaults", "--workers", "1").start()
+        st, dom, _ = server.request("POST", "/v1/domains", {"name": "loop", "source": LOOP_DOMAIN})
+        st, sess, _ = server.request("POST", "/v1/sessions", {"domain": dom["id"]})
+        slow = {"goal": "Forever(X)", "options": {"time_limit_ms": 60000, "depth_limit": 1000000}}
+        st, running, _ = server.request("POST", "/v1/sessions/%s/plans" % sess["id"], slow)
+        st, queued, _ = server.request("POST", "/v1/sessions/%s/plans" % sess["id"], slow)
+        time.sleep(0.2)
+        t0 = time.time()
+        self.assertEqual(server.stop(signal.SIGTERM), 0)
+        self.assertLess(time.time() - t0, 5)
+        with open(os.path.join(server.data_dir, "log.txt")) as f:
+            self.assertIn("stopped", f.read())
+        # Both jobs are on record as cancelled after the restart.
+        server.start()
+        try:
+            for job in (running, queued):
+                st, plan, _ = server.request("GET", "/v1/plans/" + job["id"])
+                self.assertEqual(plan["status"], "cancelled", plan)
+        finally:
+            server.stop()
+
     def test_bearer_token(self):
         env_token = "s3cret"
         os.environ["HATPD_TOKEN"] = env_token
