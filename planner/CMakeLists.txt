@@ -8,6 +8,8 @@ add_library(hatp_planner
   src/search.cpp
   src/plan_io.cpp
   src/verify.cpp
+  src/streams.cpp
+  src/plan_render.cpp
 )
 target_include_directories(hatp_planner PUBLIC include)
 target_link_libraries(hatp_planner PUBLIC nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})

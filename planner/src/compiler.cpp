@@ -259,7 +259,7 @@ class ModelBuilder {
     ValueType vt;
     Value v = constantValue(item, vt);
     if (v == kNull) {
-      sink_.error(item.loc, "a set cannot contain NULL");
+      if (item.kind == ast::Expr::Kind::Null) sink_.error(item.loc, "a set cannot contain NULL");
       return;
     }
     checkAssignable(item.loc, info.valueType, vt, "an element of '" + info.name + "'");
@@ -344,7 +344,13 @@ class ModelBuilder {
     for (const auto& f : p.functions) {
       auto it = functionIndex_.find(f.name);
       if (it != functionIndex_.end()) {
-        // A later binding (a state file, the command line) overrides an earlier one.
+        // A binding in a later source (a state file, the command line) overrides an earlier
+        // one; twice in one file is a mistake.
+        if (functionDecl_[it->second]->loc.file == f.loc.file) {
+          sink_.error(f.loc, "function '" + f.name + "' is already defined in this file (line " +
+                                 std::to_string(functionDecl_[it->second]->loc.line) + ")");
+          continue;
+        }
         functionDecl_[it->second] = &f;
         continue;
       }
@@ -784,7 +790,7 @@ class ModelBuilder {
   }
 
   Compiled quantifier(const ast::Expr& e, Scope& scope) {
-    TypeId t = entityType(e.typeName, e.loc);
+    TypeId t = m_.findType(e.typeName);
     if (t == kNone) return error(e.loc, "cannot quantify over unknown type '" + e.typeName + "'");
     size_t mark = scope.vars.size();
     uint32_t slot = scope.declare(e.varName, ValueType::entity(t));
@@ -929,27 +935,36 @@ class ModelBuilder {
   }
 
   void collectExpr(uint32_t id, std::set<AttrId>& reads, bool& calls) {
+    std::set<uint32_t> visiting;
+    collectExpr(id, reads, calls, visiting);
+  }
+
+  // `visiting` holds the functions being walked, so that mutual recursion terminates.
+  void collectExpr(uint32_t id, std::set<AttrId>& reads, bool& calls, std::set<uint32_t>& visiting) {
     if (id == kNone) return;
     const ExprNode& n = m_.exprs[id];
     switch (n.op) {
-      case Op::AtomGet: reads.insert(static_cast<AttrId>(n.imm)); collectExpr(n.a, reads, calls); break;
-      case Op::SetHas: reads.insert(static_cast<AttrId>(n.imm)); collectExpr(n.a, reads, calls); collectExpr(n.b, reads, calls); break;
-      case Op::SetSize: reads.insert(static_cast<AttrId>(n.imm)); collectExpr(n.a, reads, calls); break;
+      case Op::AtomGet: reads.insert(static_cast<AttrId>(n.imm)); collectExpr(n.a, reads, calls, visiting); break;
+      case Op::SetHas: reads.insert(static_cast<AttrId>(n.imm)); collectExpr(n.a, reads, calls, visiting); collectExpr(n.b, reads, calls, visiting); break;
+      case Op::SetSize: reads.insert(static_cast<AttrId>(n.imm)); collectExpr(n.a, reads, calls, visiting); break;
       case Op::And: case Op::Or:
-        for (uint32_t i = 0; i < n.b; ++i) collectExpr(m_.lists[n.a + i], reads, calls);
+        for (uint32_t i = 0; i < n.b; ++i) collectExpr(m_.lists[n.a + i], reads, calls, visiting);
         break;
       case Op::Call: {
         const FunctionInfo& f = m_.functions[static_cast<uint32_t>(n.imm)];
         if (f.external) calls = true;
-        else if (f.body != kNone && f.body != id) collectExpr(f.body, reads, calls);
-        for (uint32_t i = 0; i < n.b; ++i) collectExpr(m_.lists[n.a + i], reads, calls);
+        else if (f.body != kNone && visiting.insert(static_cast<uint32_t>(n.imm)).second) {
+          collectExpr(f.body, reads, calls, visiting);
+          visiting.erase(static_cast<uint32_t>(n.imm));
+        }
+        for (uint32_t i = 0; i < n.b; ++i) collectExpr(m_.lists[n.a + i], reads, calls, visiting);
         break;
       }
       case Op::Const: case Op::Var: break;
-      case Op::Exist: collectExpr(n.b, reads, calls); break;
-      case Op::Forall: collectExpr(n.b, reads, calls); collectExpr(n.c, reads, calls); break;
-      case Op::Neg: case Op::Not: collectExpr(n.a, reads, calls); break;
-      default: collectExpr(n.a, reads, calls); collectExpr(n.b, reads, calls); break;
+      case Op::Exist: collectExpr(n.b, reads, calls, visiting); break;
+      case Op::Forall: collectExpr(n.b, reads, calls, visiting); collectExpr(n.c, reads, calls, visiting); break;
+      case Op::Neg: case Op::Not: collectExpr(n.a, reads, calls, visiting); break;
+      default: collectExpr(n.a, reads, calls, visiting); collectExpr(n.b, reads, calls, visiting); break;
     }
   }
 
@@ -1003,6 +1018,7 @@ class ModelBuilder {
   DecompositionSchema decomposition(const ast::Decomposition& d, Scope& scope) {
     DecompositionSchema ds;
     ds.loc = d.loc;
+    ds.name = d.name;
     ds.precondition = optionalBlock(d.preconditions, scope, d.loc);
     for (const auto& b : d.bindings) {
       BindingSpec spec;
@@ -1101,8 +1117,15 @@ class ModelBuilder {
     }
     uint32_t compound = m_.findCompound(name, static_cast<uint32_t>(args.size()));
     if (compound == kNone) {
-      sink_.error(loc, "unknown task '" + name + "' with " + std::to_string(args.size()) +
-                           " arguments (no action or method of that name)");
+      std::string arities;
+      for (const auto& ct : m_.compoundTasks)
+        if (ct.name == name) arities += (arities.empty() ? "" : " or ") + std::to_string(ct.arity);
+      if (!arities.empty())
+        sink_.error(loc, "method '" + name + "' takes " + arities + " arguments, " +
+                             std::to_string(args.size()) + " given");
+      else
+        sink_.error(loc, "unknown task '" + name + "' with " + std::to_string(args.size()) +
+                             " arguments (no action or method of that name)");
       return ref;
     }
     ref.id = compound;
@@ -1221,6 +1244,19 @@ std::shared_ptr<const Model> compileModel(const ModelInput& input, const Functio
     parseFunctionBinding(sources, f, program, sink);
   }
   sink.throwIfErrors();
+  ModelBuilder builder(*model, registry, sink);
+  builder.build(program);
+  sink.throwIfErrors();
+  for (const auto& d : sink.all())
+    if (d.severity == Severity::Warning) model->warnings.push_back(d);
+  return model;
+}
+
+std::shared_ptr<const Model> compileProgram(ast::Program program, SourceSet sources,
+                                            const FunctionRegistry& registry) {
+  auto model = std::make_shared<Model>();
+  model->sources = std::move(sources);
+  DiagnosticSink sink(&model->sources);
   ModelBuilder builder(*model, registry, sink);
   builder.build(program);
   sink.throwIfErrors();

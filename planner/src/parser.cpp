@@ -145,7 +145,9 @@ class Lexer {
   uint32_t line_ = 1, col_ = 1;
 };
 
-constexpr int kMaxNesting = 200;
+// Bounds the depth of syntax trees (nesting and operator chains alike), so that no input can
+// exhaust the stack of the recursive compiler or of the tree's destructor.
+constexpr int kMaxNesting = 1000;
 
 class Parser {
  public:
@@ -263,10 +265,23 @@ class Parser {
   }
   [[noreturn]] void fail(SourceLoc loc, std::string message) { Lexer::fail(loc, std::move(message)); }
 
+  // Each operator in a chain `a + b + c` adds a level to the tree being built.
+  struct ChainGuard {
+    Parser& p;
+    int added = 0;
+    explicit ChainGuard(Parser& parser) : p(parser) {}
+    void next(SourceLoc loc) {
+      ++added;
+      if (++p.depth_ > kMaxNesting)
+        p.fail(loc, "expression nests too deeply (more than 1000 levels of brackets, operators or attribute paths)");
+    }
+    ~ChainGuard() { p.depth_ -= added; }
+  };
+
   struct DepthGuard {
     Parser& p;
     DepthGuard(Parser& parser, SourceLoc loc) : p(parser) {
-      if (++p.depth_ > kMaxNesting) p.fail(loc, "nesting too deep (more than 200 levels)");
+      if (++p.depth_ > kMaxNesting) p.fail(loc, "expression nests too deeply (more than 1000 levels of brackets, operators or attribute paths)");
     }
     ~DepthGuard() { --p.depth_; }
   };
@@ -668,8 +683,10 @@ class Parser {
   ast::ExprPtr expr() {
     DepthGuard guard(*this, cur_.loc);
     ast::ExprPtr left = conjunction();
+    ChainGuard chain(*this);
     while (isPunct("||")) {
       SourceLoc loc = take().loc;
+      chain.next(loc);
       left = binary("||", loc, std::move(left), conjunction());
     }
     return left;
@@ -677,8 +694,10 @@ class Parser {
 
   ast::ExprPtr conjunction() {
     ast::ExprPtr left = comparison();
+    ChainGuard chain(*this);
     while (isPunct("&&")) {
       SourceLoc loc = take().loc;
+      chain.next(loc);
       left = binary("&&", loc, std::move(left), comparison());
     }
     return left;
@@ -699,8 +718,10 @@ class Parser {
 
   ast::ExprPtr additive() {
     ast::ExprPtr left = multiplicative();
+    ChainGuard chain(*this);
     while (isPunct("+") || isPunct("-")) {
       Token op = take();
+      chain.next(op.loc);
       left = binary(op.text, op.loc, std::move(left), multiplicative());
     }
     return left;
@@ -708,8 +729,10 @@ class Parser {
 
   ast::ExprPtr multiplicative() {
     ast::ExprPtr left = unary();
+    ChainGuard chain(*this);
     while (isPunct("*") || isPunct("/") || isPunct("%")) {
       Token op = take();
+      chain.next(op.loc);
       left = binary(op.text, op.loc, std::move(left), unary());
     }
     return left;
@@ -734,8 +757,10 @@ class Parser {
 
   ast::ExprPtr postfix() {
     ast::ExprPtr e = primary();
+    ChainGuard chain(*this);
     while (isPunct(".")) {
       SourceLoc loc = take().loc;
+      chain.next(loc);
       auto a = make(ast::Expr::Kind::Attr, loc);
       a->text = expectIdent("an attribute name after '.'").text;
       a->args.push_back(std::move(e));

@@ -93,6 +93,8 @@ json planToJson(const Model& model, const Plan& plan) {
       node["method"] = ms.name;
       node["method_index"] = static_cast<uint64_t>(std::find(methods.begin(), methods.end(), n.method) - methods.begin());
       node["decomposition"] = n.decomposition;
+      if (n.decomposition >= 0 && !ms.decompositions[n.decomposition].name.empty())
+        node["method_name"] = ms.decompositions[n.decomposition].name;
       json bindings = json::object();
       if (n.decomposition >= 0) {
         for (const auto& b : ms.decompositions[n.decomposition].bindings)

@@ -127,6 +127,7 @@ struct TaskCall {
 
 struct Decomposition {
   SourceLoc loc;
+  std::string name;  // optional: the HDDL method it comes from
   Block preconditions;
   std::vector<Binding> bindings;
   std::vector<TaskCall> tasks;

@@ -119,6 +119,7 @@ struct TaskRef {
 };
 
 struct DecompositionSchema {
+  std::string name;  // ast::Decomposition::name (the HDDL method name), may be empty
   uint32_t precondition = kNone;
   std::vector<BindingSpec> bindings;
   std::vector<TaskRef> tasks;
@@ -237,6 +238,11 @@ struct ModelInput {
 // warnings end up in Model::warnings.
 std::shared_ptr<const Model> compileModel(const ModelInput& input,
                                           const FunctionRegistry& registry);
+
+// Compiles a syntax tree built by another front end (the HDDL translator); its locations refer
+// to the files in `sources`. Throws DiagnosticError as compileModel does.
+std::shared_ptr<const Model> compileProgram(ast::Program program, SourceSet sources,
+                                            const FunctionRegistry& registry);
 
 // Parses and resolves a goal text such as `Transport(C1, P21); Transport(C2, P22)`.
 // Throws DiagnosticError naming the position in the goal text.
