@@ -9,6 +9,7 @@
 #include "hatp/eval.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/server/validation.hpp"
+#include "hatp/streams.hpp"
 #include "hatp/verify.hpp"
 
 namespace hatp::server {
@@ -1168,6 +1169,16 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
     SearchResult r = search(*job->model, *job->state, job->goal, job->search);
     json result = resultToJson(*job->model, r);
     result["goal"] = job->goalText;
+    if (r.plan) {
+      // The team's view: one stream per agent, causal links, schedule, per-agent metrics.
+      try {
+        TeamPlan team = analysePlan(*job->model, *job->state, *r.plan);
+        json teamJson = teamPlanToJson(*job->model, *r.plan, team);
+        for (auto& [k, v] : teamJson.items()) result[k] = v;
+      } catch (const std::exception& e) {
+        result["streams_error"] = e.what();
+      }
+    }
     std::lock_guard lock(mutex_);
     job->result = std::move(result);
     if (job->cancel && r.status == PlanStatus::Cancelled)

@@ -232,6 +232,11 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(plan["result"]["cost"], 21)
         self.assertEqual(len(plan["result"]["actions"]), 11)
         self.assertEqual(plan["result"]["actions"][1]["agents"], ["K1", "R1"])
+        # The team's view: three streams joined by links, and a schedule.
+        self.assertEqual(sorted(plan["result"]["streams"].keys()), ["K1", "K2", "R1"])
+        self.assertGreater(len(plan["result"]["links"]), 0)
+        self.assertEqual(len(plan["result"]["schedule"]), 11)
+        self.assertLess(plan["result"]["makespan"], 21)
         status, body, _ = s.request("DELETE", "/v1/plans/" + plan["id"])
         self.assertEqual(status, 409)
         status, body, _ = s.request("GET", "/v1/plans/nope")
