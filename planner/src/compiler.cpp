@@ -57,6 +57,37 @@ struct Compiled {
   AttrId attr = kNone;      // set reference: attribute
 };
 
+// A literal or an entity name (state files, goals); reports an error and returns NULL
+// otherwise. `symbol` maps a string literal to its id (kNone: unknown, an error).
+Value literalValue(const Model& m, const ast::Expr& e, ValueType& type, DiagnosticSink& sink,
+                   const std::function<SymbolId(const std::string&)>& symbol) {
+  switch (e.kind) {
+    case ast::Expr::Kind::Int: type = ValueType::integer(); return e.ival;
+    case ast::Expr::Kind::Bool: type = ValueType::boolean(); return e.ival;
+    case ast::Expr::Kind::Null: type = {}; return kNull;
+    case ast::Expr::Kind::String: {
+      type = ValueType::string();
+      SymbolId id = symbol(e.text);
+      if (id == kNone) sink.error(e.loc, "string \"" + e.text + "\" does not occur in the domain or state");
+      return id == kNone ? kNull : id;
+    }
+    case ast::Expr::Kind::Name: {
+      EntityId id = m.findEntity(e.text);
+      if (id == kNone) {
+        sink.error(e.loc, "unknown entity '" + e.text + "'");
+        type = {};
+        return kNull;
+      }
+      type = ValueType::entity(m.entities[id].type);
+      return id;
+    }
+    default:
+      sink.error(e.loc, "expected a value (an entity, a number, a string, true, false or NULL)");
+      type = {};
+      return kNull;
+  }
+}
+
 }  // namespace
 
 class ModelBuilder {
@@ -278,26 +309,7 @@ class ModelBuilder {
 
   // A literal or entity name; reports an error and returns NULL otherwise.
   Value constantValue(const ast::Expr& e, ValueType& type) {
-    switch (e.kind) {
-      case ast::Expr::Kind::Int: type = ValueType::integer(); return e.ival;
-      case ast::Expr::Kind::Bool: type = ValueType::boolean(); return e.ival;
-      case ast::Expr::Kind::String: type = ValueType::string(); return intern(e.text);
-      case ast::Expr::Kind::Null: type = {}; return kNull;
-      case ast::Expr::Kind::Name: {
-        EntityId id = m_.findEntity(e.text);
-        if (id == kNone) {
-          sink_.error(e.loc, "unknown entity '" + e.text + "'");
-          type = {};
-          return kNull;
-        }
-        type = ValueType::entity(m_.entities[id].type);
-        return id;
-      }
-      default:
-        sink_.error(e.loc, "expected a value (an entity, a number, a string, true, false or NULL)");
-        type = {};
-        return kNull;
-    }
+    return literalValue(m_, e, type, sink_, [this](const std::string& text) { return intern(text); });
   }
 
   std::string typeName(ValueType t) const {
@@ -1269,31 +1281,7 @@ namespace {
 
 // A goal argument: a literal or an entity name. Strings must occur in the model already.
 Value goalConstant(const Model& model, const ast::Expr& e, ValueType& type, DiagnosticSink& sink) {
-  switch (e.kind) {
-    case ast::Expr::Kind::Int: type = ValueType::integer(); return e.ival;
-    case ast::Expr::Kind::Bool: type = ValueType::boolean(); return e.ival;
-    case ast::Expr::Kind::Null: type = {}; return kNull;
-    case ast::Expr::Kind::String: {
-      type = ValueType::string();
-      SymbolId id = model.findSymbol(e.text);
-      if (id == kNone) sink.error(e.loc, "string \"" + e.text + "\" does not occur in the domain or state");
-      return id == kNone ? kNull : id;
-    }
-    case ast::Expr::Kind::Name: {
-      EntityId id = model.findEntity(e.text);
-      if (id == kNone) {
-        sink.error(e.loc, "unknown entity '" + e.text + "'");
-        type = {};
-        return kNull;
-      }
-      type = ValueType::entity(model.entities[id].type);
-      return id;
-    }
-    default:
-      sink.error(e.loc, "a goal argument must be an entity, a number, a string, true, false or NULL");
-      type = {};
-      return kNull;
-  }
+  return literalValue(model, e, type, sink, [&model](const std::string& text) { return model.findSymbol(text); });
 }
 
 bool goalArgFits(const Model& model, ValueType param, ValueType arg, Value v) {
