@@ -8,6 +8,7 @@ add_library(hatp_planner
   src/search.cpp
   src/plan_io.cpp
   src/verify.cpp
+  src/hddl.cpp
   src/streams.cpp
   src/plan_render.cpp
 )

@@ -149,7 +149,9 @@ class Engine {
   PlanStatus finalStatus() const {
     bool have = result_.plan.has_value();
     if (cancelled_) return PlanStatus::Cancelled;
-    if (limitHit_) return have ? PlanStatus::BestBeforeLimit : PlanStatus::LimitNoPlan;
+    // The depth bound cuts branches too: without it the answer might differ, so it is a limit.
+    if (limitHit_ || result_.stats.depthBoundHit)
+      return have ? PlanStatus::BestBeforeLimit : PlanStatus::LimitNoPlan;
     if (opt_.mode == SearchMode::First && have) return PlanStatus::First;
     return have ? PlanStatus::Optimal : PlanStatus::NoPlan;
   }

@@ -293,7 +293,7 @@ TEST(Search, UnboundedRecursionIsCutAndReported) {
   SearchOptions o;
   o.depthLimit = 50000;  // deep, yet no stack overflow: the search keeps its own stacks
   SearchResult r = plan(*m, "Forever(X)", o);
-  EXPECT_EQ(r.status, PlanStatus::NoPlan);
+  EXPECT_EQ(r.status, PlanStatus::LimitNoPlan);
   EXPECT_TRUE(r.stats.depthBoundHit);
   EXPECT_EQ(r.stats.maxDepth, 50000u);
 

@@ -23,9 +23,9 @@ enum class SearchMode { First, Optimal, All };
 enum class PlanStatus {
   Optimal,          // search space exhausted: least cost among the methods' plans
   First,            // mode first: the first plan found, optimality not checked
-  BestBeforeLimit,  // a limit stopped the search: best plan found so far
+  BestBeforeLimit,  // a limit (time, nodes, depth bound) cut the search: best plan found so far
   NoPlan,           // search space exhausted, no plan
-  LimitNoPlan,      // a limit stopped the search before any plan was found
+  LimitNoPlan,      // a limit (time, nodes, depth bound) cut the search and no plan was found
   Cancelled,        // cancelled by the caller (the best plan so far, if any, is attached)
   Error,            // a run-time error in the domain (see SearchResult::error)
 };
