@@ -16,7 +16,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   libboost-dev libsqlite3-dev libvalijson-dev
-  python3 curl
+  python3 curl wrk
 )
 
 install_packages() {

@@ -98,7 +98,8 @@ json stateJson(const Model& m, const State& s) {
   json entities = json::object();
   for (EntityId e = 0; e < m.entities.size(); ++e) {
     json attrs = json::object();
-    attrs["type"] = m.types[m.entities[e].type].name;
+    // "@type" cannot clash with an attribute name (DWR's agents have an attribute "type").
+    attrs["@type"] = m.types[m.entities[e].type].name;
     for (AttrId a = 0; a < m.attributes.size(); ++a) {
       const AttributeInfo& info = m.attributes[a];
       if (!m.isInstance(e, info.owner)) continue;
@@ -220,6 +221,7 @@ struct Service::Session {
   int version = 0;
   std::vector<bool> done;
   bool invalid = false;
+  bool replanPending = false;  // a replacement for the invalid plan is queued or running
   int activeJobs = 0;
 };
 
@@ -864,47 +866,51 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
     std::string planId = st["plan"].get<std::string>();
     size_t index = st["action"].get<size_t>();
     std::string status = st["status"].get<std::string>();
-    if (planId != s.currentPlan) {
-      // Reports about an older plan version are recorded but change nothing.
-      statusInfo = {{"plan", planId},
-                    {"action", index},
-                    {"status", status},
-                    {"ignored", "not the current plan"}};
+    bool current = planId == s.currentPlan;
+    // Live, effects apply to the current plan only; on replay, exactly when they applied live
+    // (recorded with the update), whichever plan was current then.
+    bool applyEffects = replaying ? st.value("_effects_applied", false)
+                                  : current && status == "succeeded" && index < s.done.size() &&
+                                        !s.done[index] && st.value("apply_effects", true);
+    std::shared_ptr<Job> job;
+    {
+      std::lock_guard lock(mutex_);
+      auto it = jobs_.find(planId);
+      if (it != jobs_.end()) job = it->second;
+    }
+    const json empty = json::array();
+    const json& actions = job && job->result.contains("actions") ? job->result["actions"] : empty;
+    if ((current || applyEffects) && index >= actions.size())
+      return fail("/action_status/action", "an action index of plan " + planId);
+    if (applyEffects) {
+      const json& a = actions[index];
+      uint32_t actionId = m.findAction(a["name"].get<std::string>());
+      if (actionId == kNone) return fail("/action_status", "plan " + planId + " names an unknown action");
+      const ActionSchema& schema = m.actions[actionId];
+      std::vector<Value> frame(std::max<size_t>(schema.frameSize, schema.params.size()), kNull);
+      for (size_t k = 0; k < schema.params.size(); ++k) {
+        std::string why;
+        parseAttrValue(m, schema.params[k].type, a["args"][k], frame[k], why);
+      }
+      try {
+        Evaluator world(m, *s.world);
+        world.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
+        // Until observability rules exist (belief-aware planning), every agent observes
+        // every action's effects; beliefs diverge only through updates.
+        for (auto& [agent, belief] : s.beliefs) {
+          std::vector<Value> f2 = frame;
+          Evaluator bev(m, *belief);
+          bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
+        }
+      } catch (const EvalError& e) {
+        return fail("/action_status", std::string("the action's effects fail: ") + e.what());
+      }
+    }
+    statusInfo = {{"plan", planId}, {"action", index}, {"status", status}, {"effects_applied", applyEffects}};
+    if (!current) {
+      statusInfo["ignored"] = "not the current plan";
     } else {
-      std::shared_ptr<Job> job;
-      {
-        std::lock_guard lock(mutex_);
-        auto it = jobs_.find(planId);
-        if (it != jobs_.end()) job = it->second;
-      }
-      const json& actions = job ? job->result["actions"] : json::array();
-      if (index >= actions.size())
-        return fail("/action_status/action", "an action index of plan " + planId);
-      if (status == "succeeded" && !s.done[index] && st.value("apply_effects", true)) {
-        const json& a = actions[index];
-        uint32_t actionId = m.findAction(a["name"].get<std::string>());
-        const ActionSchema& schema = m.actions[actionId];
-        std::vector<Value> frame(std::max<size_t>(schema.frameSize, schema.params.size()), kNull);
-        for (size_t k = 0; k < schema.params.size(); ++k) {
-          std::string why;
-          parseAttrValue(m, schema.params[k].type, a["args"][k], frame[k], why);
-        }
-        try {
-          Evaluator world(m, *s.world);
-          world.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
-          // Until observability rules exist (belief-aware planning), every agent observes
-          // every action's effects; beliefs diverge only through updates.
-          for (auto& [agent, belief] : s.beliefs) {
-            std::vector<Value> f2 = frame;
-            Evaluator bev(m, *belief);
-            bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
-          }
-        } catch (const EvalError& e) {
-          return fail("/action_status", std::string("the action's effects fail: ") + e.what());
-        }
-      }
-      if (status == "succeeded") s.done[index] = true;
-      statusInfo = {{"plan", planId}, {"action", index}, {"status", status}};
+      if (status == "succeeded" && index < s.done.size()) s.done[index] = true;
       if (status == "failed") {
         statusInfo["reason"] = st.value("reason", "");
         if (!replaying) s.invalid = true;
@@ -943,6 +949,8 @@ Response Service::postUpdate(const std::string& id, const json& body) {
     std::vector<bool> doneBefore = s->done;
     bool invalidBefore = s->invalid;
     if (auto err = applyUpdate(*s, stored, false, &summary)) return *err;
+    if (stored.contains("action_status"))
+      stored["action_status"]["_effects_applied"] = summary["action_status"]["effects_applied"];
     bool stored_ok = false;
     std::string storeError = "sequence number already stored";
     try {
@@ -961,7 +969,9 @@ Response Service::postUpdate(const std::string& id, const json& body) {
     s->world->commit();
     for (auto& [a, b] : s->beliefs) b->commit();
     s->lastSeq = seq;
-    failedAction = s->invalid;
+    failedAction = summary["action_status"].is_object() &&
+                   summary["action_status"].value("status", "") == "failed" &&
+                   !summary["action_status"].contains("ignored");
   }
   json event = {{"seq", seq}};
   for (auto& [k, v] : summary.items()) event[k] = v;
@@ -982,7 +992,8 @@ void Service::checkPlanStillValid(const std::shared_ptr<Session>& s, const std::
   std::unique_ptr<State> snapshot;
   {
     std::lock_guard lock(s->mutex);
-    if (s->currentPlan.empty()) return;
+    // While a replacement is being planned, later updates are checked when it arrives.
+    if (s->currentPlan.empty() || s->replanPending) return;
     std::shared_ptr<Job> job;
     {
       std::lock_guard l2(mutex_);
@@ -1040,6 +1051,7 @@ void Service::checkPlanStillValid(const std::shared_ptr<Session>& s, const std::
     }
     if (why.empty()) return;
     s->invalid = true;
+    s->replanPending = s->planOptions.value("replan", true);
     planId = s->currentPlan;
     goalText = s->goalText;
     options = s->planOptions;
@@ -1048,21 +1060,23 @@ void Service::checkPlanStillValid(const std::shared_ptr<Session>& s, const std::
     snapshot->commit();
   }
   s->events->publish("plan_invalidated", {{"plan", planId}, {"version", version}, {"reason", why}});
-  if (!options.value("replan", true)) return;
+  auto notPending = [&] {
+    std::lock_guard lock(s->mutex);
+    s->replanPending = false;
+  };
+  if (!options.value("replan", true)) return notPending();
   Goal goal;
   try {
     goal = compileGoal(*s->model, goalText);
   } catch (const DiagnosticError&) {
-    return;
+    return notPending();
   }
   Response err;
-  auto job = submit(s, s->model, std::move(snapshot), std::move(goal), goalText, options, &err);
+  auto job = submit(s, s->model, std::move(snapshot), std::move(goal), goalText, options, &err, planId);
   if (!job) {
-    s->events->publish("replan_failed", {{"plan", planId}, {"reason", err.body.dump()}});
-    return;
+    notPending();
+    s->events->publish("replan_failed", {{"plan", planId}, {"reason", err.body["error"]}});
   }
-  std::lock_guard lock(mutex_);
-  job->replaces = planId;
 }
 
 // ------------------------------------------------------------------ plans
@@ -1082,8 +1096,9 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
                                               std::shared_ptr<const Model> model,
                                               std::unique_ptr<State> state, Goal goal,
                                               std::string goalText, const json& options,
-                                              Response* error) {
+                                              Response* error, const std::string& replaces) {
   auto job = std::make_shared<Job>();
+  job->replaces = replaces;
   job->id = newId('p');
   job->sessionId = session ? session->id : "";
   job->model = std::move(model);
@@ -1122,16 +1137,17 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
       std::lock_guard lock2(mutex_);
       jobs_[job->id] = job;
     }
-    queue_.push_back(job);
-  }
-  if (session) {
-    try {
-      store_->putPlan({job->id, job->sessionId, jobJson(*job), nowMs()});
-    } catch (const StoreError& e) {
-      spdlog::error("storing plan {}: {}", job->id, e.what());
+    // Recorded and announced before a worker can see it, so "plan_queued" comes first and the
+    // stored record never goes back from finished to queued.
+    if (session) {
+      try {
+        store_->putPlan({job->id, job->sessionId, jobJson(*job), nowMs()});
+      } catch (const StoreError& e) {
+        spdlog::error("storing plan {}: {}", job->id, e.what());
+      }
+      session->events->publish("plan_queued", {{"plan", job->id}, {"version", job->version}, {"goal", job->goalText}});
     }
-    session->events->publish(
-        "plan_queued", {{"plan", job->id}, {"version", job->version}, {"goal", job->goalText}});
+    queue_.push_back(job);
   }
   queueCv_.notify_one();
   return job;
@@ -1211,6 +1227,7 @@ void Service::finishJob(const std::shared_ptr<Job>& job) {
     {
       std::lock_guard lock(session->mutex);
       --session->activeJobs;
+      if (!job->replaces.empty()) session->replanPending = false;
       // The newest successful version becomes the plan being executed.
       if (job->status == "succeeded") {
         std::shared_ptr<Job> current;
@@ -1242,6 +1259,8 @@ void Service::finishJob(const std::shared_ptr<Job>& job) {
     } else {
       session->events->publish(job->status == "cancelled" ? "plan_cancelled" : "plan_failed", ev);
     }
+    // The world may have changed while the replacement was planned.
+    if (becameCurrent && !job->replaces.empty()) checkPlanStillValid(session, "world changed while replanning");
   }
   Response r = ok(record);
   for (auto& w : waiters) boost::asio::post(io_, [w, r] { w(r); });

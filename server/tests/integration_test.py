@@ -436,12 +436,21 @@ class ServerTest(unittest.TestCase):
                 acked = i
             st, job, _ = server.request("POST", "/v1/sessions/%s/plans" % sess["id"], {"goal": "step(X); step(X)"})
             done = server.wait_plan(job["id"])
+            # The executor reports the first step done: its effect (n + 1) must survive.
+            st, body, _ = server.request("POST", "/v1/sessions/%s/updates" % sess["id"],
+                                         {"action_status": {"plan": job["id"], "action": 0, "status": "succeeded"}})
+            self.assertTrue(body["action_status"]["effects_applied"], body)
+            acked += 1
+            # A newer plan version must not hide the older plan's reported effects on replay.
+            st, job2, _ = server.request("POST", "/v1/sessions/%s/plans" % sess["id"], {"goal": "step(X)"})
+            server.wait_plan(job2["id"])
             server.stop(signal.SIGKILL)
             server.start()
             st, after, _ = server.request("GET", "/v1/sessions/" + sess["id"])
             self.assertEqual(st, 200, after)
             self.assertEqual(after["seq"], acked)
-            self.assertEqual(after["world"]["X"]["n"], acked)
+            self.assertEqual(after["world"]["X"]["n"], acked)  # 40 from the changes, +1 from the step
+            self.assertEqual(after["world"]["X"]["@type"], "Agent")
             st, plan, _ = server.request("GET", "/v1/plans/" + job["id"])
             self.assertEqual(plan["status"], done["status"])
             # Replaying a journal entry after the restart is refused, not applied twice.

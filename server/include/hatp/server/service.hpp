@@ -132,7 +132,8 @@ class Service {
                                       nlohmann::json* summary);
   std::shared_ptr<Job> submit(std::shared_ptr<Session> session, std::shared_ptr<const Model> model,
                               std::unique_ptr<State> state, Goal goal, std::string goalText,
-                              const nlohmann::json& options, Response* error);
+                              const nlohmann::json& options, Response* error,
+                              const std::string& replaces = "");
   void workerLoop();
   void runJob(const std::shared_ptr<Job>& job);
   void finishJob(const std::shared_ptr<Job>& job);
