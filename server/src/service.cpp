@@ -1355,6 +1355,25 @@ Response Service::deletePlan(const std::string& id) {
   return ok({{"id", id}, {"status", "cancelling"}}, 202);
 }
 
+std::shared_ptr<const Model> Service::cachedModel(const std::string& key) {
+  std::lock_guard lock(cacheMutex_);
+  for (auto it = modelCache_.begin(); it != modelCache_.end(); ++it)
+    if (it->first == key) {
+      // Most recently used first.
+      auto entry = *it;
+      modelCache_.erase(it);
+      modelCache_.push_front(entry);
+      return entry.second;
+    }
+  return nullptr;
+}
+
+void Service::cacheModel(const std::string& key, std::shared_ptr<const Model> model) {
+  std::lock_guard lock(cacheMutex_);
+  modelCache_.push_front({key, std::move(model)});
+  while (modelCache_.size() > 16) modelCache_.pop_back();
+}
+
 void Service::postStatelessPlan(const json& body, std::function<void(Response)> done) {
   ModelInput in;
   in.domainName = "domain";
@@ -1364,13 +1383,19 @@ void Service::postStatelessPlan(const json& body, std::function<void(Response)> 
     for (auto& [name, value] : body["functions"].items())
       in.functionBindings.push_back(name + "=" +
                                     (value.is_string() ? value.get<std::string>() : value.dump()));
-  std::shared_ptr<const Model> model;
-  try {
-    model = compileModel(in, registry_);
-  } catch (const DiagnosticError& e) {
-    return done(
-        errorResponse(400, "invalid_domain", "the domain or state has errors",
-                      {{"path", "/domain"}, {"diagnostics", diagnosticsJson(e.diagnostics())}}));
+  // Scripts send the same domain again and again: compiled models are cached by their text.
+  std::string key = in.domainText + '\x1f' + (in.states.empty() ? "" : in.states[0].second);
+  for (const auto& f : in.functionBindings) key += '\x1f' + f;
+  std::shared_ptr<const Model> model = cachedModel(key);
+  if (!model) {
+    try {
+      model = compileModel(in, registry_);
+    } catch (const DiagnosticError& e) {
+      return done(
+          errorResponse(400, "invalid_domain", "the domain or state has errors",
+                        {{"path", "/domain"}, {"diagnostics", diagnosticsJson(e.diagnostics())}}));
+    }
+    cacheModel(key, model);
   }
   std::string goalText = body["goal"].get<std::string>();
   Goal goal;

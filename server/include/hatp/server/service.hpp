@@ -140,6 +140,8 @@ class Service {
   nlohmann::json jobJson(const Job& job) const;
   void checkPlanStillValid(const std::shared_ptr<Session>& s, const std::string& reason);
   std::string newId(char prefix);
+  std::shared_ptr<const Model> cachedModel(const std::string& key);
+  void cacheModel(const std::string& key, std::shared_ptr<const Model> model);
 
   boost::asio::io_context& io_;
   std::unique_ptr<Store> store_;
@@ -158,6 +160,8 @@ class Service {
   bool stopping_ = false;
   std::vector<std::thread> workers_;
   std::chrono::steady_clock::time_point started_;
+  std::mutex cacheMutex_;
+  std::deque<std::pair<std::string, std::shared_ptr<const Model>>> modelCache_;  // stateless plans
 };
 
 }  // namespace hatp::server
