@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "embedded_examples.hpp"
+#include "hatp/hddl.hpp"
 #include "hatp/model.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/search.hpp"
@@ -17,6 +18,7 @@ namespace {
 
 struct LoadOptions {
   std::string domain;
+  std::vector<std::string> hddl;  // HDDL domain and problem files (instead of `domain`)
   std::vector<std::string> states;
   std::vector<std::string> functions;
   std::vector<std::string> plugins;
@@ -31,9 +33,16 @@ bool readFile(const std::string& path, std::string& out) {
   return true;
 }
 
-void addLoadOptions(CLI::App* cmd, LoadOptions& o, bool domainRequired = true) {
+void addLoadOptions(CLI::App* cmd, LoadOptions& o, bool domainRequired = true, bool hddl = false) {
   auto* d = cmd->add_option("domain", o.domain, "HATP domain file");
-  if (domainRequired) d->required();
+  if (hddl) {
+    auto* h = cmd->add_option("--hddl", o.hddl,
+                              "HDDL domain and problem files (instead of an HATP domain)")
+                  ->expected(2);
+    h->excludes(d);  // one of them is required: checked after parsing
+  } else if (domainRequired) {
+    d->required();
+  }
   cmd->add_option("--state,-s", o.states, "state (problem) file, applied in order")->take_all();
   cmd->add_option("--function,-f", o.functions,
                   "bind a function: name=VALUE or 'name(Type a, ...)=expression'");
@@ -90,6 +99,38 @@ std::shared_ptr<const hatp::Model> load(const LoadOptions& o, hatp::FunctionRegi
   }
 }
 
+// Reads and compiles an HDDL domain and problem, or prints why not (returns false).
+bool loadHddl(const LoadOptions& o, hatp::FunctionRegistry& registry, hatp::HddlProblem& out,
+              int& exitCode) {
+  hatp::HddlInput input;
+  input.domainName = o.hddl[0];
+  input.problemName = o.hddl[1];
+  if (!readFile(o.hddl[0], input.domainText) || !readFile(o.hddl[1], input.problemText)) {
+    std::cerr << "hatp: cannot read '"
+              << (readFile(o.hddl[0], input.domainText) ? o.hddl[1] : o.hddl[0]) << "'\n";
+    exitCode = 2;
+    return false;
+  }
+  for (const auto& p : o.plugins) {
+    try {
+      registry.loadPlugin(p);
+    } catch (const std::exception& e) {
+      std::cerr << "hatp: " << e.what() << "\n";
+      exitCode = 2;
+      return false;
+    }
+  }
+  try {
+    out = hatp::compileHddl(input, registry);
+    printDiagnostics(out.warnings);
+    return true;
+  } catch (const hatp::DiagnosticError& e) {
+    printDiagnostics(e.diagnostics());
+    exitCode = 1;
+    return false;
+  }
+}
+
 int exitCodeFor(hatp::PlanStatus s) {
   switch (s) {
     case hatp::PlanStatus::Optimal:
@@ -110,9 +151,57 @@ struct PlanOptions {
   int64_t nodeLimit = 0;
   uint32_t depthLimit = 10000;
   bool json = false;
+  std::string format = "text";  // text, json or ipc
+  bool modeGiven = false;
 };
 
+hatp::SearchOptions searchOptions(const PlanOptions& po) {
+  hatp::SearchOptions options;
+  options.mode = po.mode == "first" ? hatp::SearchMode::First : hatp::SearchMode::Optimal;
+  if (po.timeLimitMs > 0) options.timeLimit = std::chrono::milliseconds(po.timeLimitMs);
+  if (po.nodeLimit > 0) options.nodeLimit = static_cast<uint64_t>(po.nodeLimit);
+  options.depthLimit = po.depthLimit;
+  return options;
+}
+
+// Prints a result in the chosen format; the IPC format writes only the plan to stdout.
+void printResult(const hatp::Model& model, const hatp::SearchResult& result, const PlanOptions& po,
+                 const std::string& goalText) {
+  if (po.format == "ipc") {
+    if (result.plan) std::cout << hatp::planToIpc(model, *result.plan);
+    std::cerr << "status: " << hatp::statusName(result.status);
+    if (!result.error.empty()) std::cerr << " (" << result.error << ")";
+    std::cerr << ", nodes " << result.stats.nodes << ", " << result.stats.milliseconds << " ms\n";
+  } else if (po.json || po.format == "json") {
+    nlohmann::json out = hatp::resultToJson(model, result);
+    out["goal"] = goalText;
+    std::cout << out.dump(2) << "\n";
+  } else {
+    std::cout << "goal: " << goalText << "\n" << hatp::resultToText(model, result);
+  }
+}
+
+int runHddlPlan(const LoadOptions& lo, PlanOptions po) {
+  hatp::FunctionRegistry registry;
+  int code = 0;
+  hatp::HddlProblem problem;
+  if (!loadHddl(lo, registry, problem, code)) return code;
+  if (!po.modeGiven)
+    po.mode = "first";  // optimality is rarely wanted (or reachable) on IPC problems
+  std::string goalText;
+  for (const auto& g : problem.goal) goalText += (goalText.empty() ? "" : "; ") + g.text;
+  hatp::State state(*problem.model);
+  hatp::SearchResult result = hatp::search(*problem.model, state, problem.goal, searchOptions(po));
+  printResult(*problem.model, result, po, goalText);
+  return exitCodeFor(result.status);
+}
+
 int runPlan(const LoadOptions& lo, const PlanOptions& po) {
+  if (!lo.hddl.empty()) return runHddlPlan(lo, po);
+  if (po.goal.empty()) {
+    std::cerr << "hatp: --goal is required for an HATP domain\n";
+    return 2;
+  }
   hatp::FunctionRegistry registry;
   int code = 0;
   auto model = load(lo, registry, code);
@@ -124,20 +213,9 @@ int runPlan(const LoadOptions& lo, const PlanOptions& po) {
     printDiagnostics(e.diagnostics());
     return 2;
   }
-  hatp::SearchOptions options;
-  options.mode = po.mode == "first" ? hatp::SearchMode::First : hatp::SearchMode::Optimal;
-  if (po.timeLimitMs > 0) options.timeLimit = std::chrono::milliseconds(po.timeLimitMs);
-  if (po.nodeLimit > 0) options.nodeLimit = static_cast<uint64_t>(po.nodeLimit);
-  options.depthLimit = po.depthLimit;
   hatp::State state(*model);
-  hatp::SearchResult result = hatp::search(*model, state, goal, options);
-  if (po.json) {
-    nlohmann::json out = hatp::resultToJson(*model, result);
-    out["goal"] = po.goal;
-    std::cout << out.dump(2) << "\n";
-  } else {
-    std::cout << "goal: " << po.goal << "\n" << hatp::resultToText(*model, result);
-  }
+  hatp::SearchResult result = hatp::search(*model, state, goal, searchOptions(po));
+  printResult(*model, result, po, po.goal);
   return exitCodeFor(result.status);
 }
 
@@ -149,16 +227,20 @@ int main(int argc, char** argv) {
 
   LoadOptions checkLoad;
   auto* check = app.add_subcommand("check", "parse and type-check a domain");
-  addLoadOptions(check, checkLoad);
+  addLoadOptions(check, checkLoad, true, true);
 
   LoadOptions planLoad;
   PlanOptions planOpts;
   auto* plan = app.add_subcommand("plan", "find a plan for a goal");
-  addLoadOptions(plan, planLoad);
-  plan->add_option("--goal,-g", planOpts.goal, "tasks, e.g. 'Transport(C1,P21); Transport(C2,P22)'")
-      ->required();
-  plan->add_option("--mode", planOpts.mode, "first or optimal")
+  addLoadOptions(plan, planLoad, true, true);
+  plan->add_option("--goal,-g", planOpts.goal,
+                   "tasks, e.g. 'Transport(C1,P21); Transport(C2,P22)' (HATP domains; HDDL "
+                   "problems have their own)");
+  plan->add_option("--mode", planOpts.mode,
+                   "first or optimal (default: optimal; first with --hddl)")
       ->check(CLI::IsMember({"first", "optimal"}));
+  plan->add_option("--format", planOpts.format, "text, json or ipc (the IPC 2020 plan format)")
+      ->check(CLI::IsMember({"text", "json", "ipc"}));
   plan->add_option("--time-limit-ms", planOpts.timeLimitMs, "stop after this time, keep the best plan");
   plan->add_option("--node-limit", planOpts.nodeLimit, "stop after this many expansions");
   plan->add_option("--depth-limit", planOpts.depthLimit, "maximum nesting of decompositions");
@@ -177,6 +259,24 @@ int main(int argc, char** argv) {
 
   CLI11_PARSE(app, argc, argv);
 
+  for (const auto* o : {&checkLoad, &planLoad})
+    if (o->domain.empty() && o->hddl.empty() &&
+        ((o == &checkLoad && check->parsed()) || (o == &planLoad && plan->parsed()))) {
+      std::cerr << "hatp: give an HATP domain file or --hddl DOMAIN PROBLEM\n";
+      return 2;
+    }
+  if (check->parsed() && !checkLoad.hddl.empty()) {
+    hatp::FunctionRegistry registry;
+    int code = 0;
+    hatp::HddlProblem problem;
+    if (!loadHddl(checkLoad, registry, problem, code)) return code;
+    const hatp::Model& m = *problem.model;
+    std::cout << checkLoad.hddl[0] << ", " << checkLoad.hddl[1] << ": ok (" << m.types.size()
+              << " types, " << m.entities.size() << " entities, " << m.actions.size()
+              << " actions, " << m.methods.size() << " methods, " << problem.warnings.size()
+              << " warnings)\n";
+    return 0;
+  }
   if (check->parsed()) {
     hatp::FunctionRegistry registry;
     int code = 0;
@@ -187,7 +287,10 @@ int main(int argc, char** argv) {
               << model->methods.size() << " methods, " << model->warnings.size() << " warnings)\n";
     return 0;
   }
-  if (plan->parsed()) return runPlan(planLoad, planOpts);
+  if (plan->parsed()) {
+    planOpts.modeGiven = plan->count("--mode") > 0;
+    return runPlan(planLoad, planOpts);
+  }
   if (demo->parsed()) {
     demoOpts.goal = hatp::embedded::kDwrGoal;
     return runPlan(LoadOptions{}, demoOpts);

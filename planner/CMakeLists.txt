@@ -11,6 +11,7 @@ add_library(hatp_planner
   src/hddl.cpp
   src/streams.cpp
   src/plan_render.cpp
+  src/social_rules.cpp
 )
 target_include_directories(hatp_planner PUBLIC include)
 target_link_libraries(hatp_planner PUBLIC nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})

@@ -106,6 +106,7 @@ class ModelBuilder {
     compileFunctions(program);
     compileActions(program);
     compileMethods(program);
+    compileRules(program);
     for (auto& s : program.settings) m_.settings.push_back({s.name, settingText(*s.value)});
     m_.extensions = std::move(program.extensions);
   }
@@ -1150,6 +1151,290 @@ class ModelBuilder {
     return ref;
   }
 
+  // ---------------------------------------------------------------- social rules
+  // Adds one name of an agent list: `all`, `humans`, an agent entity or an agent type.
+  void addToSelector(AgentSelector& s, const ast::NameRef& n) {
+    if (n.name == "all") {
+      s.all = true;
+      return;
+    }
+    if (n.name == "humans") {
+      s.humans = true;
+      usesHumans_ = usesHumans_ ? usesHumans_ : &n;
+      return;
+    }
+    EntityId e = m_.findEntity(n.name);
+    if (e != kNone) {
+      if (!m_.isAgent(e))
+        sink_.error(n.loc,
+                    "'" + n.name + "' is not an agent (its type does not derive from Agent)");
+      else
+        s.entities.push_back(e);
+      return;
+    }
+    TypeId t = m_.findType(n.name);
+    if (t != kNone) {
+      if (!m_.types[t].isAgent)
+        sink_.error(n.loc, "type '" + n.name + "' does not derive from Agent");
+      else
+        s.types.push_back(t);
+      return;
+    }
+    sink_.error(n.loc, "unknown agent '" + n.name +
+                           "' (expected 'humans', 'all', an agent type or an agent entity)");
+  }
+
+  AgentSelector agentSelector(const std::vector<ast::NameRef>& names) {
+    AgentSelector s;
+    for (const auto& n : names) addToSelector(s, n);
+    return s;
+  }
+
+  void compileRules(const ast::Program& p) {
+    std::set<EntityId> humans;
+    for (const auto& n : p.humans) {
+      if (n.name == "all" || n.name == "humans") {
+        sink_.error(n.loc, "'humans { ... }' lists agent types or agent entities");
+        continue;
+      }
+      AgentSelector s;
+      addToSelector(s, n);
+      humans.insert(s.entities.begin(), s.entities.end());
+      for (TypeId t : s.types)
+        humans.insert(m_.types[t].members.begin(), m_.types[t].members.end());
+    }
+    m_.humans.assign(humans.begin(), humans.end());
+    std::unordered_map<std::string, SourceLoc> seen;
+    for (const auto& d : p.socialRules) {
+      auto [it, fresh] = seen.emplace(d.name, d.loc);
+      if (!fresh) {
+        sink_.error(d.loc, "social rule '" + d.name + "' is already defined (line " +
+                               std::to_string(it->second.line) + ")");
+        continue;
+      }
+      m_.socialRules.push_back(socialRule(d));
+    }
+    if (usesHumans_ && p.humans.empty())
+      sink_.warning(usesHumans_->loc,
+                    "no agent is declared human: add 'humans { Type; };' to a socialRules block");
+  }
+
+  SocialRule socialRule(const ast::SocialRuleDecl& d) {
+    using K = ast::SocialRuleDecl::Kind;
+    SocialRule r;
+    r.name = d.name;
+    r.loc = d.loc;
+    r.hard = !d.soft;
+    r.weight = static_cast<double>(d.penalty);
+    r.enabled = !d.off;
+    if (d.agents.empty())
+      r.agents.all = true;
+    else
+      r.agents = agentSelector(d.agents);
+    const double bound =
+        d.boundPercent ? static_cast<double>(d.bound) / 100.0 : static_cast<double>(d.bound);
+    switch (d.kind) {
+      case K::WastedTime:
+        r.kind = SocialRuleKind::WastedTime;
+        if (!d.hasBound)
+          sink_.error(d.loc,
+                      "wastedTime rule '" + d.name +
+                          "' needs a bound: 'max 4;' (time units) or 'max 25%;' (of the makespan)");
+        r.bound = bound;
+        r.boundIsShare = d.boundPercent;
+        r.total = d.total;
+        if (d.measure.empty() || d.measure == "waiting")
+          r.measure = TimeMeasure::Waiting;
+        else if (d.measure == "idle")
+          r.measure = TimeMeasure::Idle;
+        else if (d.measure == "unoccupied")
+          r.measure = TimeMeasure::Unoccupied;
+        else
+          sink_.error(d.measureLoc, "unknown measure '" + d.measure +
+                                        "' (expected 'waiting', 'idle' or 'unoccupied')");
+        break;
+      case K::EffortBalance:
+        r.kind = SocialRuleKind::EffortBalance;
+        if (!d.hasBound)
+          sink_.error(d.loc, "effortBalance rule '" + d.name +
+                                 "' needs a tolerance, as in 'tolerance 20%;'");
+        r.bound = bound;
+        r.boundIsShare = true;
+        for (const auto& e : d.effort) effortEntry(e, r);
+        for (const auto& sh : d.shares) {
+          AgentSelector s;
+          addToSelector(s, sh.who);
+          r.shares.push_back({std::move(s), static_cast<double>(sh.weight)});
+        }
+        break;
+      case K::Intricacy:
+        r.kind = SocialRuleKind::Intricacy;
+        if (!d.hasBound)
+          sink_.error(d.loc, "intricacy rule '" + d.name + "' needs a bound, as in 'max 2;'");
+        r.bound = bound;
+        if (d.between.size() == 2) {
+          r.pair = true;
+          r.between[0] = agentSelector({d.between[0]});
+          r.between[1] = agentSelector({d.between[1]});
+        }
+        if (d.links == "crossStream")
+          r.crossStreamOnly = true;
+        else if (!d.links.empty() && d.links != "synchronising")
+          sink_.error(d.linksLoc, "unknown kind of links '" + d.links +
+                                      "' (expected 'synchronising' or 'crossStream')");
+        break;
+      case K::Sequence:
+        r.kind = SocialRuleKind::UndesirableSequence;
+        sequencePattern(d, r);
+        break;
+      case K::State: {
+        r.kind = SocialRuleKind::UndesirableState;
+        if (!d.hasCondition)
+          sink_.error(d.loc, "undesirableState rule '" + d.name + "' needs a 'condition { ... };'");
+        Scope scope;
+        r.condition = block(d.condition, scope, d.loc);
+        r.frameSize = scope.high;
+        r.everyStep = d.everyStep;
+        break;
+      }
+    }
+    return r;
+  }
+
+  // `Pick(A, O, F) = expr;`: the expression sees the action's arguments under the names given
+  // (the action's own parameter names when the entry has no parameter list).
+  void effortEntry(const ast::EffortEntry& e, SocialRule& r) {
+    uint32_t action = m_.findAction(e.action);
+    if (action == kNone) {
+      sink_.error(e.loc, "unknown action '" + e.action + "' in the effort block");
+      return;
+    }
+    const ActionSchema& a = m_.actions[action];
+    if (e.hasParams && e.params.size() != a.params.size()) {
+      sink_.error(e.loc, "action '" + e.action + "' takes " + std::to_string(a.params.size()) +
+                             " arguments, " + std::to_string(e.params.size()) + " named");
+      return;
+    }
+    if (r.effort.empty()) {
+      r.effort.assign(m_.actions.size(), kNone);
+      r.effortFrame.assign(m_.actions.size(), 0);
+    }
+    if (r.effort[action] != kNone) {
+      sink_.error(e.loc, "the effort of '" + e.action + "' is already defined in this rule");
+      return;
+    }
+    Scope scope;
+    for (size_t i = 0; i < a.params.size(); ++i)
+      scope.declare(e.hasParams ? e.params[i].first : a.params[i].name, a.params[i].type);
+    r.effort[action] = numericExpr(*e.value, scope, "an effort");
+    r.effortFrame[action] = std::max<uint32_t>(scope.high, static_cast<uint32_t>(a.params.size()));
+  }
+
+  // Variables: `Type V` declares V (in any step); a bare name is a constant when it names an
+  // entity and a variable otherwise; `_` (or `Type _`) matches anything (of that type).
+  void sequencePattern(const ast::SocialRuleDecl& d, SocialRule& r) {
+    if (d.pattern.size() < 2)
+      sink_.error(d.loc, "undesirableSequence rule '" + d.name +
+                             "' needs a pattern of at least two actions");
+    if (!d.withinAny && d.within < 1)
+      sink_.error(d.withinLoc, "'within' needs a distance of at least 1 (1: the next action)");
+    r.within = d.withinAny ? -1 : d.within;
+    std::unordered_map<std::string, uint32_t> vars;
+    for (const auto& step : d.pattern)
+      for (const auto& a : step.args) {
+        if (a.typeName.empty() || a.name == "_") continue;
+        TypeId t = entityType(a.typeName, a.loc);
+        if (m_.findEntity(a.name) != kNone) {
+          sink_.error(a.loc, "'" + a.name + "' is an entity: it cannot name a pattern variable");
+          continue;
+        }
+        auto it = vars.find(a.name);
+        if (it == vars.end()) {
+          vars.emplace(a.name, static_cast<uint32_t>(r.vars.size()));
+          r.vars.push_back({a.name, t});
+        } else if (r.vars[it->second].type != t) {
+          sink_.error(a.loc, "pattern variable '" + a.name + "' is declared with two types");
+        }
+      }
+    std::vector<std::vector<bool>> occurs;  // per step, per variable
+    for (const auto& step : d.pattern) {
+      PatternStepSpec spec;
+      spec.loc = step.loc;
+      uint32_t action = m_.findAction(step.action);
+      if (action == kNone) {
+        sink_.error(step.loc, "unknown action '" + step.action +
+                                  "' in the pattern (patterns match actions, not methods)");
+        continue;
+      }
+      spec.action = action;
+      const auto& params = m_.actions[action].params;
+      if (params.size() != step.args.size()) {
+        sink_.error(step.loc, "action '" + step.action + "' takes " +
+                                  std::to_string(params.size()) + " arguments, " +
+                                  std::to_string(step.args.size()) + " given");
+        continue;
+      }
+      for (size_t i = 0; i < step.args.size(); ++i) {
+        const ast::PatternArg& a = step.args[i];
+        PatternArgSpec arg;
+        if (a.literal) {
+          ValueType vt;
+          arg.kind = PatternArgSpec::Const;
+          arg.value = constantValue(*a.literal, vt);
+          checkAssignable(a.loc, params[i].type, vt, "this argument");
+        } else if (a.name == "_") {
+          if (!a.typeName.empty()) {
+            arg.kind = PatternArgSpec::Var;
+            arg.var = static_cast<uint32_t>(r.vars.size());
+            r.vars.push_back({"_", entityType(a.typeName, a.loc)});
+          }
+        } else if (auto it = vars.find(a.name); it != vars.end()) {
+          arg.kind = PatternArgSpec::Var;
+          arg.var = it->second;
+        } else if (EntityId e = m_.findEntity(a.name); e != kNone) {
+          arg.kind = PatternArgSpec::Const;
+          arg.value = e;
+          checkAssignable(a.loc, params[i].type, ValueType::entity(m_.entities[e].type),
+                          "this argument");
+        } else {
+          arg.kind = PatternArgSpec::Var;
+          arg.var = static_cast<uint32_t>(r.vars.size());
+          vars.emplace(a.name, arg.var);
+          r.vars.push_back({a.name, kNone});
+        }
+        if (arg.kind == PatternArgSpec::Var) {
+          TypeId vt = r.vars[arg.var].type;
+          const ValueType& pt = params[i].type;
+          if (vt != kNone && (pt.kind != BaseKind::Entity ||
+                              (pt.entityType != kNone && !related(vt, pt.entityType))))
+            sink_.warning(a.loc, "a " + m_.types[vt].name + " never fits parameter '" +
+                                     params[i].name + "' of '" + step.action +
+                                     "': this step never matches");
+        }
+        spec.args.push_back(arg);
+      }
+      occurs.emplace_back(r.vars.size() + 1, false);
+      for (const auto& arg : spec.args)
+        if (arg.kind == PatternArgSpec::Var) occurs.back()[arg.var] = true;
+      r.steps.push_back(std::move(spec));
+    }
+    if (!d.withinOn.empty()) {
+      auto it = vars.find(d.withinOn);
+      if (it == vars.end()) {
+        sink_.error(d.withinLoc, "'within ... on " + d.withinOn +
+                                     "': no pattern variable is named '" + d.withinOn + "'");
+        return;
+      }
+      for (const auto& o : occurs)
+        if (it->second >= o.size() || !o[it->second]) {
+          sink_.error(d.withinLoc, "'within ... on " + d.withinOn + "': '" + d.withinOn +
+                                       "' must occur in every step of the pattern");
+          return;
+        }
+      r.withinOn = it->second;
+    }
+  }
+
   std::string settingText(const ast::Expr& e) {
     switch (e.kind) {
       case ast::Expr::Kind::Int: return std::to_string(e.ival);
@@ -1168,6 +1453,7 @@ class ModelBuilder {
   std::vector<const ast::ActionDecl*> actionDecl_;
   std::vector<const ast::MethodDecl*> methodDecl_;
   uint32_t compilingFunction_ = kNone;
+  const ast::NameRef* usesHumans_ = nullptr;  // the first `humans` in an agent list
 };
 
 // ------------------------------------------------------------------ Model lookups
@@ -1223,6 +1509,10 @@ std::string Model::valueText(ValueType type, Value v) const {
   return "?";
 }
 
+bool Model::isHuman(EntityId e) const {
+  return std::binary_search(humans.begin(), humans.end(), e);
+}
+
 void Model::finalizeLookups() {
   size_t n = entities.size();
   instanceOf_.assign(types.size() * n, false);
@@ -1254,6 +1544,10 @@ std::shared_ptr<const Model> compileModel(const ModelInput& input, const Functio
   for (size_t i = 0; i < input.functionBindings.size(); ++i) {
     uint32_t f = sources.add("--function " + std::to_string(i + 1), input.functionBindings[i]);
     parseFunctionBinding(sources, f, program, sink);
+  }
+  for (const auto& [name, text] : input.socialRules) {
+    uint32_t f = sources.add(name, text);
+    parseSocialRulesText(sources, f, program, sink);
   }
   sink.throwIfErrors();
   ModelBuilder builder(*model, registry, sink);

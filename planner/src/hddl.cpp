@@ -48,18 +48,20 @@ struct SExprs {
   }
 };
 
-bool isSpace(unsigned char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v'; }
+bool isSpace(unsigned char c) {
+  return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v';
+}
 
 // One pass over the text; lists are closed with an explicit stack, so any input is handled in
 // linear time without recursion.
 bool lexSexprs(std::string_view text, uint32_t file, SExprs& out, DiagnosticSink& sink) {
   out.text = text;
   out.file = file;
-  out.nodes.reserve(text.size() / 6 + 16);
-  out.kids.reserve(text.size() / 6 + 16);
-  std::vector<uint32_t> open;      // list nodes not yet closed
-  std::vector<size_t> openStart;   // where each open list's children start in `pending`
-  std::vector<uint32_t> pending;   // children of the open lists (and top-level nodes)
+  out.nodes.reserve(text.size() / 4 + 16);
+  out.kids.reserve(text.size() / 4 + 16);
+  std::vector<uint32_t> open;     // list nodes not yet closed
+  std::vector<size_t> openStart;  // where each open list's children start in `pending`
+  std::vector<uint32_t> pending;  // children of the open lists (and top-level nodes)
   uint32_t line = 1;
   size_t lineStart = 0;
   size_t i = 0;
@@ -108,7 +110,8 @@ bool lexSexprs(std::string_view text, uint32_t file, SExprs& out, DiagnosticSink
       SNode& node = out.nodes[id];
       node.begin = static_cast<uint32_t>(out.kids.size());
       node.count = static_cast<uint32_t>(pending.size() - start);
-      out.kids.insert(out.kids.end(), pending.begin() + static_cast<std::ptrdiff_t>(start), pending.end());
+      out.kids.insert(out.kids.end(), pending.begin() + static_cast<std::ptrdiff_t>(start),
+                      pending.end());
       pending.resize(start);
       pending.push_back(id);
       ++i;
@@ -137,8 +140,9 @@ bool lexSexprs(std::string_view text, uint32_t file, SExprs& out, DiagnosticSink
   }
   if (!open.empty()) {
     const SNode& o = out.nodes[open.back()];
-    sink.error({file, line, col(i)}, "unexpected end of file: the '(' at line " + std::to_string(o.line) +
-                                         ", column " + std::to_string(o.column) + " is not closed");
+    sink.error({file, line, col(i)}, "unexpected end of file: the '(' at line " +
+                                         std::to_string(o.line) + ", column " +
+                                         std::to_string(o.column) + " is not closed");
     return false;
   }
   out.top = std::move(pending);
@@ -148,14 +152,19 @@ bool lexSexprs(std::string_view text, uint32_t file, SExprs& out, DiagnosticSink
 bool ieq(std::string_view a, std::string_view b) {
   if (a.size() != b.size()) return false;
   for (size_t i = 0; i < a.size(); ++i)
-    if (std::tolower(static_cast<unsigned char>(a[i])) != std::tolower(static_cast<unsigned char>(b[i])))
+    if (std::tolower(static_cast<unsigned char>(a[i])) !=
+        std::tolower(static_cast<unsigned char>(b[i])))
       return false;
   return true;
 }
 
-bool isVariable(std::string_view s) { return !s.empty() && s[0] == '?'; }
+bool isVariable(std::string_view s) {
+  return !s.empty() && s[0] == '?';
+}
 
-std::string quoted(std::string_view s) { return "'" + std::string(s) + "'"; }
+std::string quoted(std::string_view s) {
+  return "'" + std::string(s) + "'";
+}
 
 // ------------------------------------------------------------------ syntax tree builders
 
@@ -200,6 +209,14 @@ ast::ExprPtr notExpr(ast::ExprPtr a, SourceLoc loc) {
   return e;
 }
 
+// Hash maps keyed by std::string that accept std::string_view look-ups without a copy.
+struct StringHash {
+  using is_transparent = void;
+  size_t operator()(std::string_view s) const { return std::hash<std::string_view>()(s); }
+};
+template <class V>
+using NameMap = std::unordered_map<std::string, V, StringHash, std::equal_to<>>;
+
 const std::string kWorldType = "__World";
 const std::string kWorld = "__world";
 const std::string kPack = "__pack";
@@ -219,6 +236,7 @@ struct TypeRec {
   std::string parent;  // "" : none given
   SourceLoc loc, parentLoc;
   std::string internal;
+  uint32_t parentIndex = kNone;
 };
 
 struct PredRec {
@@ -264,21 +282,34 @@ class Translator {
       uint32_t sec = s.child(root, i);
       std::string_view key = s.head(sec);
       if (key.empty()) {
-        sink_.error(s.loc(sec), "expected a section such as (:types ...), (:action ...) or (:method ...)");
+        sink_.error(s.loc(sec),
+                    "expected a section such as (:types ...), (:action ...) or (:method ...)");
         continue;
       }
-      if (ieq(key, ":requirements")) requirements(s, sec);
-      else if (ieq(key, ":types")) typesSection(s, sec);
-      else if (ieq(key, ":constants")) entitiesSection(s, sec, "constant");
-      else if (ieq(key, ":predicates")) predicatesSection(s, sec);
-      else if (ieq(key, ":task")) taskSection(s, sec);
-      else if (ieq(key, ":action")) actionSignature(s, sec);
-      else if (ieq(key, ":method")) methods_.push_back(sec);
-      else if (ieq(key, ":functions")) unsupported(s, sec, "numeric fluents (:functions)");
-      else if (ieq(key, ":durative-action")) unsupported(s, sec, "durative actions (:durative-action)");
-      else if (ieq(key, ":derived")) unsupported(s, sec, "derived predicates (:derived)");
-      else if (ieq(key, ":constraints")) unsupported(s, sec, "domain constraints (:constraints)");
-      else sink_.error(s.loc(sec), "unknown or unsupported domain section " + quoted(key));
+      if (ieq(key, ":requirements"))
+        requirements(s, sec);
+      else if (ieq(key, ":types"))
+        typesSection(s, sec);
+      else if (ieq(key, ":constants"))
+        entitiesSection(s, sec, "constant");
+      else if (ieq(key, ":predicates"))
+        predicatesSection(s, sec);
+      else if (ieq(key, ":task"))
+        taskSection(s, sec);
+      else if (ieq(key, ":action"))
+        actionSignature(s, sec);
+      else if (ieq(key, ":method"))
+        methods_.push_back(sec);
+      else if (ieq(key, ":functions"))
+        unsupported(s, sec, "numeric fluents (:functions)");
+      else if (ieq(key, ":durative-action"))
+        unsupported(s, sec, "durative actions (:durative-action)");
+      else if (ieq(key, ":derived"))
+        unsupported(s, sec, "derived predicates (:derived)");
+      else if (ieq(key, ":constraints"))
+        unsupported(s, sec, "domain constraints (:constraints)");
+      else
+        sink_.error(s.loc(sec), "unknown or unsupported domain section " + quoted(key));
     }
   }
 
@@ -289,24 +320,34 @@ class Translator {
       uint32_t sec = s.child(root, i);
       std::string_view key = s.head(sec);
       if (key.empty()) {
-        sink_.error(s.loc(sec), "expected a section such as (:objects ...), (:htn ...) or (:init ...)");
+        sink_.error(s.loc(sec),
+                    "expected a section such as (:objects ...), (:htn ...) or (:init ...)");
         continue;
       }
       if (ieq(key, ":domain")) {
         if (s.size(sec) != 2 || s.isList(s.child(sec, 1))) {
           sink_.error(s.loc(sec), "expected (:domain NAME)");
         } else if (!out_.domainName.empty() && s.atom(s.child(sec, 1)) != out_.domainName) {
-          sink_.warning(s.loc(s.child(sec, 1)), "the problem names domain " + quoted(s.atom(s.child(sec, 1))) +
-                                                    " but the domain file defines " + quoted(out_.domainName));
+          sink_.warning(s.loc(s.child(sec, 1)),
+                        "the problem names domain " + quoted(s.atom(s.child(sec, 1))) +
+                            " but the domain file defines " + quoted(out_.domainName));
         }
-      } else if (ieq(key, ":requirements")) requirements(s, sec);
-      else if (ieq(key, ":objects")) entitiesSection(s, sec, "object");
-      else if (ieq(key, ":htn")) setOnce(s, sec, htn_, ":htn");
-      else if (ieq(key, ":init")) setOnce(s, sec, init_, ":init");
-      else if (ieq(key, ":goal")) setOnce(s, sec, goal_, ":goal");
-      else if (ieq(key, ":constraints")) unsupported(s, sec, "problem constraints (:constraints)");
-      else if (ieq(key, ":metric")) unsupported(s, sec, "plan metrics (:metric)");
-      else sink_.error(s.loc(sec), "unknown or unsupported problem section " + quoted(key));
+      } else if (ieq(key, ":requirements"))
+        requirements(s, sec);
+      else if (ieq(key, ":objects"))
+        entitiesSection(s, sec, "object");
+      else if (ieq(key, ":htn"))
+        setOnce(s, sec, htn_, ":htn");
+      else if (ieq(key, ":init"))
+        setOnce(s, sec, init_, ":init");
+      else if (ieq(key, ":goal"))
+        setOnce(s, sec, goal_, ":goal");
+      else if (ieq(key, ":constraints"))
+        unsupported(s, sec, "problem constraints (:constraints)");
+      else if (ieq(key, ":metric"))
+        unsupported(s, sec, "plan metrics (:metric)");
+      else
+        sink_.error(s.loc(sec), "unknown or unsupported problem section " + quoted(key));
     }
   }
 
@@ -345,7 +386,8 @@ class Translator {
   // (define (KIND NAME) ...)
   bool defineForm(const SExprs& s, const char* kind, uint32_t& root, std::string& name) {
     if (s.top.empty()) {
-      sink_.error({s.file, 1, 1}, std::string("empty file: expected (define (") + kind + " NAME) ...)");
+      sink_.error({s.file, 1, 1},
+                  std::string("empty file: expected (define (") + kind + " NAME) ...)");
       return false;
     }
     root = s.top[0];
@@ -353,9 +395,11 @@ class Translator {
       sink_.error(s.loc(root), std::string("expected (define (") + kind + " NAME) ...)");
       return false;
     }
-    if (s.top.size() > 1) sink_.error(s.loc(s.top[1]), "unexpected text after the (define ...) form");
+    if (s.top.size() > 1)
+      sink_.error(s.loc(s.top[1]), "unexpected text after the (define ...) form");
     uint32_t what = s.size(root) > 1 ? s.child(root, 1) : root;
-    if (s.size(root) < 2 || !ieq(s.head(what), kind) || s.size(what) != 2 || s.isList(s.child(what, 1))) {
+    if (s.size(root) < 2 || !ieq(s.head(what), kind) || s.size(what) != 2 ||
+        s.isList(s.child(what, 1))) {
       sink_.error(s.loc(what), std::string("expected (") + kind + " NAME) after 'define'");
       return false;
     }
@@ -364,15 +408,16 @@ class Translator {
   }
 
   void requirements(const SExprs& s, uint32_t sec) {
-    static const char* const kUnsupported[] = {":durative-actions", ":duration-inequalities", ":numeric-fluents",
-                                               ":fluents",          ":object-fluents",        ":derived-predicates",
-                                               ":timed-initial-literals", ":preferences", ":continuous-effects",
-                                               ":action-costs"};
+    static const char* const kUnsupported[] = {
+        ":durative-actions",   ":duration-inequalities", ":numeric-fluents",        ":fluents",
+        ":object-fluents",     ":derived-predicates",    ":timed-initial-literals", ":preferences",
+        ":continuous-effects", ":action-costs"};
     for (uint32_t i = 1; i < s.size(sec); ++i) {
       uint32_t r = s.child(sec, i);
       for (const char* u : kUnsupported)
         if (ieq(s.atom(r), u))
-          sink_.warning(s.loc(r), "requirement " + quoted(s.atom(r)) + " is not supported (ignored unless used)");
+          sink_.warning(s.loc(r), "requirement " + quoted(s.atom(r)) +
+                                      " is not supported (ignored unless used)");
     }
   }
 
@@ -380,7 +425,8 @@ class Translator {
   std::vector<TypedName> typedList(const SExprs& s, uint32_t list, uint32_t start, bool variables) {
     std::vector<TypedName> out;
     if (!s.isList(list)) {
-      sink_.error(s.loc(list), variables ? "expected a parameter list such as (?x - type)" : "expected a list of names");
+      sink_.error(s.loc(list), variables ? "expected a parameter list such as (?x - type)"
+                                         : "expected a list of names");
       return out;
     }
     size_t untyped = 0;
@@ -398,8 +444,10 @@ class Translator {
         }
         uint32_t t = s.child(list, ++i);
         if (s.isList(t)) {
-          if (ieq(s.head(t), "either")) unsupported(s, t, "union types (either ...)");
-          else sink_.error(s.loc(t), "expected a type name after '-'");
+          if (ieq(s.head(t), "either"))
+            unsupported(s, t, "union types (either ...)");
+          else
+            sink_.error(s.loc(t), "expected a type name after '-'");
           continue;
         }
         if (untyped == out.size()) sink_.error(s.loc(c), "'-' must follow at least one name");
@@ -443,8 +491,9 @@ class Translator {
         rec.parent = t.type;
         rec.parentLoc = t.loc;
       } else if (rec.parent != t.type) {
-        sink_.error(t.loc, "type " + quoted(t.name) + " is declared with two parents (" + quoted(rec.parent) +
-                               " and " + quoted(t.type) + "): multiple inheritance is not supported");
+        sink_.error(t.loc, "type " + quoted(t.name) + " is declared with two parents (" +
+                               quoted(rec.parent) + " and " + quoted(t.type) +
+                               "): multiple inheritance is not supported");
       }
     }
   }
@@ -459,7 +508,8 @@ class Translator {
       auto it = entityIndex_.find(e.name);
       if (it != entityIndex_.end()) {
         if (entities_[it->second].type != type)
-          sink_.error(e.loc, std::string(what) + " " + quoted(e.name) + " is already declared with type " +
+          sink_.error(e.loc, std::string(what) + " " + quoted(e.name) +
+                                 " is already declared with type " +
                                  quoted(entities_[it->second].type));
         continue;  // a problem may repeat the domain's constants
       }
@@ -473,14 +523,16 @@ class Translator {
       uint32_t p = s.child(sec, i);
       std::string_view name = s.head(p);
       if (name.empty()) {
-        sink_.error(s.loc(p), "expected a predicate declaration such as (at ?x - thing ?l - place)");
+        sink_.error(s.loc(p),
+                    "expected a predicate declaration such as (at ?x - thing ?l - place)");
         continue;
       }
       if (reserved(s, p, name)) continue;
       PredRec rec;
       rec.name = std::string(name);
       rec.loc = s.loc(p);
-      for (const auto& a : typedList(s, p, 1, true)) rec.argTypes.push_back(a.type.empty() ? "object" : a.type);
+      for (const auto& a : typedList(s, p, 1, true))
+        rec.argTypes.push_back(a.type.empty() ? "object" : a.type);
       if (predIndex_.count(rec.name)) {
         sink_.error(rec.loc, "predicate " + quoted(name) + " is declared twice");
         continue;
@@ -492,12 +544,13 @@ class Translator {
 
   // Reads `:key value` pairs from child `start` on.
   std::vector<std::pair<std::string, uint32_t>> fields(const SExprs& s, uint32_t n, uint32_t start,
-                                                        const char* what) {
+                                                       const char* what) {
     std::vector<std::pair<std::string, uint32_t>> out;
     for (uint32_t i = start; i < s.size(n); ++i) {
       uint32_t k = s.child(n, i);
       if (s.isList(k) || s.atom(k).empty() || s.atom(k)[0] != ':') {
-        sink_.error(s.loc(k), std::string("expected a keyword such as :parameters in this ") + what);
+        sink_.error(s.loc(k),
+                    std::string("expected a keyword such as :parameters in this ") + what);
         continue;
       }
       if (i + 1 >= s.size(n)) {
@@ -505,7 +558,8 @@ class Translator {
         break;
       }
       std::string key(s.atom(k));
-      std::transform(key.begin(), key.end(), key.begin(), [](unsigned char c) { return std::tolower(c); });
+      std::transform(key.begin(), key.end(), key.begin(),
+                     [](unsigned char c) { return std::tolower(c); });
       out.push_back({key, s.child(n, ++i)});
     }
     return out;
@@ -525,8 +579,10 @@ class Translator {
     if (!nameOf(s, sec, "task", sig.name)) return;
     sig.loc = s.loc(sec);
     for (const auto& [key, value] : fields(s, sec, 2, "task")) {
-      if (key == ":parameters") sig.params = typedList(s, value, 0, true);
-      else sink_.error(s.loc(value), "unknown task field " + quoted(key));
+      if (key == ":parameters")
+        sig.params = typedList(s, value, 0, true);
+      else
+        sink_.error(s.loc(value), "unknown task field " + quoted(key));
     }
     if (tasks_.count(sig.name)) {
       sink_.error(sig.loc, "task " + quoted(sig.name) + " is declared twice");
@@ -563,8 +619,14 @@ class Translator {
     }
     for (auto& t : types_) {
       if (t.name == "object" || !t.parent.empty()) continue;
-      if (std::find(objectAncestors.begin(), objectAncestors.end(), t.name) != objectAncestors.end()) continue;
+      if (std::find(objectAncestors.begin(), objectAncestors.end(), t.name) !=
+          objectAncestors.end())
+        continue;
       t.parent = "object";
+    }
+    for (auto& t : types_) {
+      auto it = typeIndex_.find(t.parent);
+      t.parentIndex = it == typeIndex_.end() ? kNone : it->second;
     }
     std::unordered_set<std::string> entityNames;
     for (const auto& e : entities_) entityNames.insert(e.name);
@@ -585,13 +647,15 @@ class Translator {
     return types_[it->second].internal;
   }
 
-  bool isSubtype(std::string t, const std::string& ancestor) const {
-    for (size_t steps = 0; steps <= types_.size(); ++steps) {
-      if (t == ancestor) return true;
-      auto it = typeIndex_.find(t);
-      if (it == typeIndex_.end()) return false;
-      t = types_[it->second].parent;
-      if (t.empty()) return false;
+  bool isSubtype(std::string_view t, std::string_view ancestor) const {
+    if (t == ancestor) return true;
+    auto it = typeIndex_.find(t);
+    auto at = typeIndex_.find(ancestor);
+    if (it == typeIndex_.end() || at == typeIndex_.end()) return false;
+    uint32_t cur = it->second;
+    for (size_t steps = 0; steps <= types_.size() && cur != kNone; ++steps) {
+      if (cur == at->second) return true;
+      cur = types_[cur].parentIndex;
     }
     return false;
   }
@@ -602,7 +666,8 @@ class Translator {
       std::string type = p.type.empty() ? "object" : p.type;
       typeRef(type, p.loc);
       for (const auto& v : scope)
-        if (v.name == p.name) sink_.error(p.loc, "parameter " + quoted(p.name) + " is declared twice");
+        if (v.name == p.name)
+          sink_.error(p.loc, "parameter " + quoted(p.name) + " is declared twice");
       scope.push_back({p.name, type});
     }
     return scope;
@@ -617,13 +682,15 @@ class Translator {
   // ---------------------------------------------------------------- terms and formulas
   ast::ExprPtr term(const SExprs& s, uint32_t n, const Scope& scope) {
     if (s.isList(n)) {
-      sink_.error(s.loc(n), "expected a variable or a constant, found a list (function terms are not supported)");
+      sink_.error(
+          s.loc(n),
+          "expected a variable or a constant, found a list (function terms are not supported)");
       return nameExpr("?", s.loc(n));
     }
     std::string_view a = s.atom(n);
     if (isVariable(a)) {
       if (!findVar(scope, a)) sink_.error(s.loc(n), "unknown variable " + quoted(a));
-    } else if (!entityIndex_.count(std::string(a))) {
+    } else if (!entityIndex_.count(a)) {
       sink_.error(s.loc(n), "unknown constant or object " + quoted(a));
     }
     return nameExpr(std::string(a), s.loc(n));
@@ -637,13 +704,13 @@ class Translator {
       const Var* v = findVar(scope, a);
       return v ? v->type : "";
     }
-    auto it = entityIndex_.find(std::string(a));
+    auto it = entityIndex_.find(a);
     return it == entityIndex_.end() ? "" : entities_[it->second].type;
   }
 
   const PredRec* predicate(const SExprs& s, uint32_t n) {
     std::string_view name = s.head(n);
-    auto it = predIndex_.find(std::string(name));
+    auto it = predIndex_.find(name);
     if (it == predIndex_.end()) {
       static const char* const kNumeric[] = {"<", ">", "<=", ">=", "+", "-", "*", "/"};
       for (const char* k : kNumeric)
@@ -656,8 +723,9 @@ class Translator {
     }
     const PredRec& p = preds_[it->second];
     if (s.size(n) - 1 != p.argTypes.size()) {
-      sink_.error(s.loc(n), "predicate " + quoted(name) + " takes " + std::to_string(p.argTypes.size()) +
-                                " arguments, " + std::to_string(s.size(n) - 1) + " given");
+      sink_.error(s.loc(n), "predicate " + quoted(name) + " takes " +
+                                std::to_string(p.argTypes.size()) + " arguments, " +
+                                std::to_string(s.size(n) - 1) + " given");
       return nullptr;
     }
     return &p;
@@ -669,8 +737,8 @@ class Translator {
                     const std::string& what) {
     std::string t = termType(s, arg, scope);
     if (t.empty() || isSubtype(t, expected)) return;
-    sink_.error(s.loc(arg), quoted(s.atom(arg)) + " has type " + quoted(t) + ", " + what + " expects " +
-                                quoted(expected) + " (or a subtype)");
+    sink_.error(s.loc(arg), quoted(s.atom(arg)) + " has type " + quoted(t) + ", " + what +
+                                " expects " + quoted(expected) + " (or a subtype)");
   }
 
   ast::ExprPtr packCall(const SExprs& s, uint32_t n, const Scope& scope) {
@@ -739,8 +807,9 @@ class Translator {
     uint32_t argc = s.size(n) - 1;
     auto arity = [&](uint32_t want) {
       if (argc == want) return true;
-      sink_.error(loc, quoted(h) + " takes " + std::to_string(want) + (want == 1 ? " argument, " : " arguments, ") +
-                           std::to_string(argc) + " given");
+      sink_.error(loc, quoted(h) + " takes " + std::to_string(want) +
+                           (want == 1 ? " argument, " : " arguments, ") + std::to_string(argc) +
+                           " given");
       return false;
     };
     if (ieq(h, "and")) {
@@ -748,7 +817,8 @@ class Translator {
       if (argc == 1) return formula(s, s.child(n, 1), scope, depth + 1);
       auto e = mkExpr(ast::Expr::Kind::Or, loc);  // one alternative: a conjunction
       e->blocks.emplace_back();
-      for (uint32_t i = 1; i <= argc; ++i) e->blocks[0].push_back(formula(s, s.child(n, i), scope, depth + 1));
+      for (uint32_t i = 1; i <= argc; ++i)
+        e->blocks[0].push_back(formula(s, s.child(n, i), scope, depth + 1));
       return e;
     }
     if (ieq(h, "or")) {
@@ -801,12 +871,13 @@ class Translator {
     return atomCondition(s, n, scope);
   }
 
-  void freeVars(const SExprs& s, uint32_t n, std::vector<std::string_view>& bound, std::set<std::string>& out,
-                uint32_t depth = 0) const {
+  void freeVars(const SExprs& s, uint32_t n, std::vector<std::string_view>& bound,
+                std::set<std::string>& out, uint32_t depth = 0) const {
     if (depth > kMaxNesting) return;
     if (!s.isList(n)) {
       std::string_view a = s.atom(n);
-      if (isVariable(a) && std::find(bound.begin(), bound.end(), a) == bound.end()) out.insert(std::string(a));
+      if (isVariable(a) && std::find(bound.begin(), bound.end(), a) == bound.end())
+        out.insert(std::string(a));
       return;
     }
     std::string_view h = s.head(n);
@@ -832,15 +903,17 @@ class Translator {
   }
 
   // Predicates a formula reads.
-  void predicatesRead(const SExprs& s, uint32_t n, std::set<std::string>& out, uint32_t depth = 0) const {
+  void predicatesRead(const SExprs& s, uint32_t n, std::set<std::string>& out,
+                      uint32_t depth = 0) const {
     if (!s.isList(n) || depth > kMaxNesting) return;
     std::string_view h = s.head(n);
-    if (!h.empty() && predIndex_.count(std::string(h))) out.insert(std::string(h));
+    if (!h.empty() && predIndex_.count(h)) out.insert(std::string(h));
     for (uint32_t i = 0; i < s.size(n); ++i) predicatesRead(s, s.child(n, i), out, depth + 1);
   }
 
   // ---------------------------------------------------------------- effects
-  ast::Effect atomEffect(const SExprs& s, uint32_t n, const Scope& scope, bool remove, EffectContext& ctx) {
+  ast::Effect atomEffect(const SExprs& s, uint32_t n, const Scope& scope, bool remove,
+                         EffectContext& ctx) {
     ast::Effect e;
     SourceLoc loc = s.loc(n);
     e.loc = loc;
@@ -867,8 +940,8 @@ class Translator {
     return e;
   }
 
-  void effect(const SExprs& s, uint32_t n, Scope& scope, ast::EffectList& dels, ast::EffectList& adds,
-              EffectContext& ctx, uint32_t depth) {
+  void effect(const SExprs& s, uint32_t n, Scope& scope, ast::EffectList& dels,
+              ast::EffectList& adds, EffectContext& ctx, uint32_t depth) {
     SourceLoc loc = s.loc(n);
     if (depth > kMaxNesting) {
       sink_.error(loc, "effect nested more than " + std::to_string(kMaxNesting) + " levels deep");
@@ -882,7 +955,8 @@ class Translator {
     std::string_view h = s.head(n);
     uint32_t argc = s.size(n) - 1;
     if (ieq(h, "and")) {
-      for (uint32_t i = 1; i <= argc; ++i) effect(s, s.child(n, i), scope, dels, adds, ctx, depth + 1);
+      for (uint32_t i = 1; i <= argc; ++i)
+        effect(s, s.child(n, i), scope, dels, adds, ctx, depth + 1);
       return;
     }
     if (ieq(h, "not")) {
@@ -943,7 +1017,8 @@ class Translator {
       }
       return;
     }
-    static const char* const kNumeric[] = {"increase", "decrease", "assign", "scale-up", "scale-down"};
+    static const char* const kNumeric[] = {"increase", "decrease", "assign", "scale-up",
+                                           "scale-down"};
     for (const char* k : kNumeric)
       if (ieq(h, k)) {
         sink_.error(loc, "numeric effects (" + std::string(k) + ") are not supported");
@@ -983,7 +1058,8 @@ class Translator {
       effect(s, eff, scope, dels, adds, ctx, 1);
       for (const auto& p : ctx.conditionReads)
         if (ctx.written.count(p)) {
-          sink_.error(ctx.conditionLoc, "a conditional effect of " + quoted(a.name) + " reads " + quoted(p) +
+          sink_.error(ctx.conditionLoc, "a conditional effect of " + quoted(a.name) + " reads " +
+                                            quoted(p) +
                                             ", which the action also changes: not supported");
           break;
         }
@@ -997,8 +1073,9 @@ class Translator {
   // ---------------------------------------------------------------- task networks
   // Subtasks and their order, as HATP task calls. Returns false when they are not totally
   // ordered (only possible when partial order is allowed).
-  bool taskNetwork(const SExprs& s, uint32_t subs, uint32_t ordering, bool ordered, const Scope& scope,
-                   std::vector<ast::TaskCall>& out, const std::string& where, SourceLoc whereLoc) {
+  bool taskNetwork(const SExprs& s, uint32_t subs, uint32_t ordering, bool ordered,
+                   const Scope& scope, std::vector<ast::TaskCall>& out, const std::string& where,
+                   SourceLoc whereLoc) {
     struct Sub {
       std::string label;
       uint32_t call;
@@ -1017,7 +1094,8 @@ class Translator {
       }
       for (uint32_t item : items) {
         if (!s.isList(item) || s.size(item) == 0 || s.isList(s.child(item, 0))) {
-          sink_.error(s.loc(item), "expected a subtask such as (task0 (drive ?v ?a ?b)) or (drive ?v ?a ?b)");
+          sink_.error(s.loc(item),
+                      "expected a subtask such as (task0 (drive ?v ?a ?b)) or (drive ?v ?a ?b)");
           continue;
         }
         if (s.size(item) == 2 && s.isList(s.child(item, 1)))
@@ -1035,7 +1113,8 @@ class Translator {
     for (size_t i = 0; i < list.size(); ++i) {
       if (list[i].label.empty()) continue;
       if (!labels.emplace(list[i].label, i).second)
-        sink_.error(s.loc(list[i].call), "subtask label " + quoted(list[i].label) + " is used twice in " + where);
+        sink_.error(s.loc(list[i].call),
+                    "subtask label " + quoted(list[i].label) + " is used twice in " + where);
     }
     size_t count = list.size();
     std::vector<uint64_t> preds(count, 0);
@@ -1053,7 +1132,8 @@ class Translator {
         items.push_back(ordering);
       }
       for (uint32_t item : items) {
-        if (s.size(item) != 3 || s.head(item) != "<" || s.isList(s.child(item, 1)) || s.isList(s.child(item, 2))) {
+        if (s.size(item) != 3 || s.head(item) != "<" || s.isList(s.child(item, 1)) ||
+            s.isList(s.child(item, 2))) {
           sink_.error(s.loc(item), "expected an ordering constraint (< label1 label2)");
           continue;
         }
@@ -1086,18 +1166,22 @@ class Translator {
       }
       if (ready.size() > 1 && total) {
         total = false;
-        auto name = [&](size_t i) { return list[i].label.empty() ? "#" + std::to_string(i + 1) : list[i].label; };
+        auto name = [&](size_t i) {
+          return list[i].label.empty() ? "#" + std::to_string(i + 1) : list[i].label;
+        };
         unordered = quoted(name(ready[0])) + " and " + quoted(name(ready[1]));
       }
       order.push_back(ready[0]);
       done |= uint64_t(1) << ready[0];
     }
     if (!total && !opt_.allowPartialOrder) {
-      sink_.error(whereLoc, "partial order is not supported (total-order fragment): subtasks " + unordered +
-                                " of " + where + " are not ordered");
+      sink_.error(whereLoc, "partial order is not supported (total-order fragment): subtasks " +
+                                unordered + " of " + where + " are not ordered");
       return true;
     }
-    auto label = [&](size_t i) { return list[i].label.empty() ? "__" + std::to_string(i) : list[i].label; };
+    auto label = [&](size_t i) {
+      return list[i].label.empty() ? "__" + std::to_string(i) : list[i].label;
+    };
     std::vector<size_t> emit = order;
     if (!total) {
       emit.clear();
@@ -1117,15 +1201,17 @@ class Translator {
           if (preds[i] >> j & 1) tc.after.push_back({label(j), tc.loc});
       }
       const Signature* sig = nullptr;
-      if (auto it = tasks_.find(tc.name); it != tasks_.end()) sig = &it->second;
-      else if (auto at = actionSigs_.find(tc.name); at != actionSigs_.end()) sig = &at->second;
+      if (auto it = tasks_.find(tc.name); it != tasks_.end())
+        sig = &it->second;
+      else if (auto at = actionSigs_.find(tc.name); at != actionSigs_.end())
+        sig = &at->second;
       if (!sig) {
         sink_.error(tc.loc, "unknown task or action " + quoted(tc.name));
         continue;
       }
       if (sig->params.size() != s.size(call) - 1) {
-        sink_.error(tc.loc, quoted(tc.name) + " takes " + std::to_string(sig->params.size()) + " arguments, " +
-                                std::to_string(s.size(call) - 1) + " given");
+        sink_.error(tc.loc, quoted(tc.name) + " takes " + std::to_string(sig->params.size()) +
+                                " arguments, " + std::to_string(s.size(call) - 1) + " given");
         continue;
       }
       for (uint32_t a = 1; a < s.size(call); ++a) {
@@ -1142,8 +1228,8 @@ class Translator {
   // Binds `vars` (in order) with SELECTs whose conditions hold the conjuncts bound at that
   // point; conjuncts over the already bound variables go to `pre`.
   void bindings(const SExprs& s, const std::vector<uint32_t>& conds, const std::vector<Var>& vars,
-                const std::set<std::string>& used, Scope& scope, ast::Block& pre, std::vector<ast::Binding>& out,
-                SourceLoc loc) {
+                const std::set<std::string>& used, Scope& scope, ast::Block& pre,
+                std::vector<ast::Binding>& out, SourceLoc loc) {
     std::vector<std::vector<uint32_t>> at(vars.size() + 1);
     for (uint32_t c : conds) {
       size_t pos = 0;
@@ -1161,7 +1247,8 @@ class Translator {
       scope.push_back(vars[i]);
       for (uint32_t c : at[i + 1]) b.condition.push_back(formula(s, c, scope, 1));
       // A parameter nothing mentions only needs to exist: its first candidate will do.
-      b.kind = used.count(b.var) || !b.condition.empty() ? ast::Binding::Kind::Select : ast::Binding::Kind::SelectOnce;
+      b.kind = used.count(b.var) || !b.condition.empty() ? ast::Binding::Kind::Select
+                                                         : ast::Binding::Kind::SelectOnce;
       out.push_back(std::move(b));
     }
   }
@@ -1183,13 +1270,20 @@ class Translator {
     std::vector<uint32_t> conds;
     std::vector<uint32_t> condSources;
     for (const auto& [key, value] : fields(s, n, 2, "method")) {
-      if (key == ":parameters") params = typedList(s, value, 0, true);
-      else if (key == ":task") head = value;
-      else if (key == ":precondition" || key == ":constraints") condSources.push_back(value);
-      else if (key == ":ordered-subtasks" || key == ":ordered-tasks") subs = value, ordered = true;
-      else if (key == ":subtasks" || key == ":tasks") subs = value;
-      else if (key == ":ordering" || key == ":order") ordering = value;
-      else sink_.error(s.loc(value), "unknown or unsupported method field " + quoted(key));
+      if (key == ":parameters")
+        params = typedList(s, value, 0, true);
+      else if (key == ":task")
+        head = value;
+      else if (key == ":precondition" || key == ":constraints")
+        condSources.push_back(value);
+      else if (key == ":ordered-subtasks" || key == ":ordered-tasks")
+        subs = value, ordered = true;
+      else if (key == ":subtasks" || key == ":tasks")
+        subs = value;
+      else if (key == ":ordering" || key == ":order")
+        ordering = value;
+      else
+        sink_.error(s.loc(value), "unknown or unsupported method field " + quoted(key));
     }
     for (uint32_t c : condSources) conjuncts(s, c, conds);
     if (head == kNone || s.head(head).empty()) {
@@ -1199,15 +1293,17 @@ class Translator {
     std::string taskName(s.head(head));
     auto ti = tasks_.find(taskName);
     if (ti == tasks_.end()) {
-      sink_.error(s.loc(head), actionSigs_.count(taskName)
-                                   ? quoted(taskName) + " is an action: a method decomposes an abstract task"
-                                   : "unknown task " + quoted(taskName) + " (declare it with (:task ...))");
+      sink_.error(s.loc(head),
+                  actionSigs_.count(taskName)
+                      ? quoted(taskName) + " is an action: a method decomposes an abstract task"
+                      : "unknown task " + quoted(taskName) + " (declare it with (:task ...))");
       return;
     }
     const Signature& task = ti->second;
     if (task.params.size() != s.size(head) - 1) {
-      sink_.error(s.loc(head), "task " + quoted(taskName) + " takes " + std::to_string(task.params.size()) +
-                                   " arguments, " + std::to_string(s.size(head) - 1) + " given");
+      sink_.error(s.loc(head), "task " + quoted(taskName) + " takes " +
+                                   std::to_string(task.params.size()) + " arguments, " +
+                                   std::to_string(s.size(head) - 1) + " given");
       return;
     }
     Scope all = scopeOf(params);
@@ -1232,13 +1328,15 @@ class Translator {
         continue;
       }
       if (isVariable(a) && !v) {
-        sink_.error(s.loc(arg), "variable " + quoted(a) + " of the task is not among the method's :parameters");
+        sink_.error(s.loc(arg),
+                    "variable " + quoted(a) + " of the task is not among the method's :parameters");
         continue;
       }
       // A constant or a repeated variable: a fresh parameter equal to it.
       std::string fresh = "?__arg" + std::to_string(i);
       md.params.push_back({s.loc(arg), typeRef(taskType, s.loc(arg)), fresh});
-      headChecks.push_back(binaryExpr("==", nameExpr(fresh, s.loc(arg)), term(s, arg, all), s.loc(arg)));
+      headChecks.push_back(
+          binaryExpr("==", nameExpr(fresh, s.loc(arg)), term(s, arg, all), s.loc(arg)));
       scope.push_back({fresh, taskType});
     }
     for (auto& c : headChecks) dd.preconditions.push_back(std::move(c));
@@ -1249,7 +1347,9 @@ class Translator {
     subtaskVars(s, subs, used);
     for (uint32_t c : conds)
       for (const auto& v : freeVars(s, c)) {
-        if (!findVar(all, v)) sink_.error(s.loc(c), "unknown variable " + quoted(v) + " in method " + quoted(methodName));
+        if (!findVar(all, v))
+          sink_.error(s.loc(c),
+                      "unknown variable " + quoted(v) + " in method " + quoted(methodName));
         used.insert(v);
       }
     bindings(s, conds, extra, used, scope, dd.preconditions, dd.bindings, loc);
@@ -1291,7 +1391,8 @@ class Translator {
     std::vector<ast::MethodDecl> methods;
     std::set<std::string> placed;
     for (auto& md : out_.program.methods) {
-      if (narrowed.count(md.name) && placed.insert(md.name).second) methods.push_back(placeholder(tasks_[md.name]));
+      if (narrowed.count(md.name) && placed.insert(md.name).second)
+        methods.push_back(placeholder(tasks_[md.name]));
       methods.push_back(std::move(md));
     }
     for (const auto& name : taskOrder_)
@@ -1313,12 +1414,18 @@ class Translator {
     bool ordered = false;
     std::vector<uint32_t> conds;
     for (const auto& [key, value] : fields(s, n, 1, ":htn")) {
-      if (key == ":parameters") params = typedList(s, value, 0, true);
-      else if (key == ":ordered-subtasks" || key == ":ordered-tasks") subs = value, ordered = true;
-      else if (key == ":subtasks" || key == ":tasks") subs = value;
-      else if (key == ":ordering" || key == ":order") ordering = value;
-      else if (key == ":constraints") conjuncts(s, value, conds);
-      else sink_.error(s.loc(value), "unknown or unsupported :htn field " + quoted(key));
+      if (key == ":parameters")
+        params = typedList(s, value, 0, true);
+      else if (key == ":ordered-subtasks" || key == ":ordered-tasks")
+        subs = value, ordered = true;
+      else if (key == ":subtasks" || key == ":tasks")
+        subs = value;
+      else if (key == ":ordering" || key == ":order")
+        ordering = value;
+      else if (key == ":constraints")
+        conjuncts(s, value, conds);
+      else
+        sink_.error(s.loc(value), "unknown or unsupported :htn field " + quoted(key));
     }
     Scope all = scopeOf(params);
     SourceLoc loc = s.loc(n);
@@ -1356,7 +1463,7 @@ class Translator {
   }
 
   int64_t entityId(std::string_view name) const {
-    auto it = entityIndex_.find(std::string(name));
+    auto it = entityIndex_.find(name);
     return it == entityIndex_.end() ? -1 : static_cast<int64_t>(it->second);
   }
 
@@ -1371,11 +1478,12 @@ class Translator {
         continue;
       }
       if (ieq(h, "not")) {
-        sink_.error(loc, "negative literals in :init are not needed (everything not listed is false)");
+        sink_.error(loc,
+                    "negative literals in :init are not needed (everything not listed is false)");
         continue;
       }
       if (h == "=") {
-        unsupported(s, f, "numeric fluents in :init");
+        sink_.error(loc, "numeric fluents in :init are not supported");
         continue;
       }
       const PredRec* p = predicate(s, f);
@@ -1387,14 +1495,16 @@ class Translator {
         std::string_view name = s.atom(arg);
         int64_t id = s.isList(arg) || isVariable(name) ? -1 : entityId(name);
         if (id < 0) {
-          sink_.error(s.loc(arg), s.isList(arg) || isVariable(name) ? std::string("expected an object name")
-                                                                       : "unknown object " + quoted(name));
+          sink_.error(s.loc(arg), s.isList(arg) || isVariable(name)
+                                      ? std::string("expected an object name")
+                                      : "unknown object " + quoted(name));
           ok = false;
           continue;
         }
         if (!isSubtype(entities_[id].type, p->argTypes[a - 1])) {
-          sink_.error(s.loc(arg), quoted(name) + " has type " + quoted(entities_[id].type) + ", predicate " +
-                                      quoted(p->name) + " expects " + quoted(p->argTypes[a - 1]));
+          sink_.error(s.loc(arg), quoted(name) + " has type " + quoted(entities_[id].type) +
+                                      ", predicate " + quoted(p->name) + " expects " +
+                                      quoted(p->argTypes[a - 1]));
           ok = false;
         }
         ids.push_back(id);
@@ -1454,7 +1564,8 @@ class Translator {
         sink_.error(e.loc, "unknown type " + quoted(e.type) + " for " + quoted(e.name));
         continue;
       }
-      p.entities.push_back({e.loc, e.name, e.type == kWorldType ? kWorldType : types_[it->second].internal});
+      p.entities.push_back(
+          {e.loc, e.name, e.type == kWorldType ? kWorldType : types_[it->second].internal});
     }
     // The packing radix is the entity count; k-ary predicates need radix^(k-1) < 2^53.
     const double radix = static_cast<double>(entities_.size());
@@ -1472,7 +1583,8 @@ class Translator {
         for (size_t i = 1; i < k; ++i) range *= radix;
         if (range > 9007199254740992.0)
           sink_.error(pr.loc, "predicate " + quoted(pr.name) + " has too many arguments for " +
-                                  std::to_string(entities_.size()) + " objects (its tuples do not fit 53 bits)");
+                                  std::to_string(entities_.size()) +
+                                  " objects (its tuples do not fit 53 bits)");
       }
       p.attributes.push_back(std::move(a));
     }
@@ -1483,14 +1595,14 @@ class Translator {
   const HddlOptions& opt_;
 
   std::vector<TypeRec> types_;
-  std::unordered_map<std::string, uint32_t> typeIndex_;
+  NameMap<uint32_t> typeIndex_;
   std::vector<PredRec> preds_;
-  std::unordered_map<std::string, uint32_t> predIndex_;
+  NameMap<uint32_t> predIndex_;
   std::unordered_map<std::string, Signature> tasks_;
   std::vector<std::string> taskOrder_;
   std::unordered_map<std::string, Signature> actionSigs_;
   std::vector<EntityRec> entities_;
-  std::unordered_map<std::string, uint32_t> entityIndex_;
+  NameMap<uint32_t> entityIndex_;
   std::vector<uint32_t> actions_, methods_;
   std::set<std::string> methodTasks_;
   std::set<std::string> unknownTypes_;  // reported once each
@@ -1542,7 +1654,8 @@ HddlTranslation translateHddl(const HddlInput& input, const HddlOptions& options
   return out;
 }
 
-HddlProblem compileHddl(const HddlInput& input, const FunctionRegistry& registry, const HddlOptions& options) {
+HddlProblem compileHddl(const HddlInput& input, const FunctionRegistry& registry,
+                        const HddlOptions& options) {
   HddlTranslation t = translateHddl(input, options);
   FunctionRegistry withPack = registry;
   withPack.add(kPack, std::make_shared<PackFunction>());
@@ -1588,7 +1701,8 @@ std::string planToIpc(const Model& model, const Plan& plan) {
   std::vector<int64_t> id(n, -1);
   int64_t next = 0;
   auto hidden = [&](const PlanTreeNode& node) {
-    return isHiddenName(node.primitive ? model.actions[node.task].name : model.compoundTasks[node.task].name);
+    return isHiddenName(node.primitive ? model.actions[node.task].name
+                                       : model.compoundTasks[node.task].name);
   };
   for (const PlanAction& a : plan.actions)
     if (a.treeNode < n && !isHiddenName(model.actions[a.action].name)) id[a.treeNode] = next++;
@@ -1604,7 +1718,8 @@ std::string planToIpc(const Model& model, const Plan& plan) {
     return s;
   };
   // The visible nodes standing for `node`: itself, or a hidden task's visible descendants.
-  std::function<void(uint32_t, std::string&, int)> visible = [&](uint32_t node, std::string& out, int depth) {
+  std::function<void(uint32_t, std::string&, int)> visible = [&](uint32_t node, std::string& out,
+                                                                 int depth) {
     if (node >= n || depth > 100000) return;
     if (id[node] >= 0) {
       out += " " + std::to_string(id[node]);
@@ -1628,7 +1743,8 @@ std::string planToIpc(const Model& model, const Plan& plan) {
     if (node.primitive || id[i] < 0) continue;
     const MethodSchema& ms = model.methods[node.method];
     std::string method;
-    if (node.decomposition >= 0 && static_cast<size_t>(node.decomposition) < ms.decompositions.size() &&
+    if (node.decomposition >= 0 &&
+        static_cast<size_t>(node.decomposition) < ms.decompositions.size() &&
         !ms.decompositions[node.decomposition].name.empty()) {
       method = ms.decompositions[node.decomposition].name;
     } else {
@@ -1639,10 +1755,11 @@ std::string planToIpc(const Model& model, const Plan& plan) {
         if (m == node.method) break;
         index += model.methods[m].decompositions.size();
       }
-      method = node.decomposition < 0 ? ms.name + "_achieved" : ms.name + "_" + std::to_string(index + node.decomposition);
+      method = node.decomposition < 0 ? ms.name + "_achieved"
+                                      : ms.name + "_" + std::to_string(index + node.decomposition);
     }
-    std::string line = std::to_string(id[i]) + " " + model.compoundTasks[node.task].name + argsText(ms.params, node.args) +
-                       " -> " + method;
+    std::string line = std::to_string(id[i]) + " " + model.compoundTasks[node.task].name +
+                       argsText(ms.params, node.args) + " -> " + method;
     for (uint32_t c : node.children) visible(c, line, 0);
     out += line + "\n";
   }

@@ -171,7 +171,11 @@ class Parser {
         expectPunct("{");
         while (!isPunct("}")) setting(out);
         expectPunct("}");
-      } else if (kw.text == "socialRules" || kw.text == "observability" || kw.text == "beliefs") {
+      } else if (kw.text == "socialRules") {
+        expectPunct("{");
+        while (!isPunct("}")) socialRuleItem(out);
+        expectPunct("}");
+      } else if (kw.text == "observability" || kw.text == "beliefs") {
         extension(out, kw);
       } else {
         fail(kw.loc, "expected 'factdatabase', 'HTN' or 'timePart', found " + describe(kw));
@@ -207,6 +211,21 @@ class Parser {
     if (cur_.kind != Tok::End) fail(cur_.loc, "expected ';' between tasks, found " + describe(cur_));
     if (tasks.empty()) fail(cur_.loc, "expected at least one task, as in 'Task(a, b)'");
     return tasks;
+  }
+
+  // The items of a socialRules block, with or without the `socialRules { }` wrapper.
+  void socialRulesText(ast::Program& out) {
+    while (cur_.kind != Tok::End) {
+      if (isIdent("socialRules") && peek_.kind == Tok::Punct && peek_.text == "{") {
+        take();
+        take();
+        while (!isPunct("}")) socialRuleItem(out);
+        expectPunct("}");
+        acceptPunct(";");
+        continue;
+      }
+      socialRuleItem(out);
+    }
   }
 
   void functionBinding(ast::Program& out) {
@@ -416,6 +435,234 @@ class Parser {
     }
     b.end = take().offset;
     out.extensions.push_back(std::move(b));
+  }
+
+  // ---- social rules ----
+  void socialRuleItem(ast::Program& out) {
+    using K = ast::SocialRuleDecl::Kind;
+    static const std::pair<const char*, K> kKinds[] = {{"wastedTime", K::WastedTime},
+                                                       {"effortBalance", K::EffortBalance},
+                                                       {"intricacy", K::Intricacy},
+                                                       {"undesirableSequence", K::Sequence},
+                                                       {"undesirableState", K::State}};
+    const char* expected =
+        "'humans', 'wastedTime', 'effortBalance', 'intricacy', 'undesirableSequence' or "
+        "'undesirableState'";
+    Token kw = expectIdent(expected);
+    if (kw.text == "humans") {
+      for (auto& n : nameBlock("an agent type or entity")) out.humans.push_back(std::move(n));
+      acceptPunct(";");
+      return;
+    }
+    ast::SocialRuleDecl r;
+    bool known = false;
+    for (auto [text, kind] : kKinds)
+      if (kw.text == text) r.kind = kind, known = true;
+    if (!known) fail(kw.loc, "expected " + std::string(expected) + ", found " + describe(kw));
+    r.loc = kw.loc;
+    r.name = expectIdent("a rule name").text;
+    expectPunct("{", "opening the rule body");
+    while (!isPunct("}")) ruleClause(r, kw.text);
+    expectPunct("}");
+    acceptPunct(";");
+    out.socialRules.push_back(std::move(r));
+  }
+
+  // `{ A; B; }`: names, each followed by ';' (the last one may omit it).
+  std::vector<ast::NameRef> nameBlock(const char* what) {
+    std::vector<ast::NameRef> names;
+    expectPunct("{");
+    while (!isPunct("}")) {
+      Token t = expectIdent(what);
+      names.push_back({t.loc, t.text});
+      if (!acceptPunct(";") && !acceptPunct(",") && !isPunct("}"))
+        expectPunct(";", "after the name");
+    }
+    expectPunct("}");
+    return names;
+  }
+
+  // A non-negative integer, optionally followed by '%'.
+  void bound(ast::SocialRuleDecl& r, bool percentAllowed) {
+    r.boundLoc = cur_.loc;
+    if (cur_.kind != Tok::Int) fail(cur_.loc, "expected a number, found " + describe(cur_));
+    r.hasBound = true;
+    r.bound = take().ival;
+    if (isPunct("%")) {
+      if (!percentAllowed) fail(cur_.loc, "this bound is a number of links, not a percentage");
+      take();
+      r.boundPercent = true;
+    }
+  }
+
+  void ruleClause(ast::SocialRuleDecl& r, const std::string& kindName) {
+    using K = ast::SocialRuleDecl::Kind;
+    Token c = expectIdent("a rule clause");
+    auto wrongKind = [&] {
+      fail(c.loc, "'" + c.text + "' is not a clause of '" + kindName + "' rules");
+    };
+    if (c.text == "hard") {
+      r.soft = false;
+    } else if (c.text == "penalty") {
+      r.penaltyLoc = cur_.loc;
+      if (cur_.kind != Tok::Int)
+        fail(cur_.loc, "expected the penalty (a number), found " + describe(cur_));
+      r.soft = true;
+      r.penalty = take().ival;
+    } else if (c.text == "off") {
+      r.off = true;
+    } else if (c.text == "agents") {
+      if (r.kind != K::WastedTime && r.kind != K::EffortBalance) wrongKind();
+      r.agents = nameBlock("'humans', 'all', an agent type or an agent entity");
+      acceptPunct(";");
+      return;
+    } else if (c.text == "max") {
+      if (r.kind != K::WastedTime && r.kind != K::Intricacy) wrongKind();
+      bound(r, r.kind == K::WastedTime);
+    } else if (c.text == "tolerance") {
+      if (r.kind != K::EffortBalance) wrongKind();
+      bound(r, true);
+      if (!r.boundPercent)
+        fail(r.boundLoc,
+             "a tolerance is a share: write it as a percentage, as in 'tolerance 20%;'");
+    } else if (c.text == "measure") {
+      if (r.kind != K::WastedTime) wrongKind();
+      r.measureLoc = cur_.loc;
+      r.measure = expectIdent("'waiting', 'idle' or 'unoccupied'").text;
+    } else if (c.text == "total") {
+      if (r.kind != K::WastedTime) wrongKind();
+      r.total = true;
+    } else if (c.text == "effort") {
+      if (r.kind != K::EffortBalance) wrongKind();
+      effortBlock(r);
+      acceptPunct(";");
+      return;
+    } else if (c.text == "shares") {
+      if (r.kind != K::EffortBalance) wrongKind();
+      expectPunct("{");
+      while (!isPunct("}")) {
+        ast::ShareEntry e;
+        Token who = expectIdent("an agent type or entity");
+        e.who = {who.loc, who.text};
+        expectPunct("=", "(as in 'Human = 2;')");
+        if (cur_.kind != Tok::Int)
+          fail(cur_.loc, "expected a relative share (a number), found " + describe(cur_));
+        e.weight = take().ival;
+        if (!acceptPunct(";") && !isPunct("}")) expectPunct(";", "after the share");
+        r.shares.push_back(std::move(e));
+      }
+      expectPunct("}");
+      acceptPunct(";");
+      return;
+    } else if (c.text == "between") {
+      if (r.kind != K::Intricacy) wrongKind();
+      r.between = nameBlock("'humans', 'all', an agent type or an agent entity");
+      if (r.between.size() != 2)
+        fail(c.loc,
+             "'between' names two agents (or groups of agents), as in 'between { PR2; HUMAN1; };'");
+      acceptPunct(";");
+      return;
+    } else if (c.text == "links") {
+      if (r.kind != K::Intricacy) wrongKind();
+      r.linksLoc = cur_.loc;
+      r.links = expectIdent("'synchronising' or 'crossStream'").text;
+    } else if (c.text == "pattern") {
+      if (r.kind != K::Sequence) wrongKind();
+      expectPunct("{");
+      while (!isPunct("}")) {
+        r.pattern.push_back(patternStep());
+        expectPunct(";", "after the pattern step");
+      }
+      expectPunct("}");
+      acceptPunct(";");
+      return;
+    } else if (c.text == "within") {
+      if (r.kind != K::Sequence) wrongKind();
+      r.withinLoc = cur_.loc;
+      if (acceptIdent("any")) {
+        r.withinAny = true;
+      } else {
+        if (cur_.kind != Tok::Int)
+          fail(cur_.loc, "expected a distance (a number) or 'any', found " + describe(cur_));
+        r.within = take().ival;
+        if (acceptIdent("on")) r.withinOn = expectIdent("a pattern variable").text;
+      }
+    } else if (c.text == "condition") {
+      if (r.kind != K::State) wrongKind();
+      r.condition = block();
+      r.hasCondition = true;
+      acceptPunct(";");
+      return;
+    } else if (c.text == "at") {
+      if (r.kind != K::State) wrongKind();
+      if (acceptIdent("end")) {
+        r.everyStep = false;
+      } else if (acceptIdent("every")) {
+        expectKeyword("step");
+        r.everyStep = true;
+      } else {
+        fail(cur_.loc, "expected 'end' or 'every step', found " + describe(cur_));
+      }
+    } else {
+      fail(c.loc, "unknown rule clause " + describe(c));
+    }
+    expectPunct(";", "after the clause");
+  }
+
+  void effortBlock(ast::SocialRuleDecl& r) {
+    expectPunct("{");
+    while (!isPunct("}")) {
+      ast::EffortEntry e;
+      e.loc = cur_.loc;
+      e.action = expectIdent("an action name").text;
+      if (acceptPunct("(")) {
+        e.hasParams = true;
+        if (!isPunct(")")) {
+          do {
+            Token t = expectIdent("a parameter name");
+            e.params.push_back({t.text, t.loc});
+          } while (acceptPunct(","));
+        }
+        expectPunct(")", "closing the parameter list");
+      }
+      expectPunct("=", "(as in 'Pick(A, O, F) = 2;')");
+      e.value = expr();
+      expectPunct(";", "after the effort");
+      r.effort.push_back(std::move(e));
+    }
+    expectPunct("}");
+  }
+
+  ast::PatternStep patternStep() {
+    ast::PatternStep s;
+    s.loc = cur_.loc;
+    s.action = expectIdent("an action name").text;
+    expectPunct("(", "opening the argument list");
+    if (!isPunct(")")) {
+      do {
+        ast::PatternArg a;
+        a.loc = cur_.loc;
+        if (cur_.kind == Tok::Ident && cur_.text != "true" && cur_.text != "false" &&
+            cur_.text != "NULL") {
+          Token first = take();
+          if (cur_.kind == Tok::Ident) {
+            a.typeName = first.text;
+            a.name = take().text;
+          } else {
+            a.name = first.text;
+          }
+        } else {
+          a.literal = unary();
+          using EK = ast::Expr::Kind;
+          if (a.literal->kind != EK::Int && a.literal->kind != EK::String &&
+              a.literal->kind != EK::Bool && a.literal->kind != EK::Null)
+            fail(a.loc, "a pattern argument is a variable, an entity, '_' or a literal");
+        }
+        s.args.push_back(std::move(a));
+      } while (acceptPunct(","));
+    }
+    expectPunct(")", "closing the argument list");
+    return s;
   }
 
   // ---- HTN ----
@@ -880,6 +1127,14 @@ std::vector<ast::TaskCall> parseGoalText(const SourceSet& sources, uint32_t file
     tasks = p.goal();
   });
   return tasks;
+}
+
+void parseSocialRulesText(const SourceSet& sources, uint32_t file, ast::Program& out,
+                          DiagnosticSink& sink) {
+  guarded(sink, [&] {
+    Parser p(sources.texts[file], file);
+    p.socialRulesText(out);
+  });
 }
 
 bool parseFunctionBinding(const SourceSet& sources, uint32_t file, ast::Program& out,

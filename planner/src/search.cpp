@@ -490,6 +490,11 @@ class Engine {
         ++result_.stats.rejectedByJudge;
         return false;
       }
+      double bound = opt_.mode == SearchMode::Optimal ? best_ : opt_.costBound;
+      if (cost_ + opt_.judge->prefixPenalty() >= bound) {
+        ++result_.stats.prunedByBound;
+        return false;
+      }
     }
     cur_ = cont;
     return true;

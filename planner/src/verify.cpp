@@ -5,6 +5,7 @@
 
 #include <bit>
 #include <cmath>
+#include <unordered_map>
 
 #include "hatp/eval.hpp"
 
@@ -89,13 +90,19 @@ class Verifier {
     return out;
   }
 
+  // Nodes by id, indexed once (plans may have tens of thousands of nodes).
   const json& node(uint64_t id) {
-    const json& nodes = field(field(plan_, "tree", "plan"), "nodes", "tree");
-    if (!nodes.is_array()) fail("tree.nodes must be an array");
-    for (const auto& n : nodes)
-      if (n.is_object() && n.contains("id") && n["id"].is_number_unsigned() && n["id"].get<uint64_t>() == id)
-        return n;
-    fail("tree: no node with id " + std::to_string(id));
+    if (!indexed_) {
+      indexed_ = true;
+      const json& nodes = field(field(plan_, "tree", "plan"), "nodes", "tree");
+      if (!nodes.is_array()) fail("tree.nodes must be an array");
+      for (const auto& n : nodes)
+        if (n.is_object() && n.contains("id") && n["id"].is_number_unsigned())
+          byId_.emplace(n["id"].get<uint64_t>(), &n);
+    }
+    auto it = byId_.find(id);
+    if (it == byId_.end()) fail("tree: no node with id " + std::to_string(id));
+    return *it->second;
   }
 
   void check(const Goal& goal) {
@@ -259,6 +266,8 @@ class Verifier {
   Evaluator eval_;
   size_t next_ = 0;
   double cost_ = 0;
+  bool indexed_ = false;
+  std::unordered_map<uint64_t, const json*> byId_;
 };
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <set>
 
 #include "hatp/eval.hpp"
+#include "hatp/social_rules.hpp"
 #include "hatp/verify.hpp"
 #include "test_util.hpp"
 
@@ -516,7 +517,13 @@ HTN { action pick(Agent R, Cup C) { preconditions { canGrasp(R, C); }; effects {
 TEST(Search, CleanTableLeastCost) {
   auto m = compile(readSource("examples/cleantable/cleantable.hatp"),
                    readSource("examples/cleantable/problem.hatp"));
-  SearchResult r = plan(*m, "CleanTable(TABLE1)");
+  // The domain's social rule against putting an object down for the human is disabled
+  // explicitly (with it, the handover plan wins: social_rules_test.cpp).
+  State initial(*m);
+  SocialRulesJudge judge(*m, initial, {{"disable", {"PutDownForHuman"}}});
+  SearchOptions options;
+  options.judge = &judge;
+  SearchResult r = plan(*m, "CleanTable(TABLE1)", options);
   ASSERT_EQ(r.status, PlanStatus::Optimal);
   EXPECT_EQ(r.plan->cost, 14);
   EXPECT_EQ(actionsText(*m, r),

@@ -148,12 +148,89 @@ struct Setting {
   ExprPtr value;
 };
 
-// A raw block the core does not interpret (e.g. social rules, handled by a later stage).
+// A raw block the core does not interpret (observability, beliefs: handled by a later stage).
 struct ExtensionBlock {
   SourceLoc loc;
   std::string keyword;
   uint32_t begin = 0, end = 0;  // byte range of the body in the file text
   uint32_t file = 0;
+};
+
+// ---- social rules: `socialRules { humans {...}; wastedTime Name {...} ... }` ----
+
+// A name in an agent list: `humans`, `all`, an agent type or an agent entity.
+struct NameRef {
+  SourceLoc loc;
+  std::string name;
+};
+
+// An argument of a sequence pattern step: `Type V` (a typed variable), `V` (a variable, or
+// a constant when it names an entity), `_` (any value) or a literal.
+struct PatternArg {
+  SourceLoc loc;
+  std::string typeName;  // empty: untyped
+  std::string name;      // variable or entity name, "_"; empty when `literal` is set
+  ExprPtr literal;       // Int, String, Bool or Null
+};
+
+struct PatternStep {
+  SourceLoc loc;
+  std::string action;
+  std::vector<PatternArg> args;
+};
+
+// `Pick(A, O, F) = expr;` in an effort block: the parameters are named, typed by the action.
+struct EffortEntry {
+  SourceLoc loc;
+  std::string action;
+  bool hasParams = false;
+  std::vector<std::pair<std::string, SourceLoc>> params;
+  ExprPtr value;
+};
+
+struct ShareEntry {
+  NameRef who;
+  int64_t weight = 1;
+};
+
+struct SocialRuleDecl {
+  enum class Kind { WastedTime, EffortBalance, Intricacy, Sequence, State };
+  Kind kind = Kind::Sequence;
+  SourceLoc loc;
+  std::string name;
+  // Every kind: `hard;` (the default), `penalty N;` (soft), `off;` (disabled by default).
+  bool soft = false;
+  int64_t penalty = 0;
+  SourceLoc penaltyLoc;
+  bool off = false;
+  // `max N;` / `max N%;` (wasted time, intricacy), `tolerance N%;` (effort balance).
+  bool hasBound = false;
+  int64_t bound = 0;
+  bool boundPercent = false;
+  SourceLoc boundLoc;
+  // Wasted time and effort balance: `agents { ... };`
+  std::vector<NameRef> agents;
+  // Wasted time: `measure waiting|idle|unoccupied;`, `total;`
+  std::string measure;
+  SourceLoc measureLoc;
+  bool total = false;
+  // Effort balance: `effort { ... };`, `shares { Name = N; ... };`
+  std::vector<EffortEntry> effort;
+  std::vector<ShareEntry> shares;
+  // Intricacy: `between { A; B; };`, `links synchronising|crossStream;`
+  std::vector<NameRef> between;
+  std::string links;
+  SourceLoc linksLoc;
+  // Sequence: `pattern { Step(...); Step(...); };`, `within N [on V];` or `within any;`
+  std::vector<PatternStep> pattern;
+  int64_t within = 1;
+  bool withinAny = false;
+  std::string withinOn;
+  SourceLoc withinLoc;
+  // State: `condition { ... };`, `at end;` (the default) or `at every step;`
+  Block condition;
+  bool hasCondition = false;
+  bool everyStep = false;
 };
 
 struct Program {
@@ -166,6 +243,8 @@ struct Program {
   std::vector<MethodDecl> methods;
   std::vector<Setting> settings;
   std::vector<ExtensionBlock> extensions;
+  std::vector<NameRef> humans;              // socialRules: `humans { ... };`
+  std::vector<SocialRuleDecl> socialRules;  // socialRules: the rules, in file order
 };
 
 }  // namespace hatp::ast

@@ -72,11 +72,14 @@ struct HddlProblem {
 };
 
 // translateHddl, then compileProgram with `registry` plus the built-in `__pack`.
-HddlProblem compileHddl(const HddlInput& input, const FunctionRegistry& registry = FunctionRegistry(),
+HddlProblem compileHddl(const HddlInput& input,
+                        const FunctionRegistry& registry = FunctionRegistry(),
                         const HddlOptions& options = {});
 
 // Reserved names (`__world`, `__goal`, `__top`...): hidden in IPC output.
-inline bool isHiddenName(std::string_view name) { return name.size() >= 2 && name.substr(0, 2) == "__"; }
+inline bool isHiddenName(std::string_view name) {
+  return name.size() >= 2 && name.substr(0, 2) == "__";
+}
 
 // The IPC 2020 plan format: `==>`, one line per primitive action `id name args`, `root ids`,
 // one line per decomposition `id task args -> method child-ids`, `<==`. Ids are shared between

@@ -157,6 +157,93 @@ struct FunctionInfo {
   SourceLoc loc;
 };
 
+// ------------------------------------------------------------------ social rules
+// The compiled `socialRules` blocks (docs/language.md, "Social rules"). SocialRulesJudge
+// (social_rules.hpp) applies them to plans.
+
+// Which agents a rule is about: the union of its parts.
+struct AgentSelector {
+  bool all = false;     // `all`: every agent
+  bool humans = false;  // `humans`: the agents of Model::humans
+  std::vector<TypeId> types;
+  std::vector<EntityId> entities;
+  bool empty() const { return !all && !humans && types.empty() && entities.empty(); }
+};
+
+enum class SocialRuleKind : uint8_t {
+  WastedTime,
+  EffortBalance,
+  Intricacy,
+  UndesirableSequence,
+  UndesirableState
+};
+
+enum class TimeMeasure : uint8_t {
+  Waiting,     // time between two of its actions spent waiting for another agent's action
+  Idle,        // time between its first start and last end when it does nothing
+  Unoccupied,  // makespan - busy time
+};
+
+struct PatternVar {
+  std::string name;
+  TypeId type = kNone;  // kNone: any value
+};
+
+struct PatternArgSpec {
+  enum Kind : uint8_t { Any, Var, Const };
+  Kind kind = Any;
+  uint32_t var = 0;     // Var: index in SocialRule::vars
+  Value value = kNull;  // Const
+};
+
+struct PatternStepSpec {
+  uint32_t action = 0;
+  std::vector<PatternArgSpec> args;
+  SourceLoc loc;
+};
+
+struct SocialRule {
+  std::string name;
+  SocialRuleKind kind = SocialRuleKind::UndesirableSequence;
+  bool hard = true;
+  double weight = 0;    // soft rules: the penalty per violation
+  bool enabled = true;  // `off;` declares it disabled (a request may enable it)
+  SourceLoc loc;
+
+  // WastedTime, EffortBalance: the agents judged (default: all).
+  AgentSelector agents;
+  // WastedTime: which time, and whether the bound applies to each agent or to their sum.
+  TimeMeasure measure = TimeMeasure::Waiting;
+  bool total = false;
+  // WastedTime: `max` in time units, or a share of the makespan (boundIsShare);
+  // Intricacy: `max` links; EffortBalance: `tolerance`, a share (0.2 for 20%).
+  double bound = 0;
+  bool boundIsShare = false;
+  // EffortBalance: per action (parallel to Model::actions, or empty), the effort expression
+  // (kNone: the action's cost) and its frame size (the action's arguments come first).
+  std::vector<uint32_t> effort;
+  std::vector<uint32_t> effortFrame;
+  // EffortBalance: relative target shares (later entries win); other agents weigh 1.
+  std::vector<std::pair<AgentSelector, double>> shares;
+  // Intricacy: only links between an agent of between[0] and one of between[1] (pair), and
+  // which links: synchronising ones (the default) or only cross-stream ones.
+  bool pair = false;
+  AgentSelector between[2];
+  bool crossStreamOnly = false;
+  // UndesirableSequence: steps matched at increasing plan positions, each within `within`
+  // of the previous one (-1: any distance), counted in plan actions or, when withinOn is a
+  // variable, in actions that have that variable's value among their arguments.
+  std::vector<PatternVar> vars;
+  std::vector<PatternStepSpec> steps;
+  int64_t within = 1;
+  uint32_t withinOn = kNone;
+  // UndesirableState: a condition (frameSize slots for its quantifiers), at the end or after
+  // every action.
+  uint32_t condition = kNone;
+  uint32_t frameSize = 0;
+  bool everyStep = false;
+};
+
 // A goal: a totally ordered sequence of ground tasks.
 struct GoalTask {
   bool primitive = false;
@@ -189,6 +276,11 @@ class Model {
   // --- initial state ---
   std::vector<Value> initialAtoms;               // atomCount * entities.size()
   std::vector<std::vector<Value>> initialSets;   // setCount * entities.size(), each sorted
+
+  // --- social rules ---
+  std::vector<SocialRule> socialRules;  // in declaration order, names unique
+  std::vector<EntityId> humans;         // the agents `humans {...}` names, sorted
+  bool isHuman(EntityId e) const;
 
   // --- settings and blocks for other modules ---
   std::vector<std::pair<std::string, std::string>> settings;  // timePart, as text
@@ -232,6 +324,9 @@ struct ModelInput {
   std::string domainText;
   std::vector<std::pair<std::string, std::string>> states;  // (name, text), applied in order
   std::vector<std::string> functionBindings;               // `name=value` or definitions
+  // Extra social rules (a request's): (name, text) holding the items of a socialRules block,
+  // with or without the wrapper; compiled with the domain's. Names must not clash.
+  std::vector<std::pair<std::string, std::string>> socialRules;
 };
 
 // Parses, type-checks and compiles. Throws DiagnosticError (all errors, with positions);

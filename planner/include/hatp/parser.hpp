@@ -20,6 +20,11 @@ void parseStateText(const SourceSet& sources, uint32_t file, ast::Program& out,
 std::vector<ast::TaskCall> parseGoalText(const SourceSet& sources, uint32_t file,
                                          DiagnosticSink& sink);
 
+// Social rules given apart from the domain (a request's): the items of a `socialRules` block
+// (`humans {...}`, rules), with or without the `socialRules { }` wrapper.
+void parseSocialRulesText(const SourceSet& sources, uint32_t file, ast::Program& out,
+                          DiagnosticSink& sink);
+
 // `name=value` from the command line: either a constant (`cost1=2`) or a full definition
 // (`dist(Location A, Location B)=size(A.adjacent)`).
 bool parseFunctionBinding(const SourceSet& sources, uint32_t file, ast::Program& out,

@@ -87,6 +87,9 @@ class PlanJudge {
   virtual bool acceptPrefix(std::span<const StepView> steps, const State& state) = 0;
   // A complete plan: nullopt rejects it, otherwise a non-negative penalty added to its cost.
   virtual std::optional<double> judgePlan(const Plan& plan, const State& finalState) = 0;
+  // A lower bound on the penalty of every completion of the prefix last accepted (soft rules
+  // whose penalty only grows); branch and bound prunes when cost + this bound reaches the best.
+  virtual double prefixPenalty() const { return 0; }
 };
 
 // Observes applied actions (belief states, geometry). Changes must be undone through
