@@ -53,6 +53,20 @@ void printDiagnostics(const std::vector<hatp::Diagnostic>& ds) {
   for (const auto& d : ds) std::cerr << d.format() << "\n";
 }
 
+// Loads the --plugin libraries into the registry, or prints why not (returns false).
+bool loadPlugins(const LoadOptions& o, hatp::FunctionRegistry& registry, int& exitCode) {
+  for (const auto& p : o.plugins) {
+    try {
+      registry.loadPlugin(p);
+    } catch (const std::exception& e) {
+      std::cerr << "hatp: " << e.what() << "\n";
+      exitCode = 2;
+      return false;
+    }
+  }
+  return true;
+}
+
 // Loads the model or prints why not (returns null).
 std::shared_ptr<const hatp::Model> load(const LoadOptions& o, hatp::FunctionRegistry& registry,
                                         int& exitCode) {
@@ -79,15 +93,7 @@ std::shared_ptr<const hatp::Model> load(const LoadOptions& o, hatp::FunctionRegi
     input.states.push_back({s, std::move(text)});
   }
   input.functionBindings = o.functions;
-  for (const auto& p : o.plugins) {
-    try {
-      registry.loadPlugin(p);
-    } catch (const std::exception& e) {
-      std::cerr << "hatp: " << e.what() << "\n";
-      exitCode = 2;
-      return nullptr;
-    }
-  }
+  if (!loadPlugins(o, registry, exitCode)) return nullptr;
   try {
     auto model = hatp::compileModel(input, registry);
     printDiagnostics(model->warnings);
@@ -105,21 +111,15 @@ bool loadHddl(const LoadOptions& o, hatp::FunctionRegistry& registry, hatp::Hddl
   hatp::HddlInput input;
   input.domainName = o.hddl[0];
   input.problemName = o.hddl[1];
-  if (!readFile(o.hddl[0], input.domainText) || !readFile(o.hddl[1], input.problemText)) {
-    std::cerr << "hatp: cannot read '"
-              << (readFile(o.hddl[0], input.domainText) ? o.hddl[1] : o.hddl[0]) << "'\n";
-    exitCode = 2;
-    return false;
-  }
-  for (const auto& p : o.plugins) {
-    try {
-      registry.loadPlugin(p);
-    } catch (const std::exception& e) {
-      std::cerr << "hatp: " << e.what() << "\n";
+  for (const auto& [path, text] : {std::pair{&o.hddl[0], &input.domainText},
+                                   std::pair{&o.hddl[1], &input.problemText}}) {
+    if (!readFile(*path, *text)) {
+      std::cerr << "hatp: cannot read '" << *path << "'\n";
       exitCode = 2;
       return false;
     }
   }
+  if (!loadPlugins(o, registry, exitCode)) return false;
   try {
     out = hatp::compileHddl(input, registry);
     printDiagnostics(out.warnings);

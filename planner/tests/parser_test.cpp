@@ -14,6 +14,7 @@
 namespace hatp {
 namespace {
 
+using test::allPlans;
 using test::actionsText;
 using test::compile;
 using test::compileError;
@@ -134,20 +135,6 @@ Applied applyDo(const std::string& effects, const std::string& moreState = "") {
   Evaluator ev(*m, out.state);
   ev.applyEffects(a.effectsBegin, a.effectsEnd, frame.data());
   return out;
-}
-
-// Every plan of mode All, in the order the search finds them.
-std::vector<std::string> allPlans(const Model& m, const std::string& goal) {
-  std::vector<std::string> plans;
-  SearchOptions o;
-  o.mode = SearchMode::All;
-  o.onPlan = [&](const Plan& p) {
-    std::string s;
-    for (const auto& a : p.actions) s += (s.empty() ? "" : " ") + actionText(m, a);
-    plans.push_back(s);
-  };
-  plan(m, goal, o);
-  return plans;
 }
 
 std::string firstPlan(const Model& m, const std::string& goal) {

@@ -143,19 +143,6 @@ TEST(Search, SelectOnceLosesWhatSelectFinds) {
   EXPECT_EQ(actionsText(*m, best), "Lift(A, B2)");
 }
 
-std::vector<std::string> allPlans(const Model& m, const std::string& goal) {
-  std::vector<std::string> plans;
-  SearchOptions o;
-  o.mode = SearchMode::All;
-  o.onPlan = [&](const Plan& p) {
-    std::string s;
-    for (const auto& a : p.actions) s += (s.empty() ? "" : " ") + actionText(m, a);
-    plans.push_back(s);
-  };
-  plan(m, goal, o);
-  return plans;
-}
-
 TEST(Search, SelectOrderedEnumeratesInRelationOrder) {
   auto m = compile(kPickDomain);
   // `<` is descending (the paper's caption): B1 (9, fails), B3 (5), B2 (2).

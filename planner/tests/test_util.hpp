@@ -61,6 +61,20 @@ inline std::string actionsText(const Model& model, const SearchResult& r) {
   return s;
 }
 
+// Every plan of mode All, in the order the search finds them.
+inline std::vector<std::string> allPlans(const Model& m, const std::string& goal) {
+  std::vector<std::string> plans;
+  SearchOptions o;
+  o.mode = SearchMode::All;
+  o.onPlan = [&](const Plan& p) {
+    std::string s;
+    for (const auto& a : p.actions) s += (s.empty() ? "" : " ") + actionText(m, a);
+    plans.push_back(s);
+  };
+  plan(m, goal, o);
+  return plans;
+}
+
 inline std::shared_ptr<const Model> dwr() {
   return compile(readSource("examples/dwr/dwr.hatp"), readSource("examples/dwr/problem.hatp"));
 }
