@@ -17,6 +17,7 @@ find_package(CLI11 REQUIRED)
 include(GoogleTest)
 
 add_subdirectory(planner)
+add_subdirectory(gtp)
 add_subdirectory(examples)
 add_subdirectory(cli)
 add_subdirectory(server)

@@ -17,7 +17,14 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   libboost-dev libsqlite3-dev libvalijson-dev
   python3 curl wrk
+  libeigen3-dev libbullet-dev libompl-dev liboctomap-dev liburdfdom-dev
+  libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
+  cyclonedds-dev cyclonedds-tools
+  chromium
 )
+# Node.js 20 (clients/js and the browser test); machines of this kind ship it, Debian 12's
+# own nodejs/npm are the fallback.
+command -v node >/dev/null 2>&1 || PACKAGES+=(nodejs npm)
 
 install_packages() {
   local missing=()
