@@ -1,5 +1,8 @@
 cmake_minimum_required(VERSION 3.25)
 project(hatp VERSION 0.1.0 LANGUAGES CXX)
+# C for the code idlc generates from schemas/hatp.idl (server/dds); enabled here because every
+# directory whose targets link it needs the C rules.
+enable_language(C)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

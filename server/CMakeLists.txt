@@ -23,8 +23,11 @@ add_dependencies(hatp_server hatp_schemas)
 target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(hatp_server PUBLIC hatp_planner Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
 
+# Execution and DDS (server/dds): the executor, the Cyclone DDS bridge, the hatp-dds tool.
+add_subdirectory(dds)
+
 add_executable(hatpd src/main.cpp)
-target_link_libraries(hatpd PRIVATE hatp_server hatp_examples CLI11::CLI11)
+target_link_libraries(hatpd PRIVATE hatp_server hatp_dds hatp_examples CLI11::CLI11)
 add_dependencies(hatpd hatp_embedded)
 
 add_subdirectory(tests)

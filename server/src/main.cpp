@@ -10,6 +10,8 @@
 #include <thread>
 
 #include "embedded_examples.hpp"
+#include "hatp/dds/dds_bridge.hpp"
+#include "hatp/dds/executor.hpp"
 #include "hatp/server/http.hpp"
 #include "hatp/server/service.hpp"
 
@@ -46,6 +48,11 @@ int main(int argc, char** argv) {
   app.add_option("--port-file", portFile, "write the bound port to this file once listening");
   app.add_flag("--no-defaults", noDefaults, "do not load the embedded example sessions");
   app.add_flag("--log-requests", hc.logRequests, "log every request");
+  bool dds = false;
+  hatp::dds::DdsOptions ddsOptions;
+  app.add_flag("--dds", dds, "also serve on Cyclone DDS (updates, statuses, plan dispatch)");
+  app.add_option("--dds-domain", ddsOptions.domain, "DDS domain id (default 0)");
+  app.add_option("--dds-partition", ddsOptions.partition, "DDS partition (default: none)");
   CLI11_PARSE(app, argc, argv);
 
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e level=%l msg=\"%v\"");
@@ -94,6 +101,23 @@ int main(int argc, char** argv) {
     service.ensureDefault("cleantable", hatp::embedded::kCleanTableDomain,
                           hatp::embedded::kCleanTableProblem, "cleantable");
   }
+  // Execute mode works over HTTP and events alone; DDS adds the bridge's topics.
+  hatp::dds::Executor executor(service);
+  std::unique_ptr<hatp::dds::DdsBridge> bridge;
+  if (dds) {
+    try {
+      bridge = std::make_unique<hatp::dds::DdsBridge>(service, ddsOptions);
+    } catch (const std::exception& e) {
+      spdlog::error("dds: {}", e.what());
+      return 2;
+    }
+    executor.addSink(bridge.get());
+    const char* uri = std::getenv("CYCLONEDDS_URI");
+    spdlog::info("dds: domain {} partition '{}' config {}", ddsOptions.domain,
+                 ddsOptions.partition, uri && *uri ? "CYCLONEDDS_URI" : "loopback");
+  }
+  executor.start();
+  if (bridge) bridge->start();
   HttpServer server(io, service, hc);
   uint16_t port;
   try {
@@ -123,6 +147,8 @@ int main(int argc, char** argv) {
     threads.emplace_back([&] { io.run(); });
   io.run();
   for (auto& t : threads) t.join();
+  if (bridge) bridge->stop();
+  executor.stop();
   service.shutdown();
   spdlog::info("stopped");
   return 0;

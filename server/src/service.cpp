@@ -223,6 +223,8 @@ struct Service::Session {
   bool invalid = false;
   bool replanPending = false;  // a replacement for the invalid plan is queued or running
   int activeJobs = 0;
+  // Per source, the last `source_seq` applied: each (source, source_seq) is applied once.
+  std::map<std::string, int64_t> sourceSeqs;
 };
 
 struct Service::Job {
@@ -376,6 +378,10 @@ void Service::recover() {
       s->world->commit();
       for (auto& [a, b] : s->beliefs) b->commit();
       s->lastSeq = std::max(s->lastSeq, u.seq);
+      if (u.body.value("source_seq", int64_t(0)) > 0) {
+        int64_t& last = s->sourceSeqs[u.body.value("source", "")];
+        last = std::max(last, u.body["source_seq"].get<int64_t>());
+      }
     }
     std::lock_guard lock(mutex_);
     sessions_[stored.id] = s;
@@ -465,6 +471,11 @@ void Service::handle(const Request& req, std::function<void(Response)> done) {
       return validated("update_request") ? done(postUpdate(parts[2], body)) : void();
     if (n == 4 && m == "POST" && parts[3] == "plans")
       return validated("plan_request") ? postPlan(parts[2], body, done) : void();
+    if (n == 4 && m == "POST" && parts[3] == "execute") {  // a plan request in execute mode
+      if (!validated("plan_request")) return;
+      body["options"]["execute"] = true;
+      return postPlan(parts[2], body, done);
+    }
   } else if (head == "plans") {
     if (n == 3 && m == "GET") {
       int64_t wait = 0;
@@ -701,10 +712,13 @@ Response Service::postSession(const json& body) {
   } catch (const StoreError& e) {
     return errorResponse(500, "storage_error", e.what());
   }
+  std::function<void(const std::string&, std::shared_ptr<EventLog>)> watcher;
   {
     std::lock_guard lock(mutex_);
     sessions_[s->id] = s;
+    watcher = sessionWatcher_;
   }
+  if (watcher) watcher(s->id, s->events);
   return ok({{"id", s->id},
              {"name", s->name},
              {"domain", s->domainId},
@@ -939,6 +953,18 @@ Response Service::postUpdate(const std::string& id, const json& body) {
                  {"seq", seq},
                  {"last_seq", s->lastSeq},
                  {"reason", "duplicate or stale sequence number: already applied or superseded"}});
+    // Per-source numbering (the DDS front end): each source's updates apply once, in order.
+    std::string source = body.value("source", "");
+    int64_t sourceSeq = body.value("source_seq", int64_t(0));
+    if (sourceSeq > 0) {
+      auto it = s->sourceSeqs.find(source);
+      if (it != s->sourceSeqs.end() && sourceSeq <= it->second)
+        return ok({{"applied", false},
+                   {"source", source},
+                   {"source_seq", sourceSeq},
+                   {"last_source_seq", it->second},
+                   {"reason", "duplicate or stale source_seq: already applied or superseded"}});
+    }
     // Apply tentatively (the trails keep the old values), persist, then keep: a failure at
     // either step changes nothing.
     json stored = body;
@@ -969,6 +995,7 @@ Response Service::postUpdate(const std::string& id, const json& body) {
     s->world->commit();
     for (auto& [a, b] : s->beliefs) b->commit();
     s->lastSeq = seq;
+    if (sourceSeq > 0) s->sourceSeqs[source] = sourceSeq;
     failedAction = summary["action_status"].is_object() &&
                    summary["action_status"].value("status", "") == "failed" &&
                    !summary["action_status"].contains("ignored");
@@ -1259,8 +1286,10 @@ void Service::finishJob(const std::shared_ptr<Job>& job) {
     } else {
       session->events->publish(job->status == "cancelled" ? "plan_cancelled" : "plan_failed", ev);
     }
-    // The world may have changed while the replacement was planned.
-    if (becameCurrent && !job->replaces.empty()) checkPlanStillValid(session, "world changed while replanning");
+    // The world may have changed while this plan (first or replacement) was computed.
+    if (becameCurrent)
+      checkPlanStillValid(session, job->replaces.empty() ? "world changed while planning"
+                                                         : "world changed while replanning");
   }
   Response r = ok(record);
   for (auto& w : waiters) boost::asio::post(io_, [w, r] { w(r); });
@@ -1427,6 +1456,50 @@ void Service::postStatelessPlan(const json& body, std::function<void(Response)> 
   } else {
     job->waiters.push_back(finishOnce);
   }
+}
+
+Response Service::update(const std::string& sessionId, const json& body) {
+  return postUpdate(sessionId, body);
+}
+
+std::optional<Service::ExecutionView> Service::executionView(const std::string& sessionId,
+                                                             const std::string& knownPlan) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, sessionId);
+  }
+  if (!s) return std::nullopt;
+  ExecutionView v;
+  std::lock_guard lock(s->mutex);
+  v.plan = s->currentPlan;
+  v.goal = s->goalText;
+  v.version = s->version;
+  v.invalid = s->invalid;
+  v.replanPending = s->replanPending;
+  v.done = s->done;
+  v.options = s->planOptions;
+  if (!v.plan.empty()) {
+    std::lock_guard l2(mutex_);
+    auto job = findIn(jobs_, v.plan);
+    if (job) {
+      v.version = job->version;
+      v.replaces = job->replaces;
+      if (v.plan != knownPlan) v.result = job->result;
+    }
+  }
+  return v;
+}
+
+void Service::watchSessions(
+    std::function<void(const std::string&, std::shared_ptr<EventLog>)> watcher) {
+  std::vector<std::pair<std::string, std::shared_ptr<EventLog>>> existing;
+  {
+    std::lock_guard lock(mutex_);
+    sessionWatcher_ = watcher;
+    for (auto& [id, s] : sessions_) existing.emplace_back(id, s->events);
+  }
+  for (auto& [id, log] : existing) watcher(id, log);
 }
 
 std::shared_ptr<EventLog> Service::events(const std::string& sessionId) {

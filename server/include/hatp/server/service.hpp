@@ -99,6 +99,24 @@ class Service {
 
   size_t queuedJobs() const;
 
+  // For front ends other than HTTP (server/dds): the updates route with a body already
+  // valid against update_request (same ordering, deduplication, journal, events, replanning).
+  Response update(const std::string& sessionId, const nlohmann::json& body);
+  // The plan a session executes, as the execution layer needs it. `result` (the plan job's
+  // result: actions, streams, order...) is filled only when the plan is not `knownPlan`.
+  struct ExecutionView {
+    std::string plan, goal, replaces;
+    int version = 0;
+    bool invalid = false, replanPending = false;
+    std::vector<bool> done;
+    nlohmann::json options, result;
+  };
+  std::optional<ExecutionView> executionView(const std::string& sessionId,
+                                             const std::string& knownPlan);
+  // Called (on the caller's thread) with every session that exists now and, later, with each
+  // new one, so that a module can subscribe to all sessions' events.
+  void watchSessions(std::function<void(const std::string&, std::shared_ptr<EventLog>)> watcher);
+
  private:
   struct Domain;
   struct Session;
@@ -153,6 +171,7 @@ class Service {
   std::map<std::string, std::shared_ptr<Session>> sessions_;
   std::map<std::string, std::shared_ptr<Job>> jobs_;
   uint64_t nextId_ = 1;
+  std::function<void(const std::string&, std::shared_ptr<EventLog>)> sessionWatcher_;
 
   std::mutex queueMutex_;
   std::condition_variable queueCv_;

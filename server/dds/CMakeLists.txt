@@ -1,0 +1,31 @@
+# Execution over DDS: the executor (dispatches a session's plan to its agents; no DDS in it),
+# the Cyclone DDS bridge of hatpd, the hatp-dds command-line tool, and their tests.
+# Cyclone DDS 0.10 has only a C API; idlc generates C.
+# enable_language(C) is in the top-level CMakeLists.txt (needed by every directory linking it).
+find_package(CycloneDDS 0.10 REQUIRED)
+
+# Types of schemas/hatp.idl. Appendable: fields can be added at the end without breaking
+# older peers.
+idlc_generate(TARGET hatp_dds_types FILES ${PROJECT_SOURCE_DIR}/schemas/hatp.idl
+              DEFAULT_EXTENSIBILITY appendable)
+
+# Execution of plans (independent of DDS: HTTP sessions use it too, through events).
+add_library(hatp_exec src/executor.cpp)
+target_include_directories(hatp_exec PUBLIC include)
+target_link_libraries(hatp_exec PUBLIC hatp_server)
+
+# Participant (pinned to loopback), topics, QoS and sample conversions: shared by hatpd, the
+# command-line tool and the benchmark.
+add_library(hatp_dds_common src/dds_common.cpp)
+target_include_directories(hatp_dds_common PUBLIC include)
+target_link_libraries(hatp_dds_common PUBLIC hatp_dds_types CycloneDDS::ddsc
+                      nlohmann_json::nlohmann_json)
+
+# hatpd's side: applies updates and statuses through the Service, publishes plans.
+add_library(hatp_dds src/dds_bridge.cpp)
+target_link_libraries(hatp_dds PUBLIC hatp_dds_common hatp_exec)
+
+add_executable(hatp-dds tools/hatp_dds.cpp)
+target_link_libraries(hatp-dds PRIVATE hatp_dds_common CLI11::CLI11)
+
+add_subdirectory(tests)

@@ -1,0 +1,49 @@
+#pragma once
+// hatpd on DDS: takes WorldUpdate and ActionStatus samples and applies them through the
+// Service exactly as POST /v1/sessions/{id}/updates does (schema check, sequence numbers and
+// per-source deduplication, journal, beliefs, invalidation, replanning, events), and
+// publishes the executor's PlanVersion and PlanDispatch samples.
+//
+// Threads: one thread of the bridge waits on the readers (a waitset, no listener) and applies
+// samples in arrival order; the executor's thread writes plans and dispatches.
+#include <atomic>
+#include <thread>
+
+#include "hatp/dds/dds_common.hpp"
+#include "hatp/dds/executor.hpp"
+#include "hatp/server/service.hpp"
+
+namespace hatp::dds {
+
+class DdsBridge : public ExecutionSink {
+ public:
+  DdsBridge(server::Service& service, const DdsOptions& options);  // throws DdsError
+  ~DdsBridge() override;
+
+  void start();
+  void stop();
+
+  void planVersion(const PlanVersionInfo& plan) override;
+  void dispatch(const PlanVersionInfo& plan, const AgentDispatch& d) override;
+
+  struct Counters {
+    std::atomic<uint64_t> applied{0}, duplicates{0}, rejected{0};
+  };
+  const Counters& counters() const { return counters_; }
+
+ private:
+  void run();
+  void apply(const std::string& session, const nlohmann::json& body, const std::string& what);
+  void onUpdate(const hatp_dds_WorldUpdate& u);
+  void onStatus(const hatp_dds_ActionStatus& s);
+
+  server::Service& service_;
+  Participant participant_;
+  dds_entity_t updates_ = 0, statuses_ = 0, versions_ = 0, dispatches_ = 0;
+  dds_entity_t waitset_ = 0, guard_ = 0;
+  std::atomic<bool> stopping_{false};
+  std::thread thread_;
+  Counters counters_;
+};
+
+}  // namespace hatp::dds

@@ -1,0 +1,178 @@
+#include "hatp/dds/dds_bridge.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include "hatp/server/validation.hpp"
+
+namespace hatp::dds {
+
+using nlohmann::json;
+
+DdsBridge::DdsBridge(server::Service& service, const DdsOptions& options)
+    : service_(service), participant_(options) {
+  updates_ = participant_.reader(Topic::WorldUpdate);
+  statuses_ = participant_.reader(Topic::ActionStatus);
+  versions_ = participant_.writer(Topic::PlanVersion);
+  dispatches_ = participant_.writer(Topic::PlanDispatch);
+  waitset_ = check(dds_create_waitset(participant_.entity()), "dds_create_waitset");
+  guard_ = check(dds_create_guardcondition(participant_.entity()), "dds_create_guardcondition");
+  check(dds_waitset_attach(waitset_, guard_, 0), "dds_waitset_attach");
+  for (dds_entity_t r : {updates_, statuses_}) {
+    dds_entity_t cond =
+        check(dds_create_readcondition(r, DDS_ANY_STATE), "dds_create_readcondition");
+    check(dds_waitset_attach(waitset_, cond, r), "dds_waitset_attach");
+  }
+}
+
+DdsBridge::~DdsBridge() { stop(); }
+
+void DdsBridge::start() {
+  thread_ = std::thread([this] { run(); });
+}
+
+void DdsBridge::stop() {
+  if (stopping_.exchange(true)) return;
+  dds_set_guardcondition(guard_, true);
+  if (thread_.joinable()) thread_.join();
+}
+
+void DdsBridge::run() {
+  dds_attach_t triggered[4];
+  while (!stopping_) {
+    dds_return_t n = dds_waitset_wait(waitset_, triggered, 4, DDS_INFINITY);
+    if (stopping_) break;
+    if (n < 0) {
+      spdlog::error("dds: waitset: {}", dds_strretcode(n));
+      break;
+    }
+    // World updates first: a status often refers to a world the same source just reported.
+    takeAll<hatp_dds_WorldUpdate>(updates_, [&](const auto& u) { onUpdate(u); });
+    takeAll<hatp_dds_ActionStatus>(statuses_, [&](const auto& s) { onStatus(s); });
+  }
+}
+
+void DdsBridge::apply(const std::string& session, const json& body, const std::string& what) {
+  auto reject = [&](const std::string& why) {
+    ++counters_.rejected;
+    spdlog::warn("dds: {} rejected: {}", what, why);
+    if (auto log = service_.events(session))
+      log->publish("update_rejected", {{"via", "dds"}, {"sample", what}, {"error", why}});
+  };
+  if (auto v = server::validateRequest("update_request", body))
+    return reject("does not match update_request at '" + (v->path.empty() ? "/" : v->path) +
+                  "': " + v->message);
+  server::Response r = service_.update(session, body);
+  if (r.status != 200) return reject(r.body.dump());
+  if (r.body.value("applied", false))
+    ++counters_.applied;
+  else
+    ++counters_.duplicates;
+}
+
+void DdsBridge::onUpdate(const hatp_dds_WorldUpdate& u) {
+  std::string session = u.session ? u.session : "";
+  std::string what = "WorldUpdate(session " + session + ", source " + (u.source ? u.source : "") +
+                     ", source_seq " + std::to_string(u.source_seq) + ")";
+  json body;
+  std::string error;
+  if (!worldUpdateToRequest(u, body, error)) {
+    ++counters_.rejected;
+    spdlog::warn("dds: {} rejected: {}", what, error);
+    if (auto log = service_.events(session))
+      log->publish("update_rejected", {{"via", "dds"}, {"sample", what}, {"error", error}});
+    return;
+  }
+  apply(session, body, what);
+}
+
+void DdsBridge::onStatus(const hatp_dds_ActionStatus& s) {
+  std::string session = s.session ? s.session : "", plan = s.plan ? s.plan : "";
+  std::string what = "ActionStatus(plan " + plan + ", action " + std::to_string(s.action) +
+                     ", " + actionStateName(s.state) + ")";
+  if (s.action < 0) {
+    ++counters_.rejected;
+    spdlog::warn("dds: {} rejected: negative action index", what);
+    return;
+  }
+  json status = {{"plan", plan}, {"action", s.action}, {"status", actionStateName(s.state)}};
+  if (s.reason && *s.reason) status["reason"] = s.reason;
+  if (s.skip_effects) status["apply_effects"] = false;
+  // One instance per (plan, action): started is its first report, the outcome its second;
+  // a restarted hatpd hears them again and applies neither twice.
+  json body = {{"source", "action " + plan + "#" + std::to_string(s.action)},
+               {"source_seq", s.state == hatp_dds_ACTION_STARTED ? 1 : 2},
+               {"action_status", status}};
+  apply(session, body, what);
+}
+
+void DdsBridge::planVersion(const PlanVersionInfo& p) {
+  SampleArena arena;
+  hatp_dds_PlanVersion s{};
+  s.session = arena.str(p.session);
+  s.plan = arena.str(p.plan);
+  s.version = p.version;
+  s.goal = arena.str(p.goal);
+  s.state = static_cast<hatp_dds_PlanState>(p.state);
+  s.reason = arena.str(p.reason);
+  s.replaces = arena.str(p.replaces);
+  const auto& actions = p.steps->actions;
+  auto* as = arena.buffer<hatp_dds_PlanAction>(actions.size());
+  for (size_t i = 0; i < actions.size(); ++i) {
+    as[i] = hatp_dds_PlanAction{};
+    as[i].id = static_cast<int32_t>(actions[i].id);
+    as[i].name = arena.str(actions[i].name);
+    as[i].args = arena.strings(actions[i].args);
+    as[i].agents = arena.strings(actions[i].agents);
+    as[i].cost = actions[i].cost;
+    as[i].duration = actions[i].duration;
+  }
+  s.actions._buffer = as;
+  s.actions._length = s.actions._maximum = static_cast<uint32_t>(actions.size());
+  const auto& order = p.steps->order;
+  auto* os = arena.buffer<hatp_dds_Ordering>(order.size());
+  for (size_t i = 0; i < order.size(); ++i)
+    os[i] = {static_cast<int32_t>(order[i].first), static_cast<int32_t>(order[i].second)};
+  s.order._buffer = os;
+  s.order._length = s.order._maximum = static_cast<uint32_t>(order.size());
+  auto* ds = arena.buffer<int32_t>(p.done.size());
+  for (size_t i = 0; i < p.done.size(); ++i) ds[i] = static_cast<int32_t>(p.done[i]);
+  s.done._buffer = ds;
+  s.done._length = s.done._maximum = static_cast<uint32_t>(p.done.size());
+  s.timestamp_ns = p.timestampNs;
+  dds_return_t rc = dds_write(versions_, &s);
+  if (rc < 0) spdlog::error("dds: writing PlanVersion {}: {}", p.plan, dds_strretcode(rc));
+}
+
+void DdsBridge::dispatch(const PlanVersionInfo& p, const AgentDispatch& d) {
+  SampleArena arena;
+  hatp_dds_PlanDispatch s{};
+  s.session = arena.str(d.session);
+  s.agent = arena.str(d.agent);
+  s.plan = arena.str(d.plan);
+  s.version = d.version;
+  s.state = static_cast<hatp_dds_PlanState>(d.state);
+  const auto& actions = p.steps->actions;
+  auto* rs = arena.buffer<hatp_dds_DispatchedAction>(d.ready.size());
+  for (size_t i = 0; i < d.ready.size(); ++i) {
+    const ExecAction& a = actions[d.ready[i]];
+    rs[i] = hatp_dds_DispatchedAction{};
+    rs[i].id = static_cast<int32_t>(a.id);
+    rs[i].name = arena.str(a.name);
+    rs[i].args = arena.strings(a.args);
+    rs[i].agents = arena.strings(a.agents);
+    rs[i].actor = !a.agents.empty() && a.agents[0] == d.agent;
+  }
+  s.ready._buffer = rs;
+  s.ready._length = s.ready._maximum = static_cast<uint32_t>(d.ready.size());
+  auto* run = arena.buffer<int32_t>(d.running.size());
+  for (size_t i = 0; i < d.running.size(); ++i) run[i] = static_cast<int32_t>(d.running[i]);
+  s.running._buffer = run;
+  s.running._length = s.running._maximum = static_cast<uint32_t>(d.running.size());
+  s.remaining = static_cast<int32_t>(d.remaining);
+  s.dispatch_seq = d.dispatchSeq;
+  s.timestamp_ns = d.timestampNs;
+  dds_return_t rc = dds_write(dispatches_, &s);
+  if (rc < 0) spdlog::error("dds: writing PlanDispatch {}: {}", d.agent, dds_strretcode(rc));
+}
+
+}  // namespace hatp::dds

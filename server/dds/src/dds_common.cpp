@@ -1,0 +1,434 @@
+#include "hatp/dds/dds_common.hpp"
+
+#include <chrono>
+#include <cstdlib>
+#include <map>
+#include <mutex>
+
+namespace hatp::dds {
+
+using nlohmann::json;
+
+std::string loopbackConfig(int maxParticipants) {
+  // Without this Cyclone picks the machine's first network interface and multicasts
+  // discovery on it: tests would leave the machine and hear other hosts.
+  return "<CycloneDDS><Domain Id=\"any\">"
+         "<General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces>"
+         "<AllowMulticast>false</AllowMulticast></General>"
+         "<Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers>"
+         "<ParticipantIndex>auto</ParticipantIndex>"
+         "<MaxAutoParticipantIndex>" +
+         std::to_string(maxParticipants) +
+         "</MaxAutoParticipantIndex></Discovery>"
+         "</Domain></CycloneDDS>";
+}
+
+int64_t nowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+dds_return_t check(dds_return_t rc, const char* what) {
+  if (rc < 0) throw DdsError(std::string(what) + ": " + dds_strretcode(rc));
+  return rc;
+}
+
+namespace {
+
+// A domain is created once per process; its handle must outlive every participant on it.
+void ensureDomain(uint32_t domain) {
+  static std::mutex mutex;
+  static std::map<uint32_t, dds_entity_t> created;
+  const char* uri = std::getenv("CYCLONEDDS_URI");
+  if (uri && *uri) return;  // the operator's configuration wins
+  std::lock_guard lock(mutex);
+  if (created.count(domain)) return;
+  std::string xml = loopbackConfig();
+  dds_entity_t d = dds_create_domain(domain, xml.c_str());
+  if (d < 0 && d != DDS_RETCODE_PRECONDITION_NOT_MET)
+    throw DdsError("creating DDS domain " + std::to_string(domain) + ": " + dds_strretcode(d));
+  created[domain] = d;
+}
+
+struct QosDeleter {
+  void operator()(dds_qos_t* q) const { dds_delete_qos(q); }
+};
+using Qos = std::unique_ptr<dds_qos_t, QosDeleter>;
+
+// QoS per topic (docs/dds.md): everything reliable and transient-local. Updates and statuses
+// are events that must all arrive: writers and readers keep all (a slow reader slows the
+// writer down instead of losing samples), and the writer keeps the last samples of each
+// instance for readers that join later (a restarted hatpd). Plans and dispatches are state:
+// the last sample per instance is all that matters.
+Qos topicQos(Topic t, bool writer) {
+  Qos q(dds_create_qos());
+  dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(10));
+  dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
+  switch (t) {
+    case Topic::WorldUpdate:
+    case Topic::ActionStatus:
+      dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
+      if (writer)
+        dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST,
+                                    t == Topic::WorldUpdate ? 1000 : 1, DDS_LENGTH_UNLIMITED,
+                                    DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+      break;
+    case Topic::PlanVersion:
+    case Topic::PlanDispatch:
+      dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, 1);
+      break;
+  }
+  return q;
+}
+
+const dds_topic_descriptor_t* descriptor(Topic t) {
+  switch (t) {
+    case Topic::WorldUpdate: return &hatp_dds_WorldUpdate_desc;
+    case Topic::ActionStatus: return &hatp_dds_ActionStatus_desc;
+    case Topic::PlanVersion: return &hatp_dds_PlanVersion_desc;
+    case Topic::PlanDispatch: return &hatp_dds_PlanDispatch_desc;
+  }
+  return nullptr;
+}
+
+const char* topicName(Topic t) {
+  switch (t) {
+    case Topic::WorldUpdate: return "hatp_WorldUpdate";
+    case Topic::ActionStatus: return "hatp_ActionStatus";
+    case Topic::PlanVersion: return "hatp_PlanVersion";
+    case Topic::PlanDispatch: return "hatp_PlanDispatch";
+  }
+  return "";
+}
+
+}  // namespace
+
+Participant::Participant(const DdsOptions& options) {
+  ensureDomain(options.domain);
+  participant_ = dds_create_participant(options.domain, nullptr, nullptr);
+  if (participant_ < 0)
+    throw DdsError("creating a DDS participant on domain " + std::to_string(options.domain) +
+                   ": " + dds_strretcode(participant_));
+  Qos q(dds_create_qos());
+  if (!options.partition.empty()) dds_qset_partition1(q.get(), options.partition.c_str());
+  try {
+    publisher_ = check(dds_create_publisher(participant_, q.get(), nullptr), "dds_create_publisher");
+    subscriber_ =
+        check(dds_create_subscriber(participant_, q.get(), nullptr), "dds_create_subscriber");
+  } catch (...) {
+    dds_delete(participant_);
+    throw;
+  }
+}
+
+Participant::~Participant() {
+  if (participant_ > 0) dds_delete(participant_);
+}
+
+dds_entity_t Participant::topic(Topic t) {
+  dds_entity_t& slot = topics_[static_cast<int>(t)];
+  if (!slot)
+    slot = check(dds_create_topic(participant_, descriptor(t), topicName(t), nullptr, nullptr),
+                 "dds_create_topic");
+  return slot;
+}
+
+dds_entity_t Participant::writer(Topic t) {
+  Qos q = topicQos(t, true);
+  return check(dds_create_writer(publisher_, topic(t), q.get(), nullptr), "dds_create_writer");
+}
+
+dds_entity_t Participant::reader(Topic t) {
+  Qos q = topicQos(t, false);
+  return check(dds_create_reader(subscriber_, topic(t), q.get(), nullptr), "dds_create_reader");
+}
+
+// ------------------------------------------------------------------ arena
+
+char* SampleArena::str(const std::string& s) {
+  strings_.push_back(s);
+  return strings_.back().data();
+}
+
+dds_sequence_string SampleArena::strings(const std::vector<std::string>& items) {
+  pointers_.emplace_back();
+  for (const auto& s : items) pointers_.back().push_back(str(s));
+  dds_sequence_string seq{};
+  seq._length = seq._maximum = static_cast<uint32_t>(items.size());
+  seq._buffer = pointers_.back().data();
+  seq._release = false;
+  return seq;
+}
+
+// ------------------------------------------------------------------ conversions
+
+namespace {
+
+std::string text(const char* s) { return s ? s : ""; }
+
+std::vector<std::string> texts(const dds_sequence_string& seq) {
+  std::vector<std::string> out;
+  for (uint32_t i = 0; i < seq._length; ++i) out.push_back(text(seq._buffer[i]));
+  return out;
+}
+
+// `j[key]` as a string; throws with the JSON path.
+std::string stringAt(const json& j, const char* key, const std::string& path, bool required) {
+  if (!j.contains(key)) {
+    if (required) throw std::invalid_argument(path + "/" + key + ": missing");
+    return "";
+  }
+  if (!j[key].is_string()) throw std::invalid_argument(path + "/" + key + ": must be a string");
+  return j[key].get<std::string>();
+}
+
+int64_t intAt(const json& j, const char* key, const std::string& path, int64_t dflt) {
+  if (!j.contains(key)) return dflt;
+  if (!j[key].is_number_integer())
+    throw std::invalid_argument(path + "/" + key + ": must be an integer");
+  return j[key].get<int64_t>();
+}
+
+// The value of a change in the JSON form: which of value/add/remove, and its JSON text.
+hatp_dds_ChangeOp changeOp(const json& c, const std::string& path, std::string& value) {
+  int forms = c.contains("value") + c.contains("add") + c.contains("remove");
+  if (forms != 1) throw std::invalid_argument(path + ": give exactly one of value, add, remove");
+  if (c.contains("value")) return value = c["value"].dump(), hatp_dds_CHANGE_SET;
+  if (c.contains("add")) return value = c["add"].dump(), hatp_dds_CHANGE_ADD;
+  return value = c["remove"].dump(), hatp_dds_CHANGE_REMOVE;
+}
+
+const char* opKey(hatp_dds_ChangeOp op) {
+  switch (op) {
+    case hatp_dds_CHANGE_ADD: return "add";
+    case hatp_dds_CHANGE_REMOVE: return "remove";
+    default: return "value";
+  }
+}
+
+}  // namespace
+
+void writeWorldUpdate(dds_entity_t writer, const json& u) {
+  if (!u.is_object()) throw std::invalid_argument("/: must be an object");
+  SampleArena arena;
+  hatp_dds_WorldUpdate s{};
+  s.session = arena.str(stringAt(u, "session", "", true));
+  s.source = arena.str(stringAt(u, "source", "", false));
+  s.source_seq = intAt(u, "source_seq", "", 0);
+  s.seq = intAt(u, "seq", "", 0);
+  s.timestamp_ns = intAt(u, "timestamp_ns", "", nowNs());
+  const json empty = json::array();
+  const json& changes = u.contains("changes") ? u["changes"] : empty;
+  const json& observations = u.contains("observations") ? u["observations"] : empty;
+  if (!changes.is_array()) throw std::invalid_argument("/changes: must be an array");
+  if (!observations.is_array()) throw std::invalid_argument("/observations: must be an array");
+  auto* cs = arena.buffer<hatp_dds_Change>(changes.size());
+  for (size_t i = 0; i < changes.size(); ++i) {
+    const json& c = changes[i];
+    std::string path = "/changes/" + std::to_string(i), value;
+    if (!c.is_object()) throw std::invalid_argument(path + ": must be an object");
+    hatp_dds_Change& out = cs[i];
+    out = hatp_dds_Change{};
+    out.entity = arena.str(stringAt(c, "entity", path, true));
+    out.attribute = arena.str(stringAt(c, "attribute", path, true));
+    out.op = changeOp(c, path, value);
+    out.value = arena.str(value);
+    std::vector<std::string> observers;
+    if (c.contains("observed_by")) {
+      if (!c["observed_by"].is_array())
+        throw std::invalid_argument(path + "/observed_by: must be an array of agent names");
+      for (size_t k = 0; k < c["observed_by"].size(); ++k) {
+        if (!c["observed_by"][k].is_string())
+          throw std::invalid_argument(path + "/observed_by/" + std::to_string(k) +
+                                      ": must be a string");
+        observers.push_back(c["observed_by"][k].get<std::string>());
+      }
+      out.restrict_observers = true;
+    }
+    out.observed_by = arena.strings(observers);
+  }
+  s.changes._buffer = cs;
+  s.changes._length = s.changes._maximum = static_cast<uint32_t>(changes.size());
+  auto* os = arena.buffer<hatp_dds_Observation>(observations.size());
+  for (size_t i = 0; i < observations.size(); ++i) {
+    const json& o = observations[i];
+    std::string path = "/observations/" + std::to_string(i), value;
+    if (!o.is_object()) throw std::invalid_argument(path + ": must be an object");
+    hatp_dds_Observation& out = os[i];
+    out = hatp_dds_Observation{};
+    out.agent = arena.str(stringAt(o, "agent", path, true));
+    out.entity = arena.str(stringAt(o, "entity", path, true));
+    out.attribute = arena.str(stringAt(o, "attribute", path, true));
+    out.op = changeOp(o, path, value);
+    out.value = arena.str(value);
+  }
+  s.observations._buffer = os;
+  s.observations._length = s.observations._maximum = static_cast<uint32_t>(observations.size());
+  check(dds_write(writer, &s), "dds_write WorldUpdate");
+}
+
+bool worldUpdateToRequest(const hatp_dds_WorldUpdate& s, json& body, std::string& error) {
+  body = json::object();
+  std::string source = text(s.source);
+  if (!source.empty()) body["source"] = source;
+  if (s.source_seq < 0) return error = "/source_seq: must not be negative", false;
+  if (s.source_seq > 0) body["source_seq"] = s.source_seq;
+  if (s.seq < 0) return error = "/seq: must not be negative", false;
+  if (s.seq > 0) body["seq"] = s.seq;
+  auto parseValue = [&](const char* v, const std::string& path, json& out) {
+    out = json::parse(text(v), nullptr, false);
+    if (out.is_discarded() || out.is_object()) {
+      error = path + ": not a JSON value (string, number, boolean, null or array): '" + text(v) +
+              "'";
+      return false;
+    }
+    return true;
+  };
+  if (s.changes._length) {
+    json changes = json::array();
+    for (uint32_t i = 0; i < s.changes._length; ++i) {
+      const hatp_dds_Change& c = s.changes._buffer[i];
+      std::string path = "/changes/" + std::to_string(i);
+      json v;
+      if (!parseValue(c.value, path + "/value", v)) return false;
+      json change = {{"entity", text(c.entity)}, {"attribute", text(c.attribute)}};
+      change[opKey(c.op)] = v;
+      if (c.restrict_observers) change["observed_by"] = texts(c.observed_by);
+      changes.push_back(change);
+    }
+    body["changes"] = changes;
+  }
+  if (s.observations._length) {
+    json observations = json::array();
+    for (uint32_t i = 0; i < s.observations._length; ++i) {
+      const hatp_dds_Observation& o = s.observations._buffer[i];
+      std::string path = "/observations/" + std::to_string(i);
+      json v;
+      if (!parseValue(o.value, path + "/value", v)) return false;
+      json obs = {
+          {"agent", text(o.agent)}, {"entity", text(o.entity)}, {"attribute", text(o.attribute)}};
+      obs[opKey(o.op)] = v;
+      observations.push_back(obs);
+    }
+    body["observations"] = observations;
+  }
+  return true;
+}
+
+json worldUpdateToJson(const hatp_dds_WorldUpdate& s) {
+  json body;
+  std::string error;
+  json out = {{"session", text(s.session)},
+              {"source", text(s.source)},
+              {"source_seq", s.source_seq},
+              {"seq", s.seq},
+              {"timestamp_ns", s.timestamp_ns}};
+  if (worldUpdateToRequest(s, body, error)) {
+    out["changes"] = body.value("changes", json::array());
+    out["observations"] = body.value("observations", json::array());
+  } else {
+    out["error"] = error;
+  }
+  return out;
+}
+
+const char* actionStateName(hatp_dds_ActionState s) {
+  switch (s) {
+    case hatp_dds_ACTION_STARTED: return "started";
+    case hatp_dds_ACTION_SUCCEEDED: return "succeeded";
+    case hatp_dds_ACTION_FAILED: return "failed";
+  }
+  return "unknown";
+}
+
+void writeActionStatus(dds_entity_t writer, const json& st) {
+  if (!st.is_object()) throw std::invalid_argument("/: must be an object");
+  SampleArena arena;
+  hatp_dds_ActionStatus s{};
+  s.plan = arena.str(stringAt(st, "plan", "", true));
+  int64_t action = intAt(st, "action", "", -1);
+  if (action < 0 || action > INT32_MAX)
+    throw std::invalid_argument("/action: must be an action index (integer >= 0)");
+  s.action = static_cast<int32_t>(action);
+  s.session = arena.str(stringAt(st, "session", "", false));
+  s.agent = arena.str(stringAt(st, "agent", "", false));
+  std::string state = stringAt(st, "status", "", true);
+  if (state == "started")
+    s.state = hatp_dds_ACTION_STARTED;
+  else if (state == "succeeded")
+    s.state = hatp_dds_ACTION_SUCCEEDED;
+  else if (state == "failed")
+    s.state = hatp_dds_ACTION_FAILED;
+  else
+    throw std::invalid_argument("/status: must be started, succeeded or failed");
+  s.reason = arena.str(stringAt(st, "reason", "", false));
+  if (st.contains("skip_effects") && !st["skip_effects"].is_boolean())
+    throw std::invalid_argument("/skip_effects: must be true or false");
+  s.skip_effects = st.value("skip_effects", false);
+  s.timestamp_ns = intAt(st, "timestamp_ns", "", nowNs());
+  check(dds_write(writer, &s), "dds_write ActionStatus");
+}
+
+json actionStatusToJson(const hatp_dds_ActionStatus& s) {
+  return {{"session", text(s.session)},       {"plan", text(s.plan)},
+          {"action", s.action},               {"agent", text(s.agent)},
+          {"status", actionStateName(s.state)}, {"reason", text(s.reason)},
+          {"skip_effects", s.skip_effects},   {"timestamp_ns", s.timestamp_ns}};
+}
+
+const char* planStateName(hatp_dds_PlanState s) {
+  switch (s) {
+    case hatp_dds_PLAN_EXECUTING: return "executing";
+    case hatp_dds_PLAN_INVALID: return "invalid";
+    case hatp_dds_PLAN_COMPLETED: return "completed";
+    case hatp_dds_PLAN_FAILED: return "failed";
+  }
+  return "unknown";
+}
+
+json planVersionToJson(const hatp_dds_PlanVersion& s) {
+  json actions = json::array(), order = json::array(), done = json::array();
+  for (uint32_t i = 0; i < s.actions._length; ++i) {
+    const hatp_dds_PlanAction& a = s.actions._buffer[i];
+    actions.push_back({{"id", a.id},
+                       {"name", text(a.name)},
+                       {"args", texts(a.args)},
+                       {"agents", texts(a.agents)},
+                       {"cost", a.cost},
+                       {"duration", a.duration}});
+  }
+  for (uint32_t i = 0; i < s.order._length; ++i)
+    order.push_back({s.order._buffer[i].before, s.order._buffer[i].after});
+  for (uint32_t i = 0; i < s.done._length; ++i) done.push_back(s.done._buffer[i]);
+  return {{"topic", "PlanVersion"},       {"session", text(s.session)}, {"plan", text(s.plan)},
+          {"version", s.version},         {"goal", text(s.goal)},       {"state", planStateName(s.state)},
+          {"reason", text(s.reason)},     {"replaces", text(s.replaces)}, {"actions", actions},
+          {"order", order},               {"done", done},               {"timestamp_ns", s.timestamp_ns}};
+}
+
+json planDispatchToJson(const hatp_dds_PlanDispatch& s) {
+  json ready = json::array(), running = json::array();
+  for (uint32_t i = 0; i < s.ready._length; ++i) {
+    const hatp_dds_DispatchedAction& a = s.ready._buffer[i];
+    ready.push_back({{"id", a.id},
+                     {"name", text(a.name)},
+                     {"args", texts(a.args)},
+                     {"agents", texts(a.agents)},
+                     {"actor", a.actor}});
+  }
+  for (uint32_t i = 0; i < s.running._length; ++i) running.push_back(s.running._buffer[i]);
+  return {{"topic", "PlanDispatch"},
+          {"session", text(s.session)},
+          {"agent", text(s.agent)},
+          {"plan", text(s.plan)},
+          {"version", s.version},
+          {"state", planStateName(s.state)},
+          {"ready", ready},
+          {"running", running},
+          {"remaining", s.remaining},
+          {"dispatch_seq", s.dispatch_seq},
+          {"timestamp_ns", s.timestamp_ns}};
+}
+
+}  // namespace hatp::dds
