@@ -8,3 +8,13 @@ add_dependencies(hatp_bench hatp_embedded)
 # Smoke test: small sizes only, a few seconds.
 add_test(NAME bench_quick COMMAND hatp_bench --quick)
 set_tests_properties(bench_quick PROPERTIES TIMEOUT 60)
+
+# streams_bench: the team view (streams, links, schedule) of plans of 10 to 10000 actions.
+add_executable(streams_bench streams_bench.cpp generators.cpp)
+target_link_libraries(streams_bench PRIVATE hatp_planner hatp_examples CLI11::CLI11)
+add_dependencies(streams_bench hatp_embedded)
+add_test(NAME streams_bench_quick COMMAND streams_bench --quick --repeat 1)
+set_tests_properties(streams_bench_quick PROPERTIES TIMEOUT 120)
+
+# hatp_ipc_bench: the IPC 2020 total-order track (bench/ipc/README.md).
+add_subdirectory(ipc)

@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "generators.hpp"
+#include "table.hpp"
 #include "hatp/model.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/search.hpp"
@@ -34,6 +35,12 @@ namespace {
 
 using hatp::bench::GeneratedProblem;
 using hatp::bench::Topology;
+using hatp::bench::Column;
+using hatp::bench::fmt;
+using hatp::bench::fmtCount;
+using hatp::bench::fmtMs;
+using hatp::bench::median;
+using hatp::bench::printTable;
 using Clock = std::chrono::steady_clock;
 
 // ------------------------------------------------------------------ /proc/self/status
@@ -128,12 +135,6 @@ struct RunSettings {
   bool verify = true;
   bool runFirst = true, runOptimal = true;
 };
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  size_t n = v.size();
-  return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
-}
 
 // VmHWM across resets: the case's peak is the largest value sampled, after loading and after
 // each search (so not counting the verifier's JSON).
@@ -354,25 +355,6 @@ bool limitStatus(const char* s) {
   return std::strcmp(s, "best_before_limit") == 0 || std::strcmp(s, "limit_no_plan") == 0;
 }
 
-std::string fmt(double v, int prec = 1) {
-  std::ostringstream o;
-  o << std::fixed << std::setprecision(prec) << v;
-  return o.str();
-}
-
-std::string fmtCount(double v) {
-  if (v >= 1e9) return fmt(v / 1e9, 2) + "G";
-  if (v >= 1e6) return fmt(v / 1e6, 2) + "M";
-  if (v >= 1e4) return fmt(v / 1e3, 1) + "k";
-  return fmt(v, 0);
-}
-
-std::string fmtMs(double ms) {
-  if (ms < 1) return fmt(ms, 3);
-  if (ms < 100) return fmt(ms, 2);
-  return fmt(ms, 0);
-}
-
 double nodesPerSecond(const ModeReport& m) {
   return m.ms > 0 ? m.nodes / (m.ms / 1000.0) : 0;
 }
@@ -466,36 +448,6 @@ Row makeScalingRow(const Case& c, const CaseReport& rep) {
 }
 
 // ------------------------------------------------------------------ output
-
-struct Column {
-  std::string title;
-  bool right;
-};
-
-void printTable(std::ostream& os, const std::vector<Column>& cols,
-                const std::vector<std::vector<std::string>>& rows) {
-  std::vector<size_t> w(cols.size());
-  for (size_t i = 0; i < cols.size(); ++i) w[i] = cols[i].title.size();
-  for (const auto& r : rows)
-    for (size_t i = 0; i < r.size(); ++i) w[i] = std::max(w[i], r[i].size());
-  auto line = [&](const std::vector<std::string>& cells) {
-    os << "|";
-    for (size_t i = 0; i < cols.size(); ++i) {
-      const std::string& s = i < cells.size() ? cells[i] : "";
-      os << " " << (cols[i].right ? std::right : std::left) << std::setw(int(w[i])) << s << " |";
-    }
-    os << "\n";
-  };
-  std::vector<std::string> titles;
-  for (const auto& c : cols) titles.push_back(c.title);
-  line(titles);
-  os << "|";
-  for (size_t i = 0; i < cols.size(); ++i)
-    os << (cols[i].right ? std::string(w[i] + 1, '-') + ":|"
-                         : ":" + std::string(w[i] + 1, '-') + "|");
-  os << "\n";
-  for (const auto& r : rows) line(r);
-}
 
 std::string csvQuote(const std::string& s) {
   if (s.find_first_of(",\"\n") == std::string::npos) return s;

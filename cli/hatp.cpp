@@ -11,7 +11,11 @@
 #include "hatp/hddl.hpp"
 #include "hatp/model.hpp"
 #include "hatp/plan_io.hpp"
+#include "hatp/plan_render.hpp"
+#include "hatp/planning.hpp"
 #include "hatp/search.hpp"
+#include "hatp/social_rules.hpp"
+#include "hatp/streams.hpp"
 #include "hatp/verify.hpp"
 
 namespace {
@@ -22,6 +26,7 @@ struct LoadOptions {
   std::vector<std::string> states;
   std::vector<std::string> functions;
   std::vector<std::string> plugins;
+  nlohmann::json socialRules = nullptr;  // request rule overrides ("add" texts are compiled in)
 };
 
 bool readFile(const std::string& path, std::string& out) {
@@ -93,6 +98,13 @@ std::shared_ptr<const hatp::Model> load(const LoadOptions& o, hatp::FunctionRegi
     input.states.push_back({s, std::move(text)});
   }
   input.functionBindings = o.functions;
+  try {
+    hatp::addRequestRules(input, o.socialRules);
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "hatp: --social-rules: " << e.what() << "\n";
+    exitCode = 2;
+    return nullptr;
+  }
   if (!loadPlugins(o, registry, exitCode)) return nullptr;
   try {
     auto model = hatp::compileModel(input, registry);
@@ -151,9 +163,31 @@ struct PlanOptions {
   int64_t nodeLimit = 0;
   uint32_t depthLimit = 10000;
   bool json = false;
-  std::string format = "text";  // text, json or ipc
+  std::string format = "text";  // text, json, ipc, dot or svg
   bool modeGiven = false;
+  std::string socialRules;  // JSON overrides, or @FILE holding them
+  bool noSocialRules = false;
 };
+
+// Reads --social-rules (JSON text or @FILE) into `out`; false after printing why not.
+bool parseSocialRules(const PlanOptions& po, nlohmann::json& out) {
+  if (po.noSocialRules) {
+    out = false;
+    return true;
+  }
+  if (po.socialRules.empty()) return true;
+  std::string text = po.socialRules;
+  if (text[0] == '@' && !readFile(text.substr(1), text)) {
+    std::cerr << "hatp: cannot read social rules file '" << po.socialRules.substr(1) << "'\n";
+    return false;
+  }
+  out = nlohmann::json::parse(text, nullptr, false);
+  if (out.is_discarded() || !out.is_object()) {
+    std::cerr << "hatp: --social-rules takes a JSON object (or @FILE holding one)\n";
+    return false;
+  }
+  return true;
+}
 
 hatp::SearchOptions searchOptions(const PlanOptions& po) {
   hatp::SearchOptions options;
@@ -164,21 +198,77 @@ hatp::SearchOptions searchOptions(const PlanOptions& po) {
   return options;
 }
 
-// Prints a result in the chosen format; the IPC format writes only the plan to stdout.
-void printResult(const hatp::Model& model, const hatp::SearchResult& result, const PlanOptions& po,
-                 const std::string& goalText) {
-  if (po.format == "ipc") {
-    if (result.plan) std::cout << hatp::planToIpc(model, *result.plan);
+// The team view in a few lines: one stream per agent, the makespan, the rules' scores.
+std::string teamText(const nlohmann::json& out) {
+  std::ostringstream o;
+  if (out.contains("streams")) {
+    o << "streams (makespan " << out["makespan"].get<double>() << "):\n";
+    for (const auto& [agent, ids] : out["streams"].items()) {
+      o << "  " << agent << ":";
+      for (const auto& id : ids) o << " " << id.get<int64_t>();
+      const auto& m = out["metrics"][agent];
+      o << "  (busy " << m["busy"].get<double>() << ", waiting " << m["waiting_on_others"].get<double>()
+        << ")\n";
+    }
+    size_t cross = 0, waits = 0;
+    for (const auto& l : out["links"]) {
+      cross += l["cross_stream"].get<bool>();
+      waits += l["synchronises"].get<bool>();
+    }
+    o << "causal links: " << out["links"].size() << " (" << cross << " between streams, " << waits
+      << " making an agent wait for another)\n";
+  }
+  if (out.contains("social_rules")) {
+    const auto& sr = out["social_rules"];
+    o << "social rules:";
+    if (sr["rules"].empty()) o << " none";
+    o << "\n";
+    for (const auto& r : sr["rules"]) {
+      o << "  " << r["name"].get<std::string>() << " (" << r["kind"].get<std::string>() << ", "
+        << (r["enabled"].get<bool>() ? r["mode"].get<std::string>() : std::string("off")) << ")";
+      if (!r["score"].is_null())
+        o << ": " << (r["score"]["satisfied"].get<bool>() ? "satisfied" : "violated")
+          << ", penalty " << r["score"]["penalty"].get<double>();
+      o << ", rejected " << r["rejected_prefixes"].get<uint64_t>() << " partial and "
+        << r["rejected_plans"].get<uint64_t>() << " complete plans\n";
+    }
+  }
+  return o.str();
+}
+
+// Prints a result in the chosen format; the IPC, DOT and SVG formats write only the plan to
+// stdout and the status to stderr.
+int printResult(const hatp::Model& model, const hatp::State& initial, const hatp::PlanningOutcome& run,
+                const PlanOptions& po, const std::string& goalText) {
+  const hatp::SearchResult& result = run.result;
+  auto statusLine = [&] {
     std::cerr << "status: " << hatp::statusName(result.status);
     if (!result.error.empty()) std::cerr << " (" << result.error << ")";
     std::cerr << ", nodes " << result.stats.nodes << ", " << result.stats.milliseconds << " ms\n";
+  };
+  if (po.format == "ipc") {
+    if (result.plan) std::cout << hatp::planToIpc(model, *result.plan);
+    statusLine();
+  } else if (po.format == "dot" || po.format == "svg") {
+    if (result.plan) {
+      try {
+        hatp::TeamPlan team = hatp::analysePlan(model, initial, *result.plan);
+        std::cout << (po.format == "dot" ? hatp::teamPlanToDot(model, *result.plan, team)
+                                         : hatp::teamPlanToSvg(model, *result.plan, team));
+      } catch (const std::exception& e) {
+        std::cerr << "hatp: cannot draw the team view: " << e.what() << "\n";
+        return 4;
+      }
+    }
+    statusLine();
   } else if (po.json || po.format == "json") {
-    nlohmann::json out = hatp::resultToJson(model, result);
+    nlohmann::json out = run.json;
     out["goal"] = goalText;
     std::cout << out.dump(2) << "\n";
   } else {
-    std::cout << "goal: " << goalText << "\n" << hatp::resultToText(model, result);
+    std::cout << "goal: " << goalText << "\n" << hatp::resultToText(model, result) << teamText(run.json);
   }
+  return exitCodeFor(result.status);
 }
 
 int runHddlPlan(const LoadOptions& lo, PlanOptions po) {
@@ -191,17 +281,21 @@ int runHddlPlan(const LoadOptions& lo, PlanOptions po) {
   std::string goalText;
   for (const auto& g : problem.goal) goalText += (goalText.empty() ? "" : "; ") + g.text;
   hatp::State state(*problem.model);
-  hatp::SearchResult result = hatp::search(*problem.model, state, problem.goal, searchOptions(po));
-  printResult(*problem.model, result, po, goalText);
-  return exitCodeFor(result.status);
+  hatp::PlanningRequest request;
+  request.search = searchOptions(po);
+  // IPC plans are long and have no agents: the team view only when it is asked for.
+  request.analyseTeam = po.format == "json" || po.json;
+  hatp::PlanningOutcome run = hatp::planForTeam(*problem.model, state, problem.goal, request);
+  return printResult(*problem.model, state, run, po, goalText);
 }
 
-int runPlan(const LoadOptions& lo, const PlanOptions& po) {
+int runPlan(LoadOptions lo, const PlanOptions& po) {
   if (!lo.hddl.empty()) return runHddlPlan(lo, po);
   if (po.goal.empty()) {
     std::cerr << "hatp: --goal is required for an HATP domain\n";
     return 2;
   }
+  if (!parseSocialRules(po, lo.socialRules)) return 2;
   hatp::FunctionRegistry registry;
   int code = 0;
   auto model = load(lo, registry, code);
@@ -214,9 +308,17 @@ int runPlan(const LoadOptions& lo, const PlanOptions& po) {
     return 2;
   }
   hatp::State state(*model);
-  hatp::SearchResult result = hatp::search(*model, state, goal, searchOptions(po));
-  printResult(*model, result, po, po.goal);
-  return exitCodeFor(result.status);
+  hatp::PlanningRequest request;
+  request.search = searchOptions(po);
+  request.socialRules = lo.socialRules;
+  hatp::PlanningOutcome run;
+  try {
+    run = hatp::planForTeam(*model, state, goal, std::move(request));
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "hatp: --social-rules: " << e.what() << "\n";
+    return 2;
+  }
+  return printResult(*model, state, run, po, po.goal);
 }
 
 }  // namespace
@@ -239,8 +341,14 @@ int main(int argc, char** argv) {
   plan->add_option("--mode", planOpts.mode,
                    "first or optimal (default: optimal; first with --hddl)")
       ->check(CLI::IsMember({"first", "optimal"}));
-  plan->add_option("--format", planOpts.format, "text, json or ipc (the IPC 2020 plan format)")
-      ->check(CLI::IsMember({"text", "json", "ipc"}));
+  plan->add_option("--format", planOpts.format,
+                   "text, json, ipc (the IPC 2020 plan format), dot (streams as Graphviz "
+                   "clusters) or svg (a Gantt chart of the streams)")
+      ->check(CLI::IsMember({"text", "json", "ipc", "dot", "svg"}));
+  plan->add_option("--social-rules", planOpts.socialRules,
+                   "social rule overrides as JSON, or @FILE (docs/language.md, Social rules)");
+  plan->add_flag("--no-social-rules", planOpts.noSocialRules,
+                 "plan without the domain's social rules");
   plan->add_option("--time-limit-ms", planOpts.timeLimitMs, "stop after this time, keep the best plan");
   plan->add_option("--node-limit", planOpts.nodeLimit, "stop after this many expansions");
   plan->add_option("--depth-limit", planOpts.depthLimit, "maximum nesting of decompositions");

@@ -12,6 +12,7 @@ add_library(hatp_planner
   src/streams.cpp
   src/plan_render.cpp
   src/social_rules.cpp
+  src/planning.cpp
 )
 target_include_directories(hatp_planner PUBLIC include)
 target_link_libraries(hatp_planner PUBLIC nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})

@@ -44,4 +44,26 @@ contains "diagnostic names the place" "$TMP/broken" "broken.hatp:1:36: error: ex
 
 "$HATP" plan "$D" -s "$P" -g 'Transport(C1,P21); Transport(C2,P22)' -f costToMove=0 > "$TMP/free"; check "--function override" 0 $?
 contains "--function changes the cost" "$TMP/free" "cost: 12"
+# The team view and the social rules (the clean-table domain declares a hard PutDownForHuman).
+CD="$SRC/examples/cleantable/cleantable.hatp"; CP="$SRC/examples/cleantable/problem.hatp"
+"$HATP" plan "$D" -s "$P" -g 'Transport(C1,P21); Transport(C2,P22)' > "$TMP/streams"; check "text plan" 0 $?
+contains "text shows R1's stream" "$TMP/streams" "  R1: 1 2 3 5 7 8 9"
+contains "text shows the makespan" "$TMP/streams" "streams (makespan 19)"
+"$HATP" plan "$D" -s "$P" -g 'Transport(C1,P21); Transport(C2,P22)' --format dot > "$TMP/plan.dot"; check "--format dot" 0 $?
+contains "dot has a cluster per agent" "$TMP/plan.dot" 'label="K2";'
+"$HATP" plan "$D" -s "$P" -g 'Transport(C1,P21); Transport(C2,P22)' --format svg > "$TMP/plan.svg" 2>/dev/null; check "--format svg" 0 $?
+contains "svg is an SVG document" "$TMP/plan.svg" '<svg xmlns="http://www.w3.org/2000/svg"'
+contains "svg has R1's lane" "$TMP/plan.svg" 'font-weight="bold">R1</text>'
+"$HATP" plan "$CD" -s "$CP" -g 'CleanTable(TABLE1)' > "$TMP/rules"; check "rules on by default" 0 $?
+contains "the hard rule makes the handover win" "$TMP/rules" "GiveObject(PR2, BOOK1, HUMAN1)"
+contains "cost with the rule" "$TMP/rules" "cost: 15"
+contains "the rule's report" "$TMP/rules" "PutDownForHuman (undesirable_sequence, hard): satisfied"
+"$HATP" plan "$CD" -s "$CP" -g 'CleanTable(TABLE1)' --no-social-rules > "$TMP/norules"; check "--no-social-rules" 0 $?
+contains "without rules the put-down plan is cheaper" "$TMP/norules" "cost: 14"
+"$HATP" plan "$CD" -s "$CP" -g 'CleanTable(TABLE1)' --social-rules '{"disable": ["PutDownForHuman"]}' --json > "$TMP/off.json"; check "--social-rules disable" 0 $?
+contains "disabled rule: cost 14" "$TMP/off.json" '"cost": 14'
+contains "JSON has the report" "$TMP/off.json" '"social_rules"'
+"$HATP" plan "$CD" -s "$CP" -g 'CleanTable(TABLE1)' --social-rules '{"disable": ["NoSuchRule"]}' > "$TMP/badrule" 2>&1; check "unknown rule is a usage error" 2 $?
+contains "unknown rule named" "$TMP/badrule" "NoSuchRule"
+"$HATP" plan "$CD" -s "$CP" -g 'CleanTable(TABLE1)' --social-rules '{nope' > "$TMP/badjson" 2>&1; check "bad JSON is a usage error" 2 $?
 exit $fail
