@@ -21,6 +21,7 @@ include(GoogleTest)
 
 add_subdirectory(planner)
 add_subdirectory(gtp)
+add_subdirectory(beliefs)
 add_subdirectory(examples)
 add_subdirectory(cli)
 add_subdirectory(server)

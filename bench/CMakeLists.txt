@@ -18,3 +18,6 @@ set_tests_properties(streams_bench_quick PROPERTIES TIMEOUT 120)
 
 # hatp_ipc_bench: the IPC 2020 total-order track (bench/ipc/README.md).
 add_subdirectory(ipc)
+
+# beliefs_bench: belief-aware planning on the cube-stacking scenarios (bench/beliefs).
+add_subdirectory(beliefs)

@@ -194,6 +194,13 @@ class Parser {
         acceptPunct(";");
         continue;
       }
+      // A problem may say what the agents believe (belief-aware planning, beliefs/).
+      if (isIdent("beliefs") && peek_.kind == Tok::Punct && peek_.text == "{") {
+        Token kw = take();
+        extension(out, kw);
+        acceptPunct(";");
+        continue;
+      }
       factStatement(out, false);
     }
   }

@@ -55,9 +55,14 @@ struct StepRec {
   uint32_t tree;
   uint32_t alternative;
   uint32_t attachBegin;
+  bool inserted;
 };
 
-enum class ChoiceKind : uint8_t { Order, Method, Bind, ActionAlt };
+enum class ChoiceKind : uint8_t { Order, Method, Bind, ActionAlt, Repair };
+
+// applyAction's `repair` argument: a fresh action, proposal k of a hook (resumed), the action
+// again after a proposal ran, or an action of a proposal.
+constexpr uint32_t kFresh = kNone, kRepaired = kNone - 1, kInserted = kNone - 2;
 
 struct Choice {
   ChoiceKind kind;
@@ -77,8 +82,9 @@ struct Choice {
   uint32_t env;           // Bind
   uint32_t candidates, count, pos;  // Bind: candidate list in values
   uint32_t treeNode;      // Bind: the decomposition's tree node
-  uint32_t alternative;   // ActionAlt: next alternative
+  uint32_t alternative;   // ActionAlt: next alternative; Repair: the action's alternative
   uint32_t depth;         // Method/Bind: nesting depth of the body to push
+  uint32_t repair;        // Repair: the next proposal to try
 };
 
 class Engine {
@@ -92,6 +98,7 @@ class Engine {
     tree_.reserve(256);
     view_.reserve(128);
     best_ = options.costBound;
+    for (ActionHook* hook : options.hooks) wantsWrites_ = wantsWrites_ || hook->wantsWrites();
   }
 
   SearchResult run() {
@@ -273,6 +280,12 @@ class Engine {
         return applyAction(copy.task, copy.args, copy.argc, copy.cont, copy.parentTree,
                            copy.alternative);
       }
+      case ChoiceKind::Repair: {
+        Choice copy = c;
+        choices_.pop_back();
+        return applyAction(copy.task, copy.args, copy.argc, copy.cont, copy.parentTree,
+                           copy.alternative, copy.repair);
+      }
     }
     return false;
   }
@@ -438,12 +451,14 @@ class Engine {
 
   // ------------------------------------------------------------ actions
   bool applyAction(uint32_t actionId, uint32_t args, uint32_t argc, uint32_t cont,
-                   uint32_t parentTree, uint32_t alternative) {
+                   uint32_t parentTree, uint32_t alternative, uint32_t repair = kFresh) {
     const ActionSchema& a = m_.actions[actionId];
     if (!argsFit(a.params, args)) return false;
+    const uint32_t valuesAtStart = static_cast<uint32_t>(values_.size());
+    const uint32_t attachAtStart = static_cast<uint32_t>(attachments_.size());
     // An action whose predicates may offer another geometric instance is a choice point:
     // if it fails now or later, the same action is retried with the next alternative.
-    bool canRetry = a.callsPredicates && alternative + 1 < opt_.maxAlternatives;
+    bool canRetry = repair == kFresh && a.callsPredicates && alternative + 1 < opt_.maxAlternatives;
     if (canRetry) {
       Choice& c = pushChoice(ChoiceKind::ActionAlt);
       c.task = actionId;
@@ -475,13 +490,34 @@ class Engine {
       return false;
     }
     double duration = eval_.number(a.duration, &values_[frame], 1.0);
+    StepView view{actionId, std::span<const Value>(&values_[args], argc), cost, duration};
+    if (!opt_.hooks.empty()) {
+      bool mayRepair = repair != kRepaired && repair != kInserted;
+      if (mayRepair) insertions_.clear();
+      bool admitted = true;
+      for (ActionHook* hook : opt_.hooks)
+        if (!hook->beforeApply(view, state_, mayRepair ? &insertions_ : nullptr)) {
+          admitted = false;
+          break;
+        }
+      if (!admitted)
+        return mayRepair && runProposal(actionId, args, argc, cont, parentTree, alternative,
+                                        repair == kFresh ? 0 : repair, valuesAtStart,
+                                        attachAtStart);
+    }
     uint32_t stepIndex = static_cast<uint32_t>(steps_.size());
     uint32_t node = addTree({parentTree, true, actionId, args, argc, kNone, -1, 0, 0, stepIndex});
-    steps_.push_back({actionId, args, argc, cost, duration, node, alternative, attachBegin});
+    steps_.push_back(
+        {actionId, args, argc, cost, duration, node, alternative, attachBegin, repair == kInserted});
     cost_ += cost;
+    if (wantsWrites_) {
+      effectLog_.clear();
+      eval_.log = &effectLog_;
+    }
     eval_.applyEffects(a.effectsBegin, a.effectsEnd, &values_[frame]);
-    StepView view{actionId, std::span<const Value>(&values_[args], argc), cost, duration};
+    eval_.log = nullptr;
     view_.push_back(view);
+    if (wantsWrites_) view.writes = effectLog_.writes;
     for (ActionHook* hook : opt_.hooks)
       if (!hook->afterApply(view, state_)) return false;
     if (opt_.judge) {
@@ -496,8 +532,46 @@ class Engine {
         return false;
       }
     }
-    cur_ = cont;
+    if (repair != kInserted) cur_ = cont;
     return true;
+  }
+
+  // A hook blocked the action and proposed actions to run first: runs proposal k (a choice
+  // point over the remaining ones), then the action again, which may not be repaired twice.
+  bool runProposal(uint32_t actionId, uint32_t args, uint32_t argc, uint32_t cont,
+                   uint32_t parentTree, uint32_t alternative, uint32_t k, uint32_t valuesAtStart,
+                   uint32_t attachAtStart) {
+    if (k >= insertions_.proposals()) return false;
+    if (k + 1 < insertions_.proposals()) {
+      Choice& c = pushChoice(ChoiceKind::Repair);
+      // As at the start of applyAction: resuming evaluates the action from scratch.
+      c.valuesTop = valuesAtStart;
+      c.attachTop = attachAtStart;
+      c.task = actionId;
+      c.args = args;
+      c.argc = argc;
+      c.cont = cont;
+      c.parentTree = parentTree;
+      c.alternative = alternative;
+      c.repair = k + 1;
+    }
+    values_.resize(valuesAtStart);
+    attachments_.resize(attachAtStart);
+    // The proposal's arguments move to the value stack; inserted actions cannot propose, so
+    // insertions_ stays as it is while they run.
+    uint32_t begin = insertions_.first(k), end = insertions_.last(k);
+    uint32_t argPos = static_cast<uint32_t>(values_.size());
+    for (uint32_t i = begin; i < end; ++i) {
+      auto insArgs = insertions_.args(i);
+      values_.insert(values_.end(), insArgs.begin(), insArgs.end());
+    }
+    for (uint32_t i = begin; i < end; ++i) {
+      uint32_t n = static_cast<uint32_t>(insertions_.args(i).size());
+      if (!applyAction(insertions_.action(i), argPos, n, kNone, parentTree, 0, kInserted))
+        return false;
+      argPos += n;
+    }
+    return applyAction(actionId, args, argc, cont, parentTree, alternative, kRepaired);
   }
 
   // values_ may have moved since earlier views were taken.
@@ -546,6 +620,7 @@ class Engine {
       pa.duration = s.duration;
       pa.treeNode = s.tree;
       pa.alternative = s.alternative;
+      pa.inserted = s.inserted;
       plan.actions.push_back(std::move(pa));
     }
     for (size_t i = 0; i < steps_.size(); ++i) {
@@ -599,6 +674,9 @@ class Engine {
   std::vector<StepView> view_;
   std::vector<std::shared_ptr<const Attachment>> attachments_;
   std::vector<std::pair<double, Value>> keys_;
+  ActionInsertions insertions_;
+  AccessLog effectLog_;
+  bool wantsWrites_ = false;
   uint32_t cur_ = 0;
   double cost_ = 0;
   double best_;

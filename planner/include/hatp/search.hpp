@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "hatp/eval.hpp"
 #include "hatp/model.hpp"
 #include "hatp/state.hpp"
 
@@ -38,6 +39,7 @@ struct PlanAction {
   uint32_t treeNode = kNone;
   uint32_t alternative = 0;  // which geometric alternative the predicates were asked for
   std::vector<std::shared_ptr<const Attachment>> attachments;
+  bool inserted = false;  // run by a hook's proposal (ActionInsertions), not by a method
 };
 
 struct PlanTreeNode {
@@ -77,6 +79,9 @@ struct StepView {
   uint32_t action;
   std::span<const Value> args;
   double cost, duration;
+  // ActionHook::afterApply only, for hooks that want them: the (attribute, entity) pairs the
+  // action's effects wrote.
+  std::span<const AccessLog::Access> writes = {};
 };
 
 // Judges plans for rules the methods do not encode (social rules).
@@ -92,13 +97,57 @@ class PlanJudge {
   virtual double prefixPenalty() const { return 0; }
 };
 
+// Ground actions a hook proposes to run before an action it blocks (belief synchronisation:
+// tell the actor what it must know first). Each proposal is one alternative; the search tries
+// them in order and branch and bound keeps the cheapest plan. Flat, reused between calls.
+class ActionInsertions {
+ public:
+  void clear() {
+    actions_.clear();
+    argBegin_.assign(1, 0);
+    proposalBegin_.assign(1, 0);
+    args_.clear();
+  }
+  // Appends an action to the proposal being built; endProposal() closes it.
+  void add(uint32_t action, std::span<const Value> args) {
+    actions_.push_back(action);
+    args_.insert(args_.end(), args.begin(), args.end());
+    argBegin_.push_back(static_cast<uint32_t>(args_.size()));
+  }
+  void endProposal() {
+    if (actions_.size() > proposalBegin_.back())
+      proposalBegin_.push_back(static_cast<uint32_t>(actions_.size()));
+  }
+  size_t proposals() const { return proposalBegin_.size() - 1; }
+  // Actions [first, last) of proposal k, as indices for action() and args().
+  uint32_t first(size_t k) const { return proposalBegin_[k]; }
+  uint32_t last(size_t k) const { return proposalBegin_[k + 1]; }
+  uint32_t action(uint32_t i) const { return actions_[i]; }
+  std::span<const Value> args(uint32_t i) const {
+    return std::span<const Value>(args_.data() + argBegin_[i], argBegin_[i + 1] - argBegin_[i]);
+  }
+
+ private:
+  std::vector<uint32_t> actions_, argBegin_{0}, proposalBegin_{0};
+  std::vector<Value> args_;
+};
+
 // Observes applied actions (belief states, geometry). Changes must be undone through
 // State::pushUndo so that backtracking restores them with the world.
 class ActionHook {
  public:
   virtual ~ActionHook() = default;
+  // Once the action's preconditions hold in `state`, before its effects; false blocks it.
+  // When it blocks, a hook may add proposals to `insert` (null for an action that is itself
+  // inserted): the search then runs a proposal's actions first and tries the action again.
+  virtual bool beforeApply(const StepView& step, State& state, ActionInsertions* insert) {
+    (void)step, (void)state, (void)insert;
+    return true;
+  }
   // After the action's effects; false rejects the action (e.g. geometrically infeasible).
   virtual bool afterApply(const StepView& step, State& state) = 0;
+  // True to receive StepView::writes in afterApply (costs a log of the effects).
+  virtual bool wantsWrites() const { return false; }
 };
 
 struct SearchOptions {
