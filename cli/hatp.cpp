@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "embedded_examples.hpp"
+#include "hatp/beliefs/extension.hpp"
 #include "hatp/hddl.hpp"
 #include "hatp/model.hpp"
 #include "hatp/plan_io.hpp"
@@ -167,7 +168,57 @@ struct PlanOptions {
   bool modeGiven = false;
   std::string socialRules;  // JSON overrides, or @FILE holding them
   bool noSocialRules = false;
+  bool beliefAware = false;  // --belief-aware (beliefs/, docs/beliefs.md)
 };
+
+// Compiles the domain's observability and beliefs blocks, printing diagnostics; null when they
+// are wrong, or (if `required`) absent.
+std::shared_ptr<const hatp::beliefs::BeliefModel> loadBeliefs(const hatp::Model& model,
+                                                              bool required) {
+  try {
+    auto bm = hatp::beliefs::compileBeliefModel(model);
+    printDiagnostics(bm->warnings);
+    if (required && !bm->declared) {
+      std::cerr << "hatp: --belief-aware: the domain has no 'observability' block "
+                   "(docs/beliefs.md)\n";
+      return nullptr;
+    }
+    return bm;
+  } catch (const hatp::DiagnosticError& e) {
+    printDiagnostics(e.diagnostics());
+    return nullptr;
+  }
+}
+
+// The belief annotations in a few lines: the sync actions and the divergences that matter.
+std::string beliefsText(const nlohmann::json& out) {
+  if (!out.contains("beliefs") || !out["beliefs"].contains("steps")) return "";
+  const auto& b = out["beliefs"];
+  std::ostringstream o;
+  o << "belief sync actions:";
+  if (b["sync_actions"].empty()) o << " none";
+  for (const auto& id : b["sync_actions"]) o << " " << id.get<int64_t>();
+  o << "\n";
+  for (const auto& blocked : b["blocked"])
+    o << "  action " << blocked["action"] << " is not applicable in the beliefs of "
+      << blocked["agent"].get<std::string>() << "\n";
+  auto text = [](const nlohmann::json& v) { return v.is_string() ? v.get<std::string>() : v.dump(); };
+  for (const auto& step : b["steps"]) {
+    for (const auto& [agent, list] : step["divergences"].items())
+      for (const auto& d : list) {
+        if (!d["matters"].get<bool>()) continue;
+        o << "  " << (step["after"].is_null() ? std::string("initially")
+                                              : "after action " + step["after"].dump())
+          << ": " << agent << " believes " << d["entity"].get<std::string>() << "."
+          << d["attribute"].get<std::string>() << " = "
+          << (d["known"].get<bool>() ? text(d["belief"]) : std::string("(unknown)")) << " (is "
+          << text(d["world"]) << "), needed by action " << d["needed_by"].dump();
+        if (!d["synced_by"].is_null()) o << ", told by action " << d["synced_by"].dump();
+        o << "\n";
+      }
+  }
+  return o.str();
+}
 
 // Reads --social-rules (JSON text or @FILE) into `out`; false after printing why not.
 bool parseSocialRules(const PlanOptions& po, nlohmann::json& out) {
@@ -266,7 +317,8 @@ int printResult(const hatp::Model& model, const hatp::State& initial, const hatp
     out["goal"] = goalText;
     std::cout << out.dump(2) << "\n";
   } else {
-    std::cout << "goal: " << goalText << "\n" << hatp::resultToText(model, result) << teamText(run.json);
+    std::cout << "goal: " << goalText << "\n" << hatp::resultToText(model, result) << teamText(run.json)
+              << beliefsText(run.json);
   }
   return exitCodeFor(result.status);
 }
@@ -290,6 +342,10 @@ int runHddlPlan(const LoadOptions& lo, PlanOptions po) {
 }
 
 int runPlan(LoadOptions lo, const PlanOptions& po) {
+  if (!lo.hddl.empty() && po.beliefAware) {
+    std::cerr << "hatp: --belief-aware needs an HATP domain (observability block)\n";
+    return 2;
+  }
   if (!lo.hddl.empty()) return runHddlPlan(lo, po);
   if (po.goal.empty()) {
     std::cerr << "hatp: --goal is required for an HATP domain\n";
@@ -311,6 +367,13 @@ int runPlan(LoadOptions lo, const PlanOptions& po) {
   hatp::PlanningRequest request;
   request.search = searchOptions(po);
   request.socialRules = lo.socialRules;
+  std::unique_ptr<hatp::beliefs::BeliefExtension> beliefs;
+  if (po.beliefAware) {
+    auto bm = loadBeliefs(*model, true);
+    if (!bm) return 1;
+    beliefs = std::make_unique<hatp::beliefs::BeliefExtension>(bm);
+    request.extensions.push_back(beliefs.get());
+  }
   hatp::PlanningOutcome run;
   try {
     run = hatp::planForTeam(*model, state, goal, std::move(request));
@@ -349,6 +412,9 @@ int main(int argc, char** argv) {
                    "social rule overrides as JSON, or @FILE (docs/language.md, Social rules)");
   plan->add_flag("--no-social-rules", planOpts.noSocialRules,
                  "plan without the domain's social rules");
+  plan->add_flag("--belief-aware", planOpts.beliefAware,
+                 "plan with each agent's beliefs: the domain's observability block, inform "
+                 "actions where a false belief blocks an agent (docs/beliefs.md)");
   plan->add_option("--time-limit-ms", planOpts.timeLimitMs, "stop after this time, keep the best plan");
   plan->add_option("--node-limit", planOpts.nodeLimit, "stop after this many expansions");
   plan->add_option("--depth-limit", planOpts.depthLimit, "maximum nesting of decompositions");
@@ -390,6 +456,7 @@ int main(int argc, char** argv) {
     int code = 0;
     auto model = load(checkLoad, registry, code);
     if (!model) return code;
+    if (!loadBeliefs(*model, false)) return 1;
     std::cout << checkLoad.domain << ": ok (" << model->types.size() << " types, "
               << model->entities.size() << " entities, " << model->actions.size() << " actions, "
               << model->methods.size() << " methods, " << model->warnings.size() << " warnings)\n";
