@@ -9,6 +9,7 @@ add_library(hatp_planner
   src/plan_io.cpp
   src/verify.cpp
   src/hddl.cpp
+  src/hddl_verify.cpp
   src/streams.cpp
   src/plan_render.cpp
   src/social_rules.cpp

@@ -35,6 +35,8 @@ struct Agenda {
   uint32_t tree;                    // tree node of the task this body decomposes
   uint32_t depth;
   uint32_t next;                    // continuation, kNone at the root
+  uint32_t method = kNone;          // the body's method (network hashing)
+  uint64_t hash = 0;                // the remaining task network, computed on demand (0: not yet)
 };
 
 struct TreeRec {
@@ -46,6 +48,8 @@ struct TreeRec {
   int32_t decomposition;
   uint32_t env, envSize;
   uint32_t step;
+  uint32_t path = kNone;  // compound: its expansion's entry in Engine::path_
+  uint64_t state = 0;     // compound: the state's fingerprint when it was decomposed
 };
 
 struct StepRec {
@@ -84,7 +88,17 @@ struct Choice {
   uint32_t treeNode;      // Bind: the decomposition's tree node
   uint32_t alternative;   // ActionAlt: next alternative; Repair: the action's alternative
   uint32_t depth;         // Method/Bind: nesting depth of the body to push
+  uint32_t pathTop;       // height of Engine::path_
+  uint32_t pathIndex;     // Method: the expansion's entry in Engine::path_, or kNone
   uint32_t repair;        // Repair: the next proposal to try
+};
+
+// Where a SELECT takes its candidates from: every entity of the type, or the set or the atom
+// one of its condition's conjuncts ties the variable to.
+struct BindGen {
+  enum Kind : uint8_t { All, Set, Atom } kind = All;
+  AttrId attr = kNone;
+  uint32_t object = kNone;  // expression
 };
 
 class Engine {
@@ -98,6 +112,21 @@ class Engine {
     tree_.reserve(256);
     view_.reserve(128);
     best_ = options.costBound;
+    // The loop check and the failure cache know the world state only (not a judge's or a
+    // hook's), and mode All wants every plan, loops included.
+    bool worldOnly = !options.judge && options.hooks.empty() && options.mode != SearchMode::All;
+    loopCheck_ = options.loopCheck && worldOnly;
+    // A failure under branch and bound depends on the cost so far: mode First only.
+    cache_ = options.failureCacheEntries > 0 && worldOnly && options.mode == SearchMode::First &&
+             options.costBound == std::numeric_limits<double>::infinity();
+    if (cache_) {
+      // Starts small and doubles while it fills, up to the size asked for: small problems do
+      // not pay for clearing a large table.
+      failuresMax_ = std::bit_ceil(std::clamp<uint32_t>(options.failureCacheEntries, 2, 1u << 30));
+      failures_.assign(std::min<size_t>(failuresMax_, 4096), 0);
+    }
+    if (loopCheck_) pathTable_.assign(256, kNone);
+    if (options.indexedBindings) prepareBindings();
     for (ActionHook* hook : options.hooks) wantsWrites_ = wantsWrites_ || hook->wantsWrites();
   }
 
@@ -202,7 +231,12 @@ class Engine {
     values_.resize(values_.size() + t.argsCount);
     for (uint32_t k = 0; k < t.argsCount; ++k)
       values_[args + k] = eval_.eval(m_.lists[t.argsBegin + k], &values_[a.env]);
-    uint32_t cont = pushAgenda({a.body, a.env, a.done | (uint64_t(1) << i), a.tree, a.depth, a.next});
+    uint64_t done = a.done | (uint64_t(1) << i);
+    // The body's last subtask continues with the body's continuation (tail call): the agenda
+    // stays short and a tail-recursive task meets the same continuation again.
+    uint32_t cont = done == a.body->allTasks
+                        ? a.next
+                        : pushAgenda({a.body, a.env, done, a.tree, a.depth, a.next, a.method});
     if (t.primitive) return applyAction(t.id, args, t.argsCount, cont, a.tree, 0);
     return expandTask(t.id, args, t.argsCount, cont, a.tree, a.depth + 1);
   }
@@ -222,6 +256,8 @@ class Engine {
     c.treeTop = static_cast<uint32_t>(tree_.size());
     c.attachTop = static_cast<uint32_t>(attachments_.size());
     c.viewTop = static_cast<uint32_t>(view_.size());
+    c.pathTop = static_cast<uint32_t>(path_.size());
+    c.pathIndex = kNone;
     c.cost = cost_;
     choices_.push_back(c);
     return choices_.back();
@@ -236,6 +272,7 @@ class Engine {
     attachments_.resize(c.attachTop);
     view_.resize(c.viewTop);
     cost_ = c.cost;
+    while (path_.size() > c.pathTop) popPath();
   }
 
   // Resumes the most recent choice point with an untried alternative.
@@ -295,10 +332,31 @@ class Engine {
                   uint32_t parentTree, uint32_t depth) {
     if (depth > opt_.depthLimit) {
       result_.stats.depthBoundHit = true;
+      taint(-1);
       return false;
+    }
+    if (opt_.pruneRepeatedAncestors && repeatsAncestor(compound, args, argc, parentTree))
+      return false;
+    uint32_t pathIndex = kNone;
+    if (loopCheck_ || cache_) {
+      uint64_t key = networkKey(compound, args, argc, cont);
+      if (cache_ && failedBefore(key)) {
+        ++result_.stats.cacheHits;
+        return false;
+      }
+      if (loopCheck_) {
+        uint32_t j = findOnPath(key);
+        if (j != kNone) {
+          ++result_.stats.loopPrunes;
+          taint(j);
+          return false;
+        }
+      }
+      pathIndex = pushPath(key);
     }
     result_.stats.maxDepth = std::max(result_.stats.maxDepth, depth);
     Choice& c = pushChoice(ChoiceKind::Method);
+    c.pathIndex = pathIndex;
     c.task = compound;
     c.args = args;
     c.argc = argc;
@@ -374,7 +432,8 @@ class Engine {
       }
       uint32_t cont = c.cont, parentTree = c.parentTree, depth = c.depth;
       uint32_t node = addTree({parentTree, false, c.task, c.args, c.argc, methodId, di, env,
-                               std::max(ms.frameSize, c.argc), kNone});
+                               std::max(ms.frameSize, c.argc), kNone, c.pathIndex,
+                               state_.fingerprint()});
       if (lastAlternative(index, ct)) choices_.pop_back();
       return bindFrom(methodId, di, env, 0, cont, node, depth);
     }
@@ -402,7 +461,7 @@ class Engine {
     for (; k < d.bindings.size(); ++k) {
       const BindingSpec& b = d.bindings[k];
       uint32_t cands = static_cast<uint32_t>(values_.size());
-      uint32_t count = collectCandidates(b, env);
+      uint32_t count = collectCandidates(b, bindGen(methodId, di, k), env);
       if (count == 0) return false;
       values_[env + b.slot] = values_[cands];
       if (count == 1 || b.kind == BindKind::SelectOnce) {
@@ -421,16 +480,36 @@ class Engine {
       c.treeNode = node;
       c.depth = depth;
     }
-    cur_ = pushAgenda({&d, env, 0, node, depth, cont});
+    cur_ = pushAgenda({&d, env, 0, node, depth, cont, methodId});
     return true;
   }
 
-  uint32_t collectCandidates(const BindingSpec& b, uint32_t env) {
+  uint32_t collectCandidates(const BindingSpec& b, const BindGen& g, uint32_t env) {
     uint32_t start = static_cast<uint32_t>(values_.size());
-    for (EntityId e : m_.types[b.type].members) {
+    auto consider = [&](Value e) {
       values_[env + b.slot] = e;
       if (eval_.test(b.condition, &values_[env])) values_.push_back(e);
-      if (b.kind == BindKind::SelectOnce && values_.size() > start) break;
+      return b.kind == BindKind::SelectOnce && values_.size() > start;
+    };
+    auto fits = [&](Value e) {
+      return e >= 0 && static_cast<size_t>(e) < m_.entities.size() &&
+             m_.isInstance(static_cast<EntityId>(e), b.type);
+    };
+    if (g.kind == BindGen::Set) {
+      // Sets are sorted by entity id, the types' member order: the same candidates, in order.
+      Value obj = eval_.eval(g.object, &values_[env]);
+      if (obj != kNull)
+        for (Value e : state_.set(g.attr, static_cast<EntityId>(obj)))
+          if (fits(e) && consider(e)) break;
+    } else if (g.kind == BindGen::Atom) {
+      Value obj = eval_.eval(g.object, &values_[env]);
+      if (obj != kNull) {
+        Value e = state_.atom(g.attr, static_cast<EntityId>(obj));
+        if (fits(e)) consider(e);
+      }
+    } else {
+      for (EntityId e : m_.types[b.type].members)
+        if (consider(e)) break;
     }
     uint32_t count = static_cast<uint32_t>(values_.size() - start);
     if (b.kind == BindKind::SelectOrdered && count > 1) {
@@ -660,6 +739,222 @@ class Engine {
     return s;
   }
 
+  // ------------------------------------------------------------ recursion: loops and failures
+  // The path: one entry per compound expansion on the current branch, in order; entry i's
+  // subtree is everything after it. minRef is the oldest entry a prune in that subtree relied
+  // on (-1: a depth cut): an entry's failure is context-free, so cacheable, when minRef >= i.
+  struct PathEntry {
+    uint64_t key;
+    int64_t minRef;
+    uint32_t slot;  // in pathTable_
+  };
+
+  static uint64_t mix(uint64_t x) {
+    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+    x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+    return x ^ (x >> 31);
+  }
+  static uint64_t combine(uint64_t h, uint64_t v) { return mix(h ^ (v + 0x9e3779b97f4a7c15ull + (h << 6))); }
+
+  // (state, task, arguments, continuation): never 0 (the empty cache slot).
+  uint64_t networkKey(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont) {
+    uint64_t h = combine(state_.fingerprint(), compound);
+    for (uint32_t k = 0; k < argc; ++k) h = combine(h, static_cast<uint64_t>(values_[args + k]));
+    return combine(h, agendaHash(cont)) | 1;
+  }
+
+  // The remaining task network from agenda entry i: its ground subtasks in order, then its
+  // continuation's. Memoised in the (immutable) entries.
+  uint64_t agendaHash(uint32_t i) {
+    hashChain_.clear();
+    for (uint32_t j = i; j != kNone && agenda_[j].hash == 0; j = agenda_[j].next) hashChain_.push_back(j);
+    uint64_t h = 0x51ed270b27d3a1f5ull;
+    if (!hashChain_.empty()) {
+      uint32_t after = agenda_[hashChain_.back()].next;
+      if (after != kNone) h = agenda_[after].hash;
+    } else if (i != kNone) {
+      return agenda_[i].hash;
+    }
+    for (size_t k = hashChain_.size(); k-- > 0;) {
+      Agenda& a = agenda_[hashChain_[k]];
+      h = bodyHash(a, h) | 1;
+      a.hash = h;
+    }
+    return h;
+  }
+
+  uint64_t bodyHash(const Agenda& a, uint64_t h) {
+    if (!a.body) return combine(combine(h, 0x726f6f74ull), a.done);
+    const DecompositionSchema& d = *a.body;
+    uint64_t open = d.allTasks & ~a.done;
+    if (!open) return h;
+    // A partial order's remaining tasks are identified by the body and what is done.
+    if (!d.totallyOrdered && std::popcount(open) > 1)
+      return combine(combine(combine(h, reinterpret_cast<uintptr_t>(&d)), a.done), frameHash(a));
+    // Total order: the ground tasks in execution order.
+    for (uint64_t done = a.done; open;) {
+      uint32_t i = 0;
+      for (uint64_t o = open; o; o &= o - 1) {
+        i = static_cast<uint32_t>(std::countr_zero(o));
+        if ((d.tasks[i].predecessors & ~done) == 0) break;
+      }
+      const TaskRef& t = d.tasks[i];
+      h = combine(h, (uint64_t(t.primitive) << 32) | t.id);
+      for (uint32_t k = 0; k < t.argsCount; ++k) {
+        uint32_t e = m_.lists[t.argsBegin + k];
+        const ExprNode& n = m_.exprs[e];
+        if (n.op == Op::Var)
+          h = combine(h, static_cast<uint64_t>(values_[a.env + n.a]));
+        else if (n.op == Op::Const)
+          h = combine(h, static_cast<uint64_t>(n.imm));
+        else  // evaluated when the task starts: the expression and its frame
+          h = combine(combine(h, e), frameHash(a));
+      }
+      done |= uint64_t(1) << i;
+      open &= ~(uint64_t(1) << i);
+    }
+    return h;
+  }
+
+  uint64_t frameHash(const Agenda& a) const {
+    uint64_t h = 0x6672616d65ull;
+    uint32_t size = a.method == kNone ? 0 : m_.methods[a.method].frameSize;
+    for (uint32_t k = 0; k < size; ++k) h = combine(h, static_cast<uint64_t>(values_[a.env + k]));
+    return h;
+  }
+
+  // A prune in the current subtree relied on path entry j (-1: on the depth bound).
+  void taint(int64_t j) {
+    if (!path_.empty()) path_.back().minRef = std::min(path_.back().minRef, j);
+  }
+
+  uint32_t findOnPath(uint64_t key) const {
+    const size_t mask = pathTable_.size() - 1;
+    for (size_t i = key & mask;; i = (i + 1) & mask) {
+      uint32_t p = pathTable_[i];
+      if (p == kNone) return kNone;
+      if (path_[p].key == key) return p;
+    }
+  }
+
+  void placeOnPath(uint32_t index) {
+    const size_t mask = pathTable_.size() - 1;
+    size_t i = path_[index].key & mask;
+    while (pathTable_[i] != kNone) i = (i + 1) & mask;
+    pathTable_[i] = index;
+    path_[index].slot = static_cast<uint32_t>(i);
+  }
+
+  // Linear probing with deletions in reverse insertion order needs no tombstones: the entry
+  // removed is always the last one placed.
+  uint32_t pushPath(uint64_t key) {
+    uint32_t index = static_cast<uint32_t>(path_.size());
+    path_.push_back({key, static_cast<int64_t>(index), 0});
+    if (loopCheck_) {
+      if (path_.size() * 2 > pathTable_.size()) {
+        pathTable_.assign(pathTable_.size() * 2, kNone);
+        for (uint32_t k = 0; k < path_.size(); ++k) placeOnPath(k);
+      } else {
+        placeOnPath(index);
+      }
+    }
+    return index;
+  }
+
+  // Backtracking past an expansion: its whole subtree failed.
+  void popPath() {
+    const PathEntry e = path_.back();
+    const auto index = static_cast<int64_t>(path_.size() - 1);
+    if (loopCheck_) pathTable_[e.slot] = kNone;
+    path_.pop_back();
+    if (cache_ && e.minRef >= index) recordFailure(e.key);
+    if (!path_.empty()) path_.back().minRef = std::min(path_.back().minRef, e.minRef);
+  }
+
+  void recordFailure(uint64_t key) {
+    if (++failureCount_ * 2 > failures_.size() && failures_.size() < failuresMax_) {
+      std::vector<uint64_t> old(failures_.size() * 2, 0);
+      old.swap(failures_);
+      failureCount_ = 1;
+      for (uint64_t k : old)
+        if (k) placeFailure(k), ++failureCount_;
+    }
+    placeFailure(key);
+  }
+
+  void placeFailure(uint64_t key) {
+    size_t i = key & (failures_.size() - 1) & ~size_t(1);
+    failures_[failures_[i] == 0 || failures_[i] == key ? i : i + 1] = key;
+  }
+
+  bool failedBefore(uint64_t key) const {
+    size_t i = key & (failures_.size() - 1) & ~size_t(1);
+    return failures_[i] == key || failures_[i + 1] == key;
+  }
+
+  // An ancestor (among the nearest kAncestorWalk) decomposed the same task with the same
+  // arguments in the same state.
+  bool repeatsAncestor(uint32_t compound, uint32_t args, uint32_t argc, uint32_t node) {
+    constexpr int kAncestorWalk = 256;
+    const uint64_t now = state_.fingerprint();
+    for (int n = 0; node != kNone && n < kAncestorWalk; node = tree_[node].parent, ++n) {
+      const TreeRec& r = tree_[node];
+      if (r.state != now || r.primitive || r.task != compound || r.argc != argc) continue;
+      if (!std::equal(values_.begin() + r.args, values_.begin() + r.args + argc,
+                      values_.begin() + args))
+        continue;
+      ++result_.stats.ancestorPrunes;
+      taint(r.path == kNone ? -1 : static_cast<int64_t>(r.path));
+      return true;
+    }
+    return false;
+  }
+
+  // ------------------------------------------------------------ indexed bindings
+  const BindGen& bindGen(uint32_t method, int32_t decomp, uint32_t k) const {
+    if (gens_.empty()) return allGen_;
+    return gens_[method][static_cast<size_t>(decomp)][k];
+  }
+
+  void prepareBindings() {
+    gens_.resize(m_.methods.size());
+    for (size_t mi = 0; mi < m_.methods.size(); ++mi)
+      for (const auto& d : m_.methods[mi].decompositions) {
+        gens_[mi].emplace_back();
+        for (const auto& b : d.bindings) gens_[mi].back().push_back(analyzeBinding(b));
+      }
+  }
+
+  // A conjunct `x >> obj.s` (candidates: the set) or `obj.a == x` (the atom), obj not x.
+  BindGen analyzeBinding(const BindingSpec& b) const {
+    BindGen g;
+    const auto& members = m_.types[b.type].members;
+    if (b.condition == kNone || !std::is_sorted(members.begin(), members.end())) return g;
+    auto isX = [&](uint32_t e) { return m_.exprs[e].op == Op::Var && m_.exprs[e].a == b.slot; };
+    auto fixed = [&](uint32_t e) {
+      const ExprNode& n = m_.exprs[e];
+      return (n.op == Op::Var && n.a != b.slot) || n.op == Op::Const;
+    };
+    auto entityTyped = [&](uint32_t e) { return m_.exprs[e].type.kind == BaseKind::Entity; };
+    const ExprNode& c = m_.exprs[b.condition];
+    uint32_t count = c.op == Op::And ? c.b : 1;
+    for (uint32_t i = 0; i < count; ++i) {
+      uint32_t e = c.op == Op::And ? m_.lists[c.a + i] : b.condition;
+      const ExprNode& n = m_.exprs[e];
+      if (n.op == Op::Eq) {
+        uint32_t x = n.a, other = n.b;
+        if (isX(other)) std::swap(x, other);
+        const ExprNode& o = m_.exprs[other];
+        if (isX(x) && o.op == Op::AtomGet && fixed(o.a) && entityTyped(x) && entityTyped(other))
+          return {BindGen::Atom, static_cast<AttrId>(o.imm), o.a};
+      } else if (n.op == Op::SetHas && g.kind == BindGen::All && isX(n.a) && fixed(n.b) &&
+                 m_.attributes[static_cast<AttrId>(n.imm)].valueType.kind == BaseKind::Entity) {
+        g = {BindGen::Set, static_cast<AttrId>(n.imm), n.b};
+      }
+    }
+    return g;
+  }
+
   const Model& m_;
   State& state_;
   const Goal& goal_;
@@ -674,6 +969,14 @@ class Engine {
   std::vector<StepView> view_;
   std::vector<std::shared_ptr<const Attachment>> attachments_;
   std::vector<std::pair<double, Value>> keys_;
+  bool loopCheck_ = false, cache_ = false;
+  std::vector<PathEntry> path_;
+  std::vector<uint32_t> pathTable_;  // open addressing over path_ indices, kNone: empty
+  std::vector<uint64_t> failures_;   // keys of failed (state, network) pairs, 2-way buckets
+  size_t failuresMax_ = 0, failureCount_ = 0;
+  std::vector<uint32_t> hashChain_;
+  std::vector<std::vector<std::vector<BindGen>>> gens_;  // method, decomposition, binding
+  BindGen allGen_;
   ActionInsertions insertions_;
   AccessLog effectLog_;
   bool wantsWrites_ = false;

@@ -7,6 +7,9 @@ namespace hatp {
 State::State(const Model& model)
     : model_(&model), atoms_(model.initialAtoms), sets_(model.initialSets) {
   trail_.reserve(1024);
+  for (size_t i = 0; i < atoms_.size(); ++i) zobrist_ ^= atomKey(i, atoms_[i]);
+  for (size_t i = 0; i < sets_.size(); ++i)
+    for (Value v : sets_[i]) zobrist_ ^= elementKey(i, v);
 }
 
 bool State::setHas(AttrId attr, EntityId entity, Value v) const {
@@ -18,6 +21,7 @@ bool State::assign(AttrId attr, EntityId entity, Value v) {
   size_t i = model_->atomIndex(attr, entity);
   if (atoms_[i] == v) return false;
   trail_.push_back({Kind::Atom, static_cast<uint32_t>(i), atoms_[i], nullptr});
+  zobrist_ ^= atomKey(i, atoms_[i]) ^ atomKey(i, v);
   atoms_[i] = v;
   return true;
 }
@@ -28,6 +32,7 @@ bool State::insert(AttrId attr, EntityId entity, Value v) {
   auto it = std::lower_bound(s.begin(), s.end(), v);
   if (it != s.end() && *it == v) return false;
   s.insert(it, v);
+  zobrist_ ^= elementKey(i, v);
   trail_.push_back({Kind::SetInserted, static_cast<uint32_t>(i), v, nullptr});
   return true;
 }
@@ -38,6 +43,7 @@ bool State::erase(AttrId attr, EntityId entity, Value v) {
   auto it = std::lower_bound(s.begin(), s.end(), v);
   if (it == s.end() || *it != v) return false;
   s.erase(it);
+  zobrist_ ^= elementKey(i, v);
   trail_.push_back({Kind::SetErased, static_cast<uint32_t>(i), v, nullptr});
   return true;
 }
@@ -50,15 +56,20 @@ void State::undoTo(size_t mark) {
   while (trail_.size() > mark) {
     const Entry& e = trail_.back();
     switch (e.kind) {
-      case Kind::Atom: atoms_[e.index] = e.value; break;
+      case Kind::Atom:
+        zobrist_ ^= atomKey(e.index, atoms_[e.index]) ^ atomKey(e.index, e.value);
+        atoms_[e.index] = e.value;
+        break;
       case Kind::SetInserted: {
         auto& s = sets_[e.index];
         s.erase(std::lower_bound(s.begin(), s.end(), e.value));
+        zobrist_ ^= elementKey(e.index, e.value);
         break;
       }
       case Kind::SetErased: {
         auto& s = sets_[e.index];
         s.insert(std::lower_bound(s.begin(), s.end(), e.value), e.value);
+        zobrist_ ^= elementKey(e.index, e.value);
         break;
       }
       case Kind::Custom: e.target->undo(static_cast<uint64_t>(e.value)); break;

@@ -21,8 +21,8 @@ struct Violation {
 
 class Verifier {
  public:
-  Verifier(const Model& model, State& state, const json& plan)
-      : m_(model), state_(state), plan_(plan), eval_(model, state) {}
+  Verifier(const Model& model, State& state, const json& plan, const VerifyOptions& options)
+      : m_(model), state_(state), plan_(plan), eval_(model, state), opt_(options) {}
 
   VerifyResult run(const Goal& goal) {
     VerifyResult r;
@@ -209,7 +209,9 @@ class Verifier {
     const DecompositionSchema& d = ms.decompositions[di];
     if (!eval_.test(d.precondition, frame.data()))
       fail(here + ": the preconditions of decomposition " + std::to_string(di) + " do not hold");
-    const json& bindings = n.contains("bindings") ? n["bindings"] : json::object();
+    const json& bindings = opt_.inferBindings ? inferBindings(d, frame, children)
+                           : n.contains("bindings") ? n["bindings"]
+                                                    : json::object();
     for (const auto& b : d.bindings) {
       if (!bindings.is_object() || !bindings.contains(b.var)) fail(here + ": no binding for " + b.var);
       Value v = parseValue(bindings[b.var], ValueType::entity(b.type), here + " binding " + b.var);
@@ -256,6 +258,57 @@ class Verifier {
     }
   }
 
+  // VerifyOptions::inferBindings. Unresolved variables stay null (reported by the caller).
+  json inferBindings(const DecompositionSchema& d, std::vector<Value> frame, const json& children) {
+    std::vector<char> fixed(frame.size(), 0);
+    if (children.is_array() && children.size() == d.tasks.size()) {
+      uint64_t done = 0;
+      for (size_t k = 0; k < children.size(); ++k) {
+        uint32_t next = kNone;  // the subtasks in their order (total orders only)
+        for (uint32_t i = 0; i < d.tasks.size() && next == kNone; ++i)
+          if (!(done >> i & 1) && (d.tasks[i].predecessors & ~done) == 0) next = i;
+        if (next == kNone || !children[k].is_number_unsigned()) break;
+        done |= uint64_t(1) << next;
+        const json& child = node(children[k].get<uint64_t>());
+        if (!child.contains("args") || !child["args"].is_array()) continue;
+        const TaskRef& t = d.tasks[next];
+        const json& args = child["args"];
+        for (uint32_t a = 0; a < t.argsCount && a < args.size(); ++a) {
+          const ExprNode& e = m_.exprs[m_.lists[t.argsBegin + a]];
+          if (e.op != Op::Var || e.a >= frame.size() || fixed[e.a] || !args[a].is_string()) continue;
+          for (const auto& b : d.bindings)
+            if (b.slot == e.a) {
+              EntityId id = m_.findEntity(args[a].get<std::string>());
+              if (id != kNone) frame[b.slot] = id, fixed[b.slot] = 1;
+            }
+        }
+      }
+    }
+    size_t budget = 1000000;  // condition tests; the free variables are few in practice
+    assignFree(d, 0, frame, fixed, budget);
+    json out = json::object();
+    for (const auto& b : d.bindings)
+      out[b.var] = frame[b.slot] == kNull ? json(nullptr) : json(m_.entities[frame[b.slot]].name);
+    return out;
+  }
+
+  bool assignFree(const DecompositionSchema& d, size_t k, std::vector<Value>& frame,
+                  const std::vector<char>& fixed, size_t& budget) {
+    if (k == d.bindings.size()) return true;
+    const BindingSpec& b = d.bindings[k];
+    if (fixed[b.slot]) return eval_.test(b.condition, frame.data()) && assignFree(d, k + 1, frame, fixed, budget);
+    for (EntityId e : m_.types[b.type].members) {
+      if (budget == 0) break;
+      --budget;
+      frame[b.slot] = e;
+      if (!eval_.test(b.condition, frame.data())) continue;
+      if (assignFree(d, k + 1, frame, fixed, budget)) return true;
+      if (b.kind == BindKind::SelectOnce) break;
+    }
+    frame[b.slot] = kNull;
+    return false;
+  }
+
   const std::vector<ParamInfo>& paramsOf(uint32_t compound) const {
     return m_.methods[m_.compoundTasks[compound].methods[0]].params;
   }
@@ -264,6 +317,7 @@ class Verifier {
   State& state_;
   const json& plan_;
   Evaluator eval_;
+  const VerifyOptions& opt_;
   size_t next_ = 0;
   double cost_ = 0;
   bool indexed_ = false;
@@ -273,9 +327,9 @@ class Verifier {
 }  // namespace
 
 VerifyResult verifyPlan(const Model& model, const State& initial, const Goal& goal,
-                        const nlohmann::json& plan) {
+                        const nlohmann::json& plan, const VerifyOptions& options) {
   State state = initial;
-  Verifier v(model, state, plan);
+  Verifier v(model, state, plan, options);
   return v.run(goal);
 }
 

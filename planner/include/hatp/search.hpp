@@ -70,6 +70,9 @@ struct SearchStats {
   uint64_t rejectedByJudge = 0;
   uint32_t maxDepth = 0;
   bool depthBoundHit = false;
+  uint64_t loopPrunes = 0;      // SearchOptions::loopCheck
+  uint64_t ancestorPrunes = 0;  // SearchOptions::pruneRepeatedAncestors
+  uint64_t cacheHits = 0;       // SearchOptions::failureCacheEntries
   double milliseconds = 0;
   double firstPlanMilliseconds = -1;
 };
@@ -160,6 +163,23 @@ struct SearchOptions {
   std::vector<ActionHook*> hooks;
   uint32_t maxAlternatives = 1;  // geometric alternatives tried per action (strategy 2)
   double costBound = std::numeric_limits<double>::infinity();  // only plans cheaper than this
+  // Techniques for recursive domains (docs/planner.md, "Search techniques"). The loop check and
+  // the failure cache hash the world state only: they are off when a judge or hooks are set, and
+  // in mode All.
+  // Prune a compound task whose (state, task, arguments, remaining task network) repeats an
+  // expansion on the current path. Sound: the repeat's plans are no cheaper than the first's.
+  bool loopCheck = true;
+  // Prune a compound task that an ancestor (one of the nearest 256) decomposed with the same
+  // arguments in the same state (left recursion: get_to(v, l) -> get_to(v, l2) drive(l2, l);
+  // actions that undo each other in between). Ends such infinite descents, but may miss plans
+  // that need the nesting.
+  bool pruneRepeatedAncestors = false;
+  // Mode First: remember up to this many (state, network) pairs whose search failed, and prune
+  // them when met again (0: off). A lossy table of 8 bytes per entry.
+  uint32_t failureCacheEntries = 0;
+  // SELECT candidates from the set or atom a condition conjunct ties the variable to
+  // (`x >> o.s`, `o.a == x`) instead of every entity of the type (same order).
+  bool indexedBindings = true;
   // Called with every complete plan the judge accepts that becomes the best so far (every
   // accepted plan in mode All).
   std::function<void(const Plan&)> onPlan;

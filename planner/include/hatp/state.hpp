@@ -36,7 +36,9 @@ class State {
   bool erase(AttrId attr, EntityId entity, Value v);
   // Untrailed initial set-up (problem loading, server updates): clears nothing else.
   void setInitialAtom(AttrId attr, EntityId entity, Value v) {
-    atoms_[model_->atomIndex(attr, entity)] = v;
+    size_t i = model_->atomIndex(attr, entity);
+    zobrist_ ^= atomKey(i, atoms_[i]) ^ atomKey(i, v);
+    atoms_[i] = v;
   }
 
   size_t mark() const { return trail_.size(); }
@@ -48,6 +50,9 @@ class State {
   bool operator==(const State& other) const { return atoms_ == other.atoms_ && sets_ == other.sets_; }
   // 64-bit hash of the contents (for loop detection and caches).
   uint64_t hash() const;
+  // The same contents as an incrementally kept Zobrist-style hash (XOR of one key per atom
+  // value and per set element), updated by every change and undo: O(1) to read in the search.
+  uint64_t fingerprint() const { return zobrist_; }
 
  private:
   size_t setIndex(AttrId attr, EntityId entity) const {
@@ -60,7 +65,20 @@ class State {
     Value value;     // old atom value, or the element; Custom: token
     Undoable* target;
   };
+  static uint64_t mixKey(uint64_t x) {
+    x += 0x9e3779b97f4a7c15ull;
+    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+    x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+    return x ^ (x >> 31);
+  }
+  static uint64_t atomKey(size_t i, Value v) {
+    return mixKey((static_cast<uint64_t>(i) << 1) * 0xff51afd7ed558ccdull ^ static_cast<uint64_t>(v));
+  }
+  static uint64_t elementKey(size_t i, Value v) {
+    return mixKey(((static_cast<uint64_t>(i) << 1) | 1) * 0xc4ceb9fe1a85ec53ull ^ static_cast<uint64_t>(v));
+  }
   const Model* model_;
+  uint64_t zobrist_ = 0;
   std::vector<Value> atoms_;
   std::vector<std::vector<Value>> sets_;
   std::vector<Entry> trail_;
