@@ -36,6 +36,8 @@ add_library(hatp_gtp STATIC
   src/navigation.cpp
   src/visibility.cpp
   src/planner.cpp
+  src/motion.cpp
+  src/manipulation.cpp
 )
 target_include_directories(hatp_gtp PUBLIC include)
 # SYSTEM: no -Wextra noise from the libraries' headers. None of them is in a public header
@@ -48,6 +50,14 @@ target_link_libraries(hatp_gtp
 target_compile_definitions(hatp_gtp PRIVATE
   HATP_GTP_MODEL_DIR="${CMAKE_CURRENT_SOURCE_DIR}/models")
 set_target_properties(hatp_gtp PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# The planner wiring (evaluable predicates, the geometric state on the planner's trail, the
+# backtracking strategies, the query cache): only with the planner library of the project.
+if(TARGET hatp_planner)
+  add_library(hatp_gtp_planner STATIC src/planner_adapter.cpp)
+  target_link_libraries(hatp_gtp_planner PUBLIC hatp_gtp hatp_planner)
+  set_target_properties(hatp_gtp_planner PROPERTIES POSITION_INDEPENDENT_CODE ON)
+endif()
 
 # Median timings of the basic queries (README numbers): build/gtp/gtp_timings
 add_executable(gtp_timings tools/gtp_timings.cpp)
@@ -66,4 +76,15 @@ if(BUILD_TESTING OR NOT DEFINED BUILD_TESTING)
     target_compile_definitions(gtp_tests PRIVATE HATP_GTP_HAVE_VALIJSON=1)
   endif()
   gtest_discover_tests(gtp_tests DISCOVERY_TIMEOUT 60 TEST_PREFIX "gtp.")
+  if(TARGET hatp_gtp_planner)
+    # Plans through the real planner search: tests/planning/*_test.cpp.
+    file(GLOB GTP_PLANNING_TEST_SOURCES CONFIGURE_DEPENDS
+         ${CMAKE_CURRENT_SOURCE_DIR}/tests/planning/*_test.cpp)
+    add_executable(gtp_planning_tests ${GTP_PLANNING_TEST_SOURCES})
+    target_link_libraries(gtp_planning_tests PRIVATE hatp_gtp_planner GTest::gtest_main)
+    target_include_directories(gtp_planning_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/tests)
+    target_compile_definitions(gtp_planning_tests PRIVATE
+      HATP_GTP_DIR="${CMAKE_CURRENT_SOURCE_DIR}" HATP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    gtest_discover_tests(gtp_planning_tests DISCOVERY_TIMEOUT 60 TEST_PREFIX "gtp.")
+  endif()
 endif()

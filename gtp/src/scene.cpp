@@ -230,7 +230,7 @@ AgentDesc agent(const json& j, const std::string& path, const SceneLoadOptions& 
     for (size_t i = 0; i < array(*list, lp).size(); ++i) {
       const json& e = (*list)[i];
       std::string ep = child(lp, i);
-      expectObject(e, ep, {"name", "link", "base_link", "tool"});
+      expectObject(e, ep, {"name", "link", "base_link", "tool", "max_opening"});
       EndEffectorDesc d;
       d.name = name(required(e, ep, "name"), child(ep, "name"));
       if (!names.insert(d.name).second)
@@ -238,6 +238,10 @@ AgentDesc agent(const json& j, const std::string& path, const SceneLoadOptions& 
       d.link = name(required(e, ep, "link"), child(ep, "link"));
       if (auto* b = optional(e, "base_link")) d.baseLink = name(*b, child(ep, "base_link"));
       if (auto* t = optional(e, "tool")) d.tool = pose3(*t, child(ep, "tool"));
+      if (auto* m = optional(e, "max_opening")) {
+        d.maxOpening = positive(*m, child(ep, "max_opening"));
+        if (d.maxOpening > 1) fail(child(ep, "max_opening"), "expected at most 1 m");
+      }
       a.endEffectors.push_back(std::move(d));
     }
   }

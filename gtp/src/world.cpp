@@ -154,7 +154,7 @@ GeometricWorld::GeometricWorld(const SceneDesc& scene, Options options)
         throw SceneError(path + "/base_link",
                          "model '" + model->name() + "' has no link '" + e.baseLink + "'");
       try {
-        a.effectors.push_back({e.name, model->chain(e.baseLink, e.link, e.tool)});
+        a.effectors.push_back({e.name, model->chain(e.baseLink, e.link, e.tool), e.maxOpening});
       } catch (const ModelError& err) {
         throw SceneError(path, err.what());
       }
@@ -336,18 +336,20 @@ void GeometricWorld::setObjectPose(int object, const Eigen::Isometry3d& pose) {
   updateObjectBody(object);
 }
 
+bool GeometricWorld::nearHoldLink(int agent, int holdLink, int l) const {
+  const auto& links = agents_.at(size_t(agent)).model->links();
+  if (l == holdLink || l == links[size_t(holdLink)].parentLink) return true;
+  for (int p = l; p >= 0; p = links[size_t(p)].parentLink)
+    if (p == holdLink) return true;
+  return false;
+}
+
 void GeometricWorld::setHoldCollisions(int object, bool allowed) {
   const Object& o = objects_[size_t(object)];
   const Agent& a = agents_[size_t(o.heldBy->agent)];
-  const auto& links = a.model->links();
-  auto near = [&](int l) {
-    if (l == o.heldBy->link || l == links[size_t(o.heldBy->link)].parentLink) return true;
-    for (int p = l; p >= 0; p = links[size_t(p)].parentLink)
-      if (p == o.heldBy->link) return true;
-    return false;
-  };
   for (const auto& b : a.bodies)
-    if (near(b.link)) collision_->allowCollision(o.body, b.body, allowed);
+    if (nearHoldLink(o.heldBy->agent, o.heldBy->link, b.link))
+      collision_->allowCollision(o.body, b.body, allowed);
 }
 
 void GeometricWorld::attach(int object, int agent, int link) {
@@ -358,6 +360,19 @@ void GeometricWorld::attach(int object, int agent, int link) {
     throw std::invalid_argument("agent '" + a.name + "' has no link " + std::to_string(link));
   o.heldBy = Hold{agent, link, linkPose(agent, link).inverse() * o.pose};
   setHoldCollisions(object, true);
+}
+
+void GeometricWorld::attach(int object, int agent, int link,
+                            const Eigen::Isometry3d& linkToObject) {
+  Object& o = objects_.at(size_t(object));
+  if (o.heldBy) detach(object);
+  const Agent& a = agents_.at(size_t(agent));
+  if (link < 0 || size_t(link) >= a.model->links().size())
+    throw std::invalid_argument("agent '" + a.name + "' has no link " + std::to_string(link));
+  o.heldBy = Hold{agent, link, linkToObject};
+  o.pose = linkPose(agent, link) * linkToObject;
+  setHoldCollisions(object, true);
+  updateObjectBody(object);
 }
 
 void GeometricWorld::detach(int object) {

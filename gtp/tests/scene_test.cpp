@@ -253,7 +253,7 @@ TEST(Scene, InvalidJsonTextAndMissingFiles) {
 class SchemaTest : public testing::Test {
  protected:
   void SetUp() override {
-    document_ = json::parse(test::readText(test::gtpDir() / "schema/scene.schema.json"));
+    document_ = json::parse(test::readText(test::gtpDir() / "../schemas/scene.schema.json"));
     valijson::SchemaParser parser;
     valijson::adapters::NlohmannJsonAdapter adapter(document_);
     parser.populateSchema(adapter, schema_);

@@ -1,6 +1,6 @@
 #pragma once
 // The scene description: what the symbolic entities are geometrically. Read from JSON (schema:
-// gtp/schema/scene.schema.json); errors name the JSON pointer of the offending value.
+// schemas/scene.schema.json); errors name the JSON pointer of the offending value.
 #include <Eigen/Geometry>
 #include <filesystem>
 #include <map>
@@ -33,6 +33,9 @@ struct EndEffectorDesc {
   std::string link;      // the tip link
   std::string baseLink;  // where the chain starts; empty: the model's root
   Eigen::Isometry3d tool = Eigen::Isometry3d::Identity();  // tip link -> tool point
+  // Widest object the hand closes on (m), across the tool frame's y axis; the hand approaches
+  // along the tool's +x axis.
+  double maxOpening = 0.09;
 };
 
 struct EyeDesc {

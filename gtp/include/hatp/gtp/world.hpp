@@ -22,6 +22,7 @@ namespace hatp::gtp {
 struct EndEffector {
   std::string name;
   KinematicChain chain;
+  double maxOpening = 0.09;  // m, across the tool's y axis; it approaches along +x
 };
 
 struct Eye {
@@ -137,7 +138,12 @@ class GeometricWorld {
   // The object follows the link from now on, keeping its current relative pose; collisions
   // between it and the link, the link's parent and its descendants are ignored.
   void attach(int object, int agent, int link);
+  // The same with a given grasp: the object's pose becomes link pose * linkToObject.
+  void attach(int object, int agent, int link, const Eigen::Isometry3d& linkToObject);
   void detach(int object);
+  // The links whose collisions with an object held by (agent, link) are ignored: the link, its
+  // parent and its descendants (the hand touches what it holds).
+  bool nearHoldLink(int agent, int holdLink, int link) const;
 
   // Derived geometry (world frame, current state).
   Eigen::Isometry3d basePose(int agent) const;
