@@ -10,6 +10,7 @@
 #include "embedded_examples.hpp"
 #include "hatp/beliefs/extension.hpp"
 #include "hatp/hddl.hpp"
+#include "hatp/hddl_verify.hpp"
 #include "hatp/model.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/plan_render.hpp"
@@ -335,10 +336,43 @@ int runHddlPlan(const LoadOptions& lo, PlanOptions po) {
   hatp::State state(*problem.model);
   hatp::PlanningRequest request;
   request.search = searchOptions(po);
+  if (request.search.mode == hatp::SearchMode::First) hatp::applyHddlSearchDefaults(request.search);
   // IPC plans are long and have no agents: the team view only when it is asked for.
   request.analyseTeam = po.format == "json" || po.json;
   hatp::PlanningOutcome run = hatp::planForTeam(*problem.model, state, problem.goal, request);
   return printResult(*problem.model, state, run, po, goalText);
+}
+
+// `hatp verify --hddl DOMAIN PROBLEM --plan PLAN`: an IPC plan (or the JSON of hatp plan).
+int runHddlVerify(const LoadOptions& lo, const std::string& planFile) {
+  hatp::FunctionRegistry registry;
+  int code = 0;
+  hatp::HddlProblem problem;
+  if (!loadHddl(lo, registry, problem, code)) return code;
+  std::string text;
+  if (!readFile(planFile, text)) {
+    std::cerr << "hatp: cannot read plan file '" << planFile << "'\n";
+    return 2;
+  }
+  hatp::VerifyResult vr;
+  size_t first = text.find_first_not_of(" \t\r\n");
+  if (first != std::string::npos && text[first] == '{') {
+    nlohmann::json planJson = nlohmann::json::parse(text, nullptr, false);
+    if (planJson.is_discarded()) {
+      std::cerr << "hatp: " << planFile << " is not valid JSON\n";
+      return 2;
+    }
+    hatp::State state(*problem.model);
+    vr = hatp::verifyPlan(*problem.model, state, problem.goal, planJson);
+  } else {
+    vr = hatp::verifyIpcPlan(*problem.model, problem.goal, text);
+  }
+  if (vr.valid) {
+    std::cout << "valid: " << vr.actions << " actions, cost " << vr.cost << "\n";
+    return 0;
+  }
+  std::cout << "invalid: " << vr.violation << "\n";
+  return 1;
 }
 
 int runPlan(LoadOptions lo, const PlanOptions& po) {
@@ -423,8 +457,10 @@ int main(int argc, char** argv) {
   LoadOptions verifyLoad;
   std::string planFile, verifyGoal;
   auto* verify = app.add_subcommand("verify", "check a plan (JSON from 'hatp plan --json')");
-  addLoadOptions(verify, verifyLoad);
-  verify->add_option("--plan,-p", planFile, "plan JSON file")->required();
+  addLoadOptions(verify, verifyLoad, true, true);
+  verify->add_option("--plan,-p", planFile,
+                     "plan file: JSON from 'hatp plan --json', or with --hddl an IPC 2020 plan")
+      ->required();
   verify->add_option("--goal,-g", verifyGoal, "goal (default: the plan's \"goal\" field)");
 
   PlanOptions demoOpts;
@@ -470,6 +506,11 @@ int main(int argc, char** argv) {
     demoOpts.goal = hatp::embedded::kDwrGoal;
     return runPlan(LoadOptions{}, demoOpts);
   }
+  if (verify->parsed() && verifyLoad.domain.empty() && verifyLoad.hddl.empty()) {
+    std::cerr << "hatp: give an HATP domain file or --hddl DOMAIN PROBLEM\n";
+    return 2;
+  }
+  if (verify->parsed() && !verifyLoad.hddl.empty()) return runHddlVerify(verifyLoad, planFile);
   if (verify->parsed()) {
     hatp::FunctionRegistry registry;
     int code = 0;

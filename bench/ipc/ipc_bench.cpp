@@ -131,9 +131,8 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
     hatp::HddlProblem problem = hatp::compileHddl(in);
     hatp::State state(*problem.model);
     hatp::SearchOptions o;
-    o.mode = hatp::SearchMode::First;
-    // A wall-clock backstop only: RLIMIT_CPU is the limit.
-    o.timeLimit = std::chrono::milliseconds(c.limitMs * 6);
+    hatp::applyHddlSearchDefaults(o);
+    // No wall-clock limit: RLIMIT_CPU is the limit (the parent has a generous backstop).
     o.depthLimit = c.depthLimit;
     o.loopCheck = c.loopCheck;
     o.pruneRepeatedAncestors = c.ancestors;
@@ -242,7 +241,7 @@ std::vector<Outcome> runAll(const std::vector<Problem>& problems, const Config& 
   std::vector<Outcome> out(problems.size());
   std::vector<Running> running;
   size_t next = 0, done = 0;
-  const auto grace = std::chrono::milliseconds(c.limitMs * 6 + 5000);
+  const auto grace = std::chrono::milliseconds(c.limitMs * 60 + 10000);
   while (done < problems.size()) {
     while (next < problems.size() && static_cast<int>(running.size()) < jobs) {
       int fds[2];

@@ -66,4 +66,12 @@ contains "JSON has the report" "$TMP/off.json" '"social_rules"'
 "$HATP" plan "$CD" -s "$CP" -g 'CleanTable(TABLE1)' --social-rules '{"disable": ["NoSuchRule"]}' > "$TMP/badrule" 2>&1; check "unknown rule is a usage error" 2 $?
 contains "unknown rule named" "$TMP/badrule" "NoSuchRule"
 "$HATP" plan "$CD" -s "$CP" -g 'CleanTable(TABLE1)' --social-rules '{nope' > "$TMP/badjson" 2>&1; check "bad JSON is a usage error" 2 $?
+# HDDL: an IPC plan written by plan --format ipc, checked by verify --hddl; a corrupted one fails.
+HD="$SRC/planner/tests/hddl/loops-domain.hddl"; HP="$SRC/planner/tests/hddl/loops-tour.hddl"
+"$HATP" plan --hddl "$HD" "$HP" --format ipc > "$TMP/tour.ipc" 2>/dev/null; check "plan --hddl --format ipc" 0 $?
+"$HATP" verify --hddl "$HD" "$HP" --plan "$TMP/tour.ipc" > "$TMP/tour.verify"; check "verify --hddl accepts the IPC plan" 0 $?
+contains "verify --hddl counts actions" "$TMP/tour.verify" "valid: "
+sed 's/-> go-step/-> go-there/' "$TMP/tour.ipc" > "$TMP/tour-bad.ipc"
+"$HATP" verify --hddl "$HD" "$HP" --plan "$TMP/tour-bad.ipc" > "$TMP/tour-bad.verify"; check "verify --hddl rejects a wrong method" 1 $?
+contains "verify --hddl says why" "$TMP/tour-bad.verify" "invalid:"
 exit $fail

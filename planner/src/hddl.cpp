@@ -1694,6 +1694,14 @@ HddlProblem compileHddl(const HddlInput& input, const FunctionRegistry& registry
   return out;
 }
 
+void applyHddlSearchDefaults(SearchOptions& options) {
+  options.mode = SearchMode::First;
+  options.loopCheck = true;
+  options.pruneRepeatedAncestors = true;
+  options.failureCacheEntries = 1u << 22;
+  options.indexedBindings = true;
+}
+
 // ------------------------------------------------------------------ IPC plan output
 
 std::string planToIpc(const Model& model, const Plan& plan) {

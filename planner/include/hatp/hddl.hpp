@@ -76,6 +76,11 @@ HddlProblem compileHddl(const HddlInput& input,
                         const FunctionRegistry& registry = FunctionRegistry(),
                         const HddlOptions& options = {});
 
+// The search settings for HDDL problems (docs/planner.md, "Search techniques"): the first plan,
+// repeated-ancestor pruning and a failure cache of up to 4M entries (32 MB), besides the
+// defaults (loop check, indexed bindings). The caller's limits are kept.
+void applyHddlSearchDefaults(SearchOptions& options);
+
 // Reserved names (`__world`, `__goal`, `__top`...): hidden in IPC output.
 inline bool isHiddenName(std::string_view name) {
   return name.size() >= 2 && name.substr(0, 2) == "__";
