@@ -191,6 +191,8 @@ void Executor::handle(const Item& item) {
       s.started[st.value("plan", "")].insert(st.value("action", 0u));
   } else if (item.type == "plan_invalidated") {
     if (item.data.value("plan", "") == s.plan) s.reason = item.data.value("reason", "");
+  } else if (item.type == "plan_failed" || item.type == "replan_failed") {
+    s.replanFailed = true;
   }
 }
 
@@ -203,6 +205,7 @@ void Executor::refresh(const std::string& id, SessionExec& s) {
     s.parsed = parseExecPlan(view->result);
     s.plan = view->plan;
     s.reason.clear();
+    s.replanFailed = false;
     for (auto it = s.started.begin(); it != s.started.end();)
       it = it->first == s.plan ? std::next(it) : s.started.erase(it);
   }
@@ -211,10 +214,13 @@ void Executor::refresh(const std::string& id, SessionExec& s) {
   s.replaces = view->replaces;
   const ExecPlan& plan = *s.parsed;
   bool allDone = std::all_of(view->done.begin(), view->done.end(), [](bool b) { return b; });
+  // Invalid while a new version may come: the Service marks the plan invalid before it queues
+  // the replan, so only a replan that failed (or is off) makes execution fail.
+  bool replanOn = view->options.value("replan", true);
   ExecState state = allDone          ? ExecState::Completed
                     : !view->invalid ? ExecState::Executing
-                    : view->replanPending ? ExecState::Invalid
-                                          : ExecState::Failed;
+                    : !view->replanPending && (s.replanFailed || !replanOn) ? ExecState::Failed
+                                                                            : ExecState::Invalid;
   PlanVersionInfo info;
   info.session = id;
   info.plan = s.plan;

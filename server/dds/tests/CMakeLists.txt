@@ -1,1 +1,15 @@
+# End-to-end tests over Cyclone DDS on loopback: hatpd --dds and simulated agents (hatp-dds
+# agent) in separate processes. One CTest test per case; each case has its own DDS domain id
+# (dds_test.py, DOMAINS) and a random partition.
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+foreach(case team_executes_dwr failed_action_replans world_update_breaks_plan late_joining_agent
+        restart_resumes bad_samples_rejected execute_over_http_only cleantable_team)
+  add_test(NAME dds_${case}
+           COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/dds_test.py
+                   $<TARGET_FILE:hatpd> $<TARGET_FILE:hatp-dds> DdsTest.test_${case})
+  set_tests_properties(dds_${case} PROPERTIES TIMEOUT 90 LABELS dds)
+endforeach()
 
+add_executable(executor_tests executor_test.cpp)
+target_link_libraries(executor_tests PRIVATE hatp_exec GTest::gtest_main)
+gtest_discover_tests(executor_tests DISCOVERY_TIMEOUT 60)

@@ -170,9 +170,10 @@ int agent(const Common& c, const AgentOptions& o) {
     json st = {{"session", o.session}, {"plan", b.plan},     {"action", b.action},
                {"agent", o.agent},     {"status", status}};
     if (!reason.empty()) st["reason"] = reason;
+    int64_t t = nowNs();  // before the write: the report cannot be heard earlier
     writeActionStatus(statuses, st);
     printLine({{"agent", o.agent},   {"event", status}, {"plan", b.plan},
-               {"action", b.action}, {"name", b.name}});
+               {"action", b.action}, {"name", b.name},    {"t_ns", t}});
   };
   while (Clock::now() < deadline) {
     auto wake = busy ? std::min(busy->until, deadline) : deadline;

@@ -104,6 +104,7 @@ class Executor {
     std::string plan;  // the plan parsed below
     std::shared_ptr<const ExecPlan> parsed;
     std::string replaces, goal, reason;
+    bool replanFailed = false;  // a plan job failed since this plan became current
     int version = 0;
     std::map<std::string, std::set<uint32_t>> started;  // per plan id
     bool versionSent = false;

@@ -1,0 +1,434 @@
+#!/usr/bin/env python3
+"""Execution over DDS, end to end: hatpd --dds and simulated agents (hatp-dds agent), each a
+separate process, on the loopback interface. Every test runs on its own DDS domain id and in
+its own partition, so tests running in parallel (or another build's) do not hear each other.
+
+Usage: dds_test.py PATH_TO_HATPD PATH_TO_HATP_DDS [unittest args, e.g. DdsTest.test_team]"""
+import http.client
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import unittest
+import uuid
+
+HATPD = None
+HATP_DDS = None
+DWR_GOAL = "Transport(C1,P21); Transport(C2,P22)"
+# One domain id per test (the ids 7400 + 250 * domain must be free UDP ports).
+DOMAINS = {
+    "test_team_executes_dwr": 181,
+    "test_failed_action_replans": 182,
+    "test_world_update_breaks_plan": 183,
+    "test_late_joining_agent": 184,
+    "test_restart_resumes": 185,
+    "test_bad_samples_rejected": 186,
+    "test_execute_over_http_only": 187,
+    "test_cleantable_team": 188,
+}
+
+
+class Server:
+    def __init__(self, data_dir, domain, partition, dds=True):
+        self.data_dir = data_dir
+        self.domain = domain
+        self.partition = partition
+        self.dds = dds
+        self.proc = None
+
+    def start(self):
+        port_file = os.path.join(self.data_dir, "port")
+        if os.path.exists(port_file):
+            os.unlink(port_file)
+        self.log = open(os.path.join(self.data_dir, "log.txt"), "a")
+        args = [HATPD, "--listen", "127.0.0.1:0", "--data-dir", self.data_dir, "--port-file", port_file]
+        if self.dds:
+            args += ["--dds", "--dds-domain", str(self.domain), "--dds-partition", self.partition]
+        self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT)
+        deadline = time.time() + 20
+        while time.time() < deadline:
+            if os.path.exists(port_file):
+                with open(port_file) as f:
+                    text = f.read().strip()
+                if text:
+                    self.port = int(text)
+                    return self
+            if self.proc.poll() is not None:
+                raise RuntimeError("hatpd exited: " + self.logtext())
+            time.sleep(0.02)
+        raise RuntimeError("hatpd did not start")
+
+    def logtext(self):
+        with open(os.path.join(self.data_dir, "log.txt")) as f:
+            return f.read()
+
+    def stop(self, sig=signal.SIGTERM):
+        if self.proc and self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            self.proc.wait(timeout=20)
+        self.log.close()
+
+    def request(self, method, path, body=None):
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
+        conn.request(method, path, body=json.dumps(body) if body is not None else None,
+                     headers={"Content-Type": "application/json"})
+        resp = conn.getresponse()
+        text = resp.read().decode()
+        conn.close()
+        return resp.status, (json.loads(text) if text else None)
+
+    def session(self, sid="s2"):
+        status, body = self.request("GET", "/v1/sessions/" + sid)
+        assert status == 200, body
+        return body
+
+    def plan(self, pid):
+        status, body = self.request("GET", "/v1/plans/%s?wait_ms=10000" % pid)
+        assert status == 200, body
+        return body
+
+    def wait_session(self, predicate, timeout=15, sid="s2"):
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            s = self.session(sid)
+            if predicate(s):
+                return s
+            time.sleep(0.02)
+        raise AssertionError("session never reached the state; last: %s" % json.dumps(s)[:2000])
+
+
+class Events:
+    """The session's server-sent events, read on a thread."""
+
+    def __init__(self, server, sid="s2"):
+        self.events = []
+        self.lock = threading.Lock()
+        self.sock = socket.create_connection(("127.0.0.1", server.port), timeout=30)
+        self.sock.sendall(("GET /v1/sessions/%s/events HTTP/1.1\r\nHost: x\r\n\r\n" % sid).encode())
+        threading.Thread(target=self._run, daemon=True).start()
+
+    def _run(self):
+        buf = b""
+        try:
+            while True:
+                chunk = self.sock.recv(65536)
+                if not chunk:
+                    return
+                buf += chunk
+                while b"\n\n" in buf:
+                    block, buf = buf.split(b"\n\n", 1)
+                    ev, data = None, None
+                    for line in block.decode().split("\n"):
+                        if line.startswith("event: "):
+                            ev = line[7:]
+                        elif line.startswith("data: "):
+                            data = json.loads(line[6:])
+                    if ev:
+                        with self.lock:
+                            self.events.append((ev, data))
+        except OSError:
+            return
+
+    def of(self, kind):
+        with self.lock:
+            return [d for e, d in self.events if e == kind]
+
+    def close(self):
+        self.sock.close()
+
+
+def goal_reached(s):
+    w = s["world"]
+    return w["C1"]["pile"] == "P21" and w["C2"]["pile"] == "P22"
+
+
+class DdsTest(unittest.TestCase):
+    def setUp(self):
+        self.dir = tempfile.mkdtemp(prefix="hatp-dds-test-")
+        self.domain = DOMAINS[self._testMethodName]
+        self.partition = "hatp-test-" + uuid.uuid4().hex[:12]
+        self.procs = []
+
+    def tearDown(self):
+        for p in self.procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+            if hasattr(p, "out"):
+                p.out.close()
+            for f in (p.stdout, p.stderr):
+                if f:
+                    f.close()
+        if not os.environ.get("HATP_DDS_KEEP"):
+            shutil.rmtree(self.dir, ignore_errors=True)
+
+    def server(self, dds=True):
+        return Server(self.dir, self.domain, self.partition, dds).start()
+
+    def tool(self, *args):
+        return [HATP_DDS, "--domain", str(self.domain), "--partition", self.partition] + list(args)
+
+    def agent(self, name, *extra, action_ms=15, timeout_ms=20000, session="s2"):
+        out = open(os.path.join(self.dir, "agent-%s-%d.log" % (name, len(self.procs))), "w+")
+        p = subprocess.Popen(self.tool("--timeout-ms", str(timeout_ms), "agent", "--session", session,
+                                       "--agent", name, "--action-ms", str(action_ms), *extra),
+                             stdout=out, stderr=subprocess.STDOUT)
+        p.out = out
+        self.procs.append(p)
+        return p
+
+    def run_tool(self, *args, timeout=20):
+        r = subprocess.run(self.tool(*args), capture_output=True, text=True, timeout=timeout)
+        return r
+
+    def finish(self, agents, timeout=20):
+        """Waits for the agents to exit; returns their JSON lines."""
+        lines = {}
+        for p in agents:
+            p.wait(timeout=timeout)
+            p.out.seek(0)
+            text = p.out.read()
+            self.assertEqual(p.returncode, 0, text)
+            lines[p] = [json.loads(l) for l in text.splitlines() if l.startswith("{")]
+        return lines
+
+    def execute(self, srv, goal=DWR_GOAL, session="s2"):
+        status, body = srv.request("POST", "/v1/sessions/%s/execute" % session, {"goal": goal})
+        self.assertEqual(status, 202, body)
+        return body["id"]
+
+    def test_team_executes_dwr(self):
+        srv = self.server()
+        try:
+            events = Events(srv)
+            team = [self.agent(a) for a in ("R1", "K1", "K2")]
+            plan = self.execute(srv)
+            lines = self.finish(team)
+            s = srv.session()
+            self.assertTrue(goal_reached(s), s["world"])
+            n = s["current_plan"]["actions"]
+            self.assertEqual(s["current_plan"]["id"], plan)
+            self.assertEqual(s["current_plan"]["actions_done"], n)
+            # Every action started and succeeded once, each report journaled once.
+            self.assertEqual(s["seq"], 2 * n)
+            executed = [l for ls in lines.values() for l in ls if l["event"] == "succeeded"]
+            self.assertEqual(sorted(l["action"] for l in executed), list(range(n)))
+            # Each action was executed by its actor, and started after every action ordered
+            # before it had succeeded (the agents' clocks are the machine's).
+            result = srv.plan(plan)["result"]
+            started = {l["action"]: l["t_ns"] for ls in lines.values() for l in ls if l["event"] == "started"}
+            ended = {l["action"]: l["t_ns"] for l in executed}
+            for l in executed:
+                self.assertEqual(result["actions"][l["action"]]["agents"][0], l["agent"])
+            self.assertTrue(result["order"])
+            for before, after in result["order"]:
+                self.assertLessEqual(ended[before], started[after], (before, after))
+            time.sleep(0.1)
+            self.assertTrue(any(d["state"] == "completed" for d in events.of("execution")))
+            self.assertTrue(events.of("dispatch"))
+            events.close()
+        finally:
+            srv.stop()
+
+    def test_failed_action_replans(self):
+        srv = self.server()
+        try:
+            team = [self.agent("R1"), self.agent("K1", "--fail", "Load", "--fail-reason", "gripper slipped"),
+                    self.agent("K2")]
+            first = self.execute(srv)
+            lines = self.finish(team)
+            s = srv.session()
+            self.assertTrue(goal_reached(s), s["world"])
+            cur = s["current_plan"]
+            self.assertNotEqual(cur["id"], first)
+            self.assertGreaterEqual(cur["version"], 2)
+            self.assertEqual(cur["actions_done"], cur["actions"])
+            rec = srv.plan(cur["id"])
+            self.assertTrue(rec.get("replaces"))
+            failed = [l for ls in lines.values() for l in ls if l["event"] == "failed"]
+            self.assertEqual(len(failed), 1)
+            self.assertEqual(failed[0]["plan"], first)
+            # The agents followed the new version to the end.
+            done_new = [l for ls in lines.values() for l in ls
+                        if l["event"] == "succeeded" and l["plan"] == cur["id"]]
+            self.assertEqual(len(done_new), cur["actions"])
+        finally:
+            srv.stop()
+
+    def test_world_update_breaks_plan(self):
+        srv = self.server()
+        try:
+            # K1 is slow: its Take(K1,C2,P12) is still ahead when the update comes.
+            team = [self.agent("R1"), self.agent("K1", action_ms=400), self.agent("K2")]
+            first = self.execute(srv)
+            srv.wait_session(lambda s: s["current_plan"] and s["current_plan"]["actions_done"] >= 1)
+            # Someone carries C2 to P22 by hand: the plan's Take(K1,C2,P12) no longer applies.
+            change = {"changes": [
+                {"entity": "C2", "attribute": "pile", "value": "P22"},
+                {"entity": "C2", "attribute": "in", "value": "L2"},
+                {"entity": "P12", "attribute": "top", "value": None},
+                {"entity": "P12", "attribute": "contains", "remove": "C2"},
+                {"entity": "P22", "attribute": "top", "value": "C2"},
+                {"entity": "P22", "attribute": "contains", "add": "C2"}]}
+            r = self.run_tool("update", "--session", "s2", "--source", "tracker", "--source-seq", "1",
+                              "--json", json.dumps(change))
+            self.assertEqual(r.returncode, 0, r.stderr)
+            lines = self.finish(team)
+            s = srv.session()
+            self.assertTrue(goal_reached(s), s["world"])
+            cur = s["current_plan"]
+            self.assertNotEqual(cur["id"], first)
+            self.assertEqual(cur["actions_done"], cur["actions"])
+            names = [a["name"] + str(a["args"]) for a in srv.plan(cur["id"])["result"]["actions"]]
+            self.assertFalse(any("C2" in n for n in names), names)  # only C1 is left to carry
+            self.assertTrue(any(l["plan"] == cur["id"] for ls in lines.values() for l in ls))
+        finally:
+            srv.stop()
+
+    def test_late_joining_agent(self):
+        srv = self.server()
+        try:
+            early = [self.agent("R1"), self.agent("K1")]
+            plan = self.execute(srv)
+            # K2's first action (Unload) waits for K2 itself: execution stalls there.
+            srv.wait_session(lambda s: s["current_plan"] and s["current_plan"]["actions_done"] >= 3)
+            time.sleep(0.3)
+            stalled = srv.session()["current_plan"]["actions_done"]
+            self.assertLess(stalled, srv.session()["current_plan"]["actions"])
+            # A late watcher gets the current plan and K2's dispatch at once (transient-local).
+            r = self.run_tool("--timeout-ms", "5000", "watch", "--session", "s2", "--agent", "K2",
+                              "--count", "2")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            samples = [json.loads(l) for l in r.stdout.splitlines()]
+            version = next(x for x in samples if x["topic"] == "PlanVersion")
+            self.assertEqual(version["plan"], plan)
+            self.assertEqual(version["state"], "executing")
+            dispatch = next(x for x in samples if x["topic"] == "PlanDispatch")
+            self.assertEqual(dispatch["agent"], "K2")
+            self.assertEqual([a["name"] for a in dispatch["ready"]], ["Unload"])
+            late = self.agent("K2")
+            self.finish(early + [late])
+            s = srv.session()
+            self.assertTrue(goal_reached(s))
+            self.assertEqual(s["current_plan"]["id"], plan)
+        finally:
+            srv.stop()
+
+    def test_restart_resumes(self):
+        srv = self.server()
+        try:
+            team = [self.agent(a, action_ms=120, timeout_ms=30000) for a in ("R1", "K1", "K2")]
+            plan = self.execute(srv)
+            srv.wait_session(lambda s: s["current_plan"] and s["current_plan"]["actions_done"] >= 2)
+            srv.stop(signal.SIGKILL)
+            # Published while no server runs: the tool keeps it until a subscriber acknowledges.
+            pending = subprocess.Popen(
+                self.tool("--timeout-ms", "20000", "update", "--session", "s2", "--source", "tracker",
+                          "--source-seq", "1", "--add", "R1.path=L2"),
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            self.procs.append(pending)
+            time.sleep(0.4)  # the agents finish (and report) their current actions meanwhile
+            srv = self.server()
+            self.assertEqual(pending.wait(timeout=20), 0, pending.stderr.read())
+            self.finish(team, timeout=30)
+            s = srv.session()
+            self.assertTrue(goal_reached(s), s["world"])
+            cur = s["current_plan"]
+            self.assertEqual(cur["id"], plan)
+            self.assertEqual(cur["actions_done"], cur["actions"])
+            # Nothing lost, nothing twice: two reports per action and the tracker's update.
+            self.assertEqual(s["seq"], 2 * cur["actions"] + 1)
+        finally:
+            srv.stop()
+
+    def test_bad_samples_rejected(self):
+        srv = self.server()
+        try:
+            events = Events(srv)
+            self.execute(srv)
+            srv.wait_session(lambda s: s["current_plan"] is not None)
+            # Unknown entity, a value that is not JSON (raw sample), an unknown session.
+            r = self.run_tool("update", "--session", "s2", "--source", "t", "--source-seq", "1",
+                              "--set", "NOPE.at=L2")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            r = self.run_tool("update", "--session", "s9", "--source", "t", "--source-seq", "1",
+                              "--set", "R1.at=L2")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            r = self.run_tool("status", "--session", "s2", "--plan", "p5", "--action", "99",
+                              "--status", "succeeded")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            # The tool itself refuses malformed input with the JSON path.
+            r = self.run_tool("update", "--session", "s2", "--json", '{"changes": [{"entity": 3}]}')
+            self.assertEqual(r.returncode, 2)
+            self.assertIn("/changes/0/entity", r.stderr)
+            deadline = time.time() + 5
+            while time.time() < deadline and len(events.of("update_rejected")) < 2:
+                time.sleep(0.02)
+            rejected = events.of("update_rejected")
+            self.assertEqual(len(rejected), 2, rejected)
+            self.assertIn("unknown entity 'NOPE'", json.dumps(rejected[0]))
+            self.assertIn("action_status/action", json.dumps(rejected[1]))
+            self.assertIn("no session s9", srv.logtext())
+            self.assertEqual(srv.session()["seq"], 0)
+            status, _ = srv.request("GET", "/v1/health")
+            self.assertEqual(status, 200)
+            events.close()
+        finally:
+            srv.stop()
+
+    def test_execute_over_http_only(self):
+        """Without --dds: dispatches are events, reports go through the updates route."""
+        srv = self.server(dds=False)
+        try:
+            events = Events(srv)
+            plan = self.execute(srv)
+            busy = set()
+            deadline = time.time() + 15
+            while time.time() < deadline:
+                if any(d["state"] == "completed" for d in events.of("execution")):
+                    break
+                for d in events.of("dispatch"):
+                    if d["plan"] != plan:
+                        continue
+                    for a in d["ready"]:
+                        if a["actor"] and a["id"] not in busy:
+                            busy.add(a["id"])
+                            for st in ("started", "succeeded"):
+                                status, body = srv.request("POST", "/v1/sessions/s2/updates", {
+                                    "action_status": {"plan": plan, "action": a["id"], "status": st}})
+                                self.assertEqual(status, 200, body)
+                time.sleep(0.01)
+            s = srv.session()
+            self.assertTrue(goal_reached(s), s["world"])
+            self.assertEqual(s["current_plan"]["actions_done"], s["current_plan"]["actions"])
+            self.assertEqual(len(busy), s["current_plan"]["actions"])
+            events.close()
+        finally:
+            srv.stop()
+
+    def test_cleantable_team(self):
+        """The human-robot scenario: a joint handover is executed by its actor only."""
+        srv = self.server()
+        try:
+            team = [self.agent(a, session="s4") for a in ("PR2", "HUMAN1")]
+            plan = self.execute(srv, goal="CleanTable(TABLE1)", session="s4")
+            self.finish(team)
+            s = srv.session("s4")
+            self.assertEqual(s["world"]["TABLE1"]["supports"], [])
+            self.assertEqual(s["current_plan"]["id"], plan)
+            self.assertEqual(s["current_plan"]["actions_done"], s["current_plan"]["actions"])
+            self.assertEqual(s["seq"], 2 * s["current_plan"]["actions"])
+        finally:
+            srv.stop()
+
+
+if __name__ == "__main__":
+    HATPD = os.path.abspath(sys.argv[1])
+    HATP_DDS = os.path.abspath(sys.argv[2])
+    unittest.main(argv=[sys.argv[0]] + sys.argv[3:], verbosity=2)
