@@ -42,6 +42,15 @@ install_packages() {
   fi
 }
 
+# The browser test's npm packages (playwright-core, which drives Debian's chromium: no browser
+# download), from tests/browser/package-lock.json, when they are missing.
+install_browser_test_deps() {
+  if [ ! -d "$ROOT/tests/browser/node_modules/playwright-core" ]; then
+    echo "setup: npm ci in tests/browser"
+    (cd "$ROOT/tests/browser" && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --no-audit --no-fund)
+  fi
+}
+
 build() {
   local type=${1:-RelWithDebInfo}
   cmake -S "$ROOT" -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE="$type" >/dev/null
@@ -62,6 +71,7 @@ case "$cmd" in
     ;;
   test)
     build
+    install_browser_test_deps
     ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$JOBS" "$@"
     ;;
   bench)

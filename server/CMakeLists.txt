@@ -12,6 +12,19 @@ add_custom_command(
   DEPENDS ${SCHEMA_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_schemas.cmake)
 add_custom_target(hatp_schemas DEPENDS ${SCHEMA_HEADER})
 
+# The web page served at / (server/web/, plus the JavaScript client as /hatp.js).
+set(WEB_HEADER ${CMAKE_CURRENT_BINARY_DIR}/embedded_web.hpp)
+file(GLOB WEB_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/web/*.html
+     ${CMAKE_CURRENT_SOURCE_DIR}/web/*.js ${CMAKE_CURRENT_SOURCE_DIR}/web/*.css
+     ${CMAKE_CURRENT_SOURCE_DIR}/web/*.svg)
+add_custom_command(
+  OUTPUT ${WEB_HEADER}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${WEB_HEADER} -DSRC=${PROJECT_SOURCE_DIR}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/web/embed_web.cmake
+  DEPENDS ${WEB_FILES} ${PROJECT_SOURCE_DIR}/clients/js/src/hatp.js
+          ${CMAKE_CURRENT_SOURCE_DIR}/web/embed_web.cmake)
+add_custom_target(hatp_web DEPENDS ${WEB_HEADER})
+
 add_library(hatp_server
   src/service.cpp
   src/http.cpp
@@ -19,7 +32,7 @@ add_library(hatp_server
   src/sqlite_store.cpp
   src/memory_store.cpp
 )
-add_dependencies(hatp_server hatp_schemas)
+add_dependencies(hatp_server hatp_schemas hatp_web)
 target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(hatp_server PUBLIC hatp_planner Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
 

@@ -14,6 +14,8 @@
 #include <boost/beast/http.hpp>
 #include <deque>
 
+#include "embedded_web.hpp"
+
 namespace hatp::server {
 
 namespace beast = boost::beast;
@@ -107,6 +109,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
     if (auto it = msg.find("Last-Event-ID"); it != msg.end())
       req.lastEventId = std::string(it->value());
     keepAlive_ = msg.keep_alive();
+    if (req.method == "GET" && req.path.rfind("/v1", 0) != 0) return sendStatic(req.path);
     if (req.method == "GET" && isEventsRoute(req.path)) return startEvents(req);
     auto self = shared_from_this();
     started_ = std::chrono::steady_clock::now();
@@ -154,6 +157,35 @@ class Connection : public std::enable_shared_from_this<Connection> {
     http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code, size_t) {
       self->close();
     });
+  }
+
+  // The web page (server/web/ and clients/js, embedded at build time). Public like
+  // /v1/health: it holds no data; the page reads the API with the user's token.
+  void sendStatic(const std::string& path) {
+    const auto& files = embeddedWeb();
+    auto it = files.find(path == "/" ? "/index.html" : path);
+    if (it == files.end()) {
+      started_ = std::chrono::steady_clock::now();
+      Response r;
+      r.status = 404;
+      r.body = json::parse(errorBody("not_found", "no page " + path));
+      return send(std::move(r), "GET", path);
+    }
+    if (config_.logRequests) spdlog::info("http GET {} 200 (page)", path);
+    auto res = std::make_shared<http::response<http::string_body>>(http::status::ok, 11);
+    res->set(http::field::server, "hatpd");
+    res->set(http::field::content_type, it->second.first);
+    res->set(http::field::cache_control, "no-cache");
+    res->set("X-Content-Type-Options", "nosniff");
+    res->set("Content-Security-Policy", "default-src 'self'");
+    res->keep_alive(keepAlive_);
+    res->body() = it->second.second;
+    res->prepare_payload();
+    http::async_write(stream_, *res,
+                      [self = shared_from_this(), res](beast::error_code ec, size_t) {
+                        if (ec || !self->keepAlive_) return self->close();
+                        self->read();
+                      });
   }
 
   // ---- server-sent events ----

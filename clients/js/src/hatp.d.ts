@@ -272,6 +272,8 @@ export interface EventStreamOptions {
   retryMs?: number;
   idleTimeoutMs?: number;
   signal?: AbortSignal;
+  /** Called when a connection is answered, before each reconnection, and at the end. */
+  onStatus?: (status: 'connected' | 'reconnecting' | 'ended') => void;
 }
 
 export declare class EventStream implements AsyncIterable<HatpEvent> {

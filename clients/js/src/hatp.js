@@ -220,8 +220,9 @@ export class HatpClient {
 }
 
 export class EventStream {
-  constructor(client, sessionId, { lastEventId = null, reconnect = true, retryMs = 500, idleTimeoutMs = 60000, signal } = {}) {
+  constructor(client, sessionId, { lastEventId = null, reconnect = true, retryMs = 500, idleTimeoutMs = 60000, signal, onStatus } = {}) {
     this.client = client;
+    this.onStatus = onStatus ?? (() => {});
     this.sessionId = sessionId;
     this.lastEventId = lastEventId;
     this.reconnect = reconnect;
@@ -277,6 +278,7 @@ export class EventStream {
         if (res) {
           this.connections += 1;
           this.resolveConnected();
+          this.onStatus('connected');
           delay = this.retryMs;
           const parser = new SseParser();
           const decoder = new TextDecoder();
@@ -308,11 +310,13 @@ export class EventStream {
           }
         }
         if (!this.reconnect || this.closed) return;
+        this.onStatus('reconnecting');
         await sleep(delay, this.controller.signal);
         delay = Math.min(delay * 2, 10000);
       }
     } finally {
       this.resolveConnected();
+      this.onStatus('ended');
     }
   }
 

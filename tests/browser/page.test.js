@@ -1,0 +1,140 @@
+// The page hatpd serves at /, in Debian's Chromium driven by playwright-core (never a browser
+// download). HATPD=path/to/hatpd SCREENSHOT_DIR=dir node --test page.test.js
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { existsSync, mkdirSync } from 'node:fs';
+import { join } from 'node:path';
+import { startHatpd } from '../../clients/js/test/hatpd.js';
+import { HatpClient } from '../../clients/js/src/hatp.js';
+
+const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const SHOTS = process.env.SCREENSHOT_DIR ?? process.cwd();
+const DWR_GOAL = 'Transport(C1,P21); Transport(C2,P22)';
+const MOVE_R1 = {
+  source: 'browser-test',
+  changes: [
+    { entity: 'R1', attribute: 'at', value: 'L2' },
+    { entity: 'L1', attribute: 'occupied', value: false },
+    { entity: 'L2', attribute: 'occupied', value: true },
+  ],
+};
+
+const noChromium = !existsSync(CHROMIUM);
+let chromium;
+if (!noChromium) {
+  try {
+    ({ chromium } = await import('playwright-core'));
+  } catch (e) {
+    throw new Error(`playwright-core is not installed: run 'npm ci' in tests/browser (scripts/setup.sh test does) (${e.message})`);
+  }
+}
+
+let server;
+let browser;
+let page;
+const foreign = [];
+const pageErrors = [];
+
+before(async () => {
+  if (noChromium) return;
+  server = await startHatpd();
+  browser = await chromium.launch({ executablePath: CHROMIUM, headless: true, args: ['--no-sandbox', '--disable-gpu'] });
+  page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
+  page.on('request', (r) => { if (!r.url().startsWith(server.url) && !r.url().startsWith('data:')) foreign.push(r.url()); });
+  page.on('pageerror', (e) => pageErrors.push(e.message));
+  page.on('console', (m) => { if (m.type() === 'error') pageErrors.push(m.text()); });
+});
+
+after(async () => {
+  await browser?.close();
+  await server?.stop();
+});
+
+const skip = noChromium ? `${CHROMIUM} is absent (apt-get install chromium)` : false;
+
+async function laneAgents() {
+  return page.$$eval('#gantt g.lane', (lanes) => lanes.map((l) => l.dataset.agent));
+}
+
+test('the page shows the DWR streams, follows the events and redraws on replan', { skip }, async () => {
+  mkdirSync(SHOTS, { recursive: true });
+  const api = new HatpClient(server.url);
+  const dwr = await api.findSession('dwr');
+
+  await page.goto(`${server.url}/#${dwr.id}`);
+  await page.waitForSelector(`#sessions li[data-session="${dwr.id}"].selected`);
+  const listed = await page.$$eval('#sessions li', (lis) => lis.map((li) => li.textContent));
+  assert.ok(listed.some((t) => t.startsWith('dwr')) && listed.some((t) => t.startsWith('cleantable')), listed.join(' | '));
+  await page.waitForSelector('#live.on');
+  await page.evaluate(() => { window.notReloaded = true; });
+
+  // Post the goal with the form.
+  await page.fill('#goal', DWR_GOAL);
+  await page.click('#plan-button');
+  await page.waitForFunction(() => document.querySelector('#gantt')?.dataset.plan && document.querySelector('#gantt g.lane'));
+  const first = await page.$eval('#gantt', (g) => g.dataset.plan);
+  const job = await api.getPlan(first);
+  assert.equal(job.status, 'succeeded');
+  assert.deepEqual((await laneAgents()).sort(), Object.keys(job.result.streams).sort());
+  assert.deepEqual((await laneAgents()).sort(), ['K1', 'K2', 'R1']);
+  // One bar per (agent, action) of the streams, placed by the schedule.
+  const bars = await page.$$eval('#gantt g.lane[data-agent="R1"] g.bar', (gs) => gs.map((g) => Number(g.dataset.action)));
+  assert.deepEqual(bars, job.result.streams.R1);
+  const totalBars = await page.$$eval('#gantt g.bar', (gs) => gs.length);
+  assert.equal(totalBars, Object.values(job.result.streams).reduce((n, s) => n + s.length, 0));
+  const arrows = await page.$$eval('#gantt path.link', (ps) => ps.length);
+  assert.ok(arrows > 0, 'no arrow between streams');
+  assert.equal(await page.$$eval('.schedule tbody tr', (rs) => rs.length), job.result.actions.length);
+  assert.equal(await page.$$eval('.metrics tbody tr', (rs) => rs.length), 3);
+  assert.ok((await page.$$eval('ul.tree li.leaf', (ls) => ls.length)) === job.result.actions.length);
+  await page.screenshot({ path: join(SHOTS, 'page-plan.png'), fullPage: true });
+
+  // An update from the page's form breaks the plan; the replan arrives through the events.
+  await page.click('#update-box summary');
+  await page.fill('#update', JSON.stringify(MOVE_R1));
+  await page.click('#update-button');
+  await page.waitForFunction((p) => {
+    const g = document.querySelector('#gantt');
+    return g.dataset.plan && g.dataset.plan !== p && !g.classList.contains('stale');
+  }, first, { timeout: 30000 });
+  assert.equal(await page.evaluate(() => window.notReloaded), true, 'the page was reloaded');
+  const second = await page.$eval('#gantt', (g) => g.dataset.plan);
+  const replan = await api.getPlan(second);
+  assert.equal(replan.replaces, first);
+  assert.match(await page.textContent('#banner'), new RegExp(`Replanned: ${second} replaces ${first}`));
+  const types = await page.$$eval('#events li', (lis) => lis.map((li) => li.dataset.type));
+  for (const t of ['update_applied', 'plan_invalidated', 'replanned']) assert.ok(types.includes(t), `no ${t} in ${types}`);
+  // The new chart: R1's stream starts by coming back to L1.
+  const r1 = await page.$$eval('#gantt g.lane[data-agent="R1"] g.bar', (gs) => gs.map((g) => Number(g.dataset.action)));
+  assert.deepEqual(r1, replan.result.streams.R1);
+  assert.match(await page.$eval(`#gantt g.lane[data-agent="R1"] g.bar[data-action="${r1[0]}"] title`, (t) => t.textContent), /Move\(R1, L2, L1/);
+  assert.match(await page.textContent('#plan-summary'), new RegExp(`cost ${replan.result.cost}`));
+  await page.screenshot({ path: join(SHOTS, 'page-replanned.png'), fullPage: true });
+});
+
+test('social rule scores of the clean-table plan', { skip }, async () => {
+  const api = new HatpClient(server.url);
+  const ct = await api.findSession('cleantable');
+  await page.click(`#sessions li[data-session="${ct.id}"]`);
+  await page.waitForSelector(`#sessions li[data-session="${ct.id}"].selected`);
+  await page.fill('#goal', 'CleanTable(TABLE1)');
+  await page.selectOption('#mode', 'first');
+  await page.click('#plan-button');
+  await page.waitForFunction((sid) => {
+    const g = document.querySelector('#gantt');
+    return g.dataset.plan && document.querySelector('#goal-status').textContent.includes('succeeded');
+  }, ct.id, { timeout: 30000 });
+  const planId = await page.$eval('#gantt', (g) => g.dataset.plan);
+  const job = await api.getPlan(planId);
+  assert.equal(job.session, ct.id);
+  assert.deepEqual((await laneAgents()).sort(), Object.keys(job.result.streams).sort());
+  const rules = job.result.social_rules?.rules ?? [];
+  const shown = await page.$$eval('#social tr[data-rule]', (rs) => rs.map((r) => r.dataset.rule));
+  assert.deepEqual(shown, rules.map((r) => r.name));
+  await page.screenshot({ path: join(SHOTS, 'page-cleantable.png'), fullPage: true });
+});
+
+test('no request left the server, no script error', { skip }, () => {
+  assert.deepEqual(foreign, []);
+  assert.deepEqual(pageErrors, []);
+});
