@@ -34,7 +34,7 @@ add_library(hatp_server
 )
 add_dependencies(hatp_server hatp_schemas hatp_web)
 target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
-target_link_libraries(hatp_server PUBLIC hatp_planner Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
+target_link_libraries(hatp_server PUBLIC hatp_planner hatp_beliefs Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
 
 # Execution and DDS (server/dds): the executor, the Cyclone DDS bridge, the hatp-dds tool.
 add_subdirectory(dds)

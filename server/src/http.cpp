@@ -215,20 +215,21 @@ class Connection : public std::enable_shared_from_this<Connection> {
         "HTTP/1.1 200 OK\r\nServer: hatpd\r\nContent-Type: text/event-stream\r\nCache-Control: "
         "no-cache\r\n"
         "Connection: keep-alive\r\nX-Accel-Buffering: no\r\n\r\n: connected\n\n";
-    enqueue(std::move(head));
+    enqueue(std::make_shared<const std::string>(std::move(head)));
     std::vector<Event> backlog;
     std::weak_ptr<Connection> weak = shared_from_this();
     auto executor = stream_.get_executor();
     token_ = log_->subscribe(
         after,
         [weak, executor](const Event& e) {
-          // Called on the publisher's thread: hand the event to this connection's strand.
-          asio::post(executor, [weak, e] {
-            if (auto self = weak.lock()) self->deliver(e);
+          // Called on the publisher's thread: hand the event's frame (serialized once for
+          // every stream) to this connection's strand.
+          asio::post(executor, [weak, frame = e.sse, closing = e.type == "closed"] {
+            if (auto self = weak.lock()) self->deliver(frame, closing);
           });
         },
         backlog);
-    for (const auto& e : backlog) deliver(e);
+    for (const auto& e : backlog) deliver(e.sse, e.type == "closed");
     scheduleHeartbeat();
     // Detect the client going away: a read completes with an error.
     auto probe = std::make_shared<std::array<char, 1>>();
@@ -237,38 +238,42 @@ class Connection : public std::enable_shared_from_this<Connection> {
         [self = shared_from_this(), probe](beast::error_code, size_t) { self->close(); });
   }
 
-  void deliver(const Event& e) {
+  void deliver(std::shared_ptr<const std::string> frame, bool closing) {
     if (closed_) return;
-    if (e.type == "closed") {
-      enqueue("event: closed\ndata: {}\n\n");
-      closeAfterWrites_ = true;
-      return;
-    }
-    enqueue("id: " + std::to_string(e.id) + "\nevent: " + e.type + "\ndata: " + e.data.dump() +
-            "\n\n");
+    enqueue(std::move(frame));
+    if (closing) closeAfterWrites_ = true;
   }
 
   void scheduleHeartbeat() {
     heartbeat_.expires_after(std::chrono::milliseconds(config_.heartbeatMs));
     heartbeat_.async_wait([self = shared_from_this()](beast::error_code ec) {
       if (ec || self->closed_) return;
-      self->enqueue(": heartbeat\n\n");
+      static const auto beat = std::make_shared<const std::string>(": heartbeat\n\n");
+      self->enqueue(beat);
       self->scheduleHeartbeat();
     });
   }
 
-  void enqueue(std::string chunk) {
+  void enqueue(std::shared_ptr<const std::string> chunk) {
     if (closed_) return;
     if (outbox_.size() > 10000) return close();  // a client that does not read is dropped
     outbox_.push_back(std::move(chunk));
-    if (outbox_.size() == 1) writeNext();
+    if (!writing_) writeNext();
   }
 
+  // Writes everything queued so far in one gathered write: a burst of events costs one
+  // system call per stream, not one per event.
   void writeNext() {
-    asio::async_write(stream_.socket(), asio::buffer(outbox_.front()),
-                      [self = shared_from_this()](beast::error_code ec, size_t) {
+    writing_ = true;
+    size_t n = std::min<size_t>(outbox_.size(), 64);
+    std::vector<asio::const_buffer> buffers;
+    buffers.reserve(n);
+    for (size_t i = 0; i < n; ++i) buffers.push_back(asio::buffer(*outbox_[i]));
+    asio::async_write(stream_.socket(), buffers,
+                      [self = shared_from_this(), n](beast::error_code ec, size_t) {
+                        self->writing_ = false;
                         if (ec) return self->close();
-                        self->outbox_.pop_front();
+                        for (size_t i = 0; i < n; ++i) self->outbox_.pop_front();
                         if (!self->outbox_.empty()) return self->writeNext();
                         if (self->closeAfterWrites_) self->close();
                       });
@@ -295,7 +300,8 @@ class Connection : public std::enable_shared_from_this<Connection> {
   std::shared_ptr<EventLog> log_;
   uint64_t token_ = 0;
   asio::steady_timer heartbeat_;
-  std::deque<std::string> outbox_;
+  std::deque<std::shared_ptr<const std::string>> outbox_;
+  bool writing_ = false;
   bool closed_ = false, closeAfterWrites_ = false;
 };
 

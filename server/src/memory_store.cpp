@@ -107,6 +107,15 @@ class MemoryStore final : public Store {
     return it == updates_.end() || it->second.empty() ? 0 : it->second.rbegin()->first;
   }
 
+  uint64_t idCeiling() override {
+    std::lock_guard lock(mu_);
+    return idCeiling_;
+  }
+  void raiseIdCeiling(uint64_t ceiling) override {
+    std::lock_guard lock(mu_);
+    idCeiling_ = std::max(idCeiling_, ceiling);
+  }
+
   void putPlan(const StoredPlan& p) override {
     StoredPlan copy{p.id, p.sessionId, normalised(p.record, "putPlan"), p.updatedMs};
     std::lock_guard lock(mu_);
@@ -139,6 +148,7 @@ class MemoryStore final : public Store {
   OrderedTable<StoredDomain> domains_;
   OrderedTable<StoredSession> sessions_;
   std::unordered_map<std::string, std::map<int64_t, StoredUpdate>> updates_;
+  uint64_t idCeiling_ = 0;
   OrderedTable<StoredPlan> plans_;
 };
 

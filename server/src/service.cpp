@@ -6,8 +6,11 @@
 #include <boost/asio/steady_timer.hpp>
 #include <chrono>
 
+#include "hatp/beliefs/extension.hpp"
 #include "hatp/eval.hpp"
 #include "hatp/plan_io.hpp"
+#include "hatp/planning.hpp"
+#include "hatp/social_rules.hpp"
 #include "hatp/server/validation.hpp"
 #include "hatp/streams.hpp"
 #include "hatp/verify.hpp"
@@ -147,18 +150,25 @@ json divergences(const Model& m, const State& world, const State& belief) {
 
 // ------------------------------------------------------------------ events
 
+static std::shared_ptr<const std::string> sseFrame(const Event& e) {
+  if (e.type == "closed") return std::make_shared<const std::string>("event: closed\ndata: {}\n\n");
+  return std::make_shared<const std::string>("id: " + std::to_string(e.id) + "\nevent: " + e.type +
+                                             "\ndata: " + e.data.dump() + "\n\n");
+}
+
 uint64_t EventLog::publish(std::string type, json data) {
-  std::vector<std::function<void(const Event&)>> targets;
+  std::vector<std::shared_ptr<const std::function<void(const Event&)>>> targets;
   Event ev;
   {
     std::lock_guard lock(mutex_);
     if (closed_) return 0;
-    ev = Event{nextId_++, std::move(type), std::move(data)};
+    ev = Event{nextId_++, std::move(type), std::move(data), nullptr};
+    ev.sse = sseFrame(ev);
     events_.push_back(ev);
     while (events_.size() > keep_) events_.pop_front();
     for (auto& [k, l] : listeners_) targets.push_back(l);
   }
-  for (auto& l : targets) l(ev);
+  for (auto& l : targets) (*l)(ev);
   return ev.id;
 }
 
@@ -168,11 +178,13 @@ uint64_t EventLog::subscribe(uint64_t afterId, std::function<void(const Event&)>
   for (const auto& e : events_)
     if (e.id > afterId) backlog.push_back(e);
   if (closed_) {
-    backlog.push_back({nextId_, "closed", json::object()});
+    backlog.push_back({nextId_, "closed", json::object(), nullptr});
+    backlog.back().sse = sseFrame(backlog.back());
     return 0;
   }
   uint64_t token = nextToken_++;
-  listeners_[token] = std::move(listener);
+  listeners_[token] =
+      std::make_shared<const std::function<void(const Event&)>>(std::move(listener));
   return token;
 }
 
@@ -182,17 +194,18 @@ void EventLog::unsubscribe(uint64_t token) {
 }
 
 void EventLog::close() {
-  std::vector<std::function<void(const Event&)>> targets;
+  std::vector<std::shared_ptr<const std::function<void(const Event&)>>> targets;
   Event ev;
   {
     std::lock_guard lock(mutex_);
     if (closed_) return;
     closed_ = true;
-    ev = {nextId_++, "closed", json::object()};
+    ev = {nextId_++, "closed", json::object(), nullptr};
+    ev.sse = sseFrame(ev);
     for (auto& [k, l] : listeners_) targets.push_back(l);
     listeners_.clear();
   }
-  for (auto& l : targets) l(ev);
+  for (auto& l : targets) (*l)(ev);
 }
 
 // ------------------------------------------------------------------ state
@@ -235,6 +248,10 @@ struct Service::Job {
   std::string goalText;
   json options;
   SearchOptions search;
+  // "belief_aware": the observability rules, and the session's beliefs of the tracked agents
+  // when the job was submitted (their initial beliefs in the search).
+  std::shared_ptr<const beliefs::BeliefModel> beliefModel;
+  std::map<EntityId, State> beliefs;
   std::atomic<bool> cancel{false};
   std::string status = "queued";  // queued, running, succeeded, failed, cancelled
   json result;                    // the `hatp plan --json` object
@@ -299,6 +316,17 @@ size_t Service::queuedJobs() const {
 
 std::string Service::newId(char prefix) {
   std::lock_guard lock(mutex_);
+  if (nextId_ >= idCeiling_) {
+    // Reserve a block before handing out its first id, so that no id is given twice across
+    // restarts (one store write per block, not per id).
+    constexpr uint64_t kIdBlock = 64;
+    try {
+      store_->raiseIdCeiling(nextId_ + kIdBlock);
+      idCeiling_ = nextId_ + kIdBlock;
+    } catch (const StoreError& e) {
+      spdlog::error("reserving ids: {}", e.what());  // ids stay unique while the process lives
+    }
+  }
   return std::string(1, prefix) + std::to_string(nextId_++);
 }
 
@@ -388,7 +416,7 @@ void Service::recover() {
   }
   for (const auto& p : store_->plans("")) maxId = std::max(maxId, idNumber(p.id));
   std::lock_guard lock(mutex_);
-  nextId_ = std::max(nextId_, maxId + 1);
+  nextId_ = std::max({nextId_, maxId + 1, store_->idCeiling()});
   spdlog::info("recovered {} domains, {} sessions, {} plans", domains_.size(), sessions_.size(),
                jobs_.size());
 }
@@ -662,9 +690,17 @@ std::shared_ptr<Service::Session> Service::buildSession(const StoredSession& sto
   s->events = std::make_shared<EventLog>(config_.maxEventsKept);
   s->world = std::make_unique<State>(*s->model);
   const Model& m = *s->model;
-  // Every agent has a belief state, equal to the world unless the request says otherwise.
+  // Every agent has a belief state, equal to the world unless the domain's beliefs blocks or
+  // the request say otherwise.
   for (EntityId e = 0; e < m.entities.size(); ++e)
     if (m.isAgent(e)) s->beliefs[e] = std::make_unique<State>(*s->world);
+  try {
+    auto bm = beliefs::compileBeliefModel(m);
+    std::vector<State> initial = beliefs::initialBeliefs(*bm, *s->world);
+    for (size_t k = 0; k < initial.size(); ++k) *s->beliefs[bm->agents[k]] = std::move(initial[k]);
+  } catch (const DiagnosticError&) {
+    // Reported to a belief-aware plan request (400); plain planning ignores the blocks.
+  }
   if (stored.spec.contains("agents"))
     for (size_t i = 0; i < stored.spec["agents"].size(); ++i) {
       std::string name = stored.spec["agents"][i].get<std::string>();
@@ -1135,6 +1171,43 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
   job->options = options;
   job->search = searchOptionsFrom(options, config_);
   job->search.cancel = &job->cancel;
+  if (options.contains("social_rules")) {
+    const json& rules = options["social_rules"];
+    if (session && rules.is_object() && rules.contains("add")) {
+      *error = errorResponse(400, "invalid_options",
+                             "a session plans with its domain's rules: 'add' is for POST /v1/plan "
+                             "(put new rules in the domain's socialRules block)",
+                             {{"path", "/options/social_rules/add"}});
+      return nullptr;
+    }
+    try {
+      checkSocialRules(*job->model, rules);
+    } catch (const std::invalid_argument& e) {
+      *error = errorResponse(400, "invalid_options", e.what(), {{"path", "/options/social_rules"}});
+      return nullptr;
+    }
+  }
+  if (options.value("belief_aware", false)) {
+    try {
+      job->beliefModel = beliefs::compileBeliefModel(*job->model);
+    } catch (const DiagnosticError& e) {
+      *error = errorResponse(400, "invalid_options", "the domain's observability or beliefs blocks have errors",
+                             {{"path", "/options/belief_aware"}, {"diagnostics", diagnosticsJson(e.diagnostics())}});
+      return nullptr;
+    }
+    if (!job->beliefModel->declared) {
+      *error = errorResponse(400, "invalid_options",
+                             "belief-aware planning needs an observability block in the domain",
+                             {{"path", "/options/belief_aware"}});
+      return nullptr;
+    }
+    if (session) {
+      std::lock_guard sl(session->mutex);
+      for (EntityId a : job->beliefModel->agents)
+        if (auto it = session->beliefs.find(a); it != session->beliefs.end())
+          job->beliefs.emplace(a, *it->second);
+    }
+  }
   job->createdMs = nowMs();
   {
     std::lock_guard lock(queueMutex_);
@@ -1209,19 +1282,29 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
   }
   if (job->status == "running") {
     if (session) session->events->publish("progress", {{"plan", job->id}, {"status", "running"}});
-    SearchResult r = search(*job->model, *job->state, job->goal, job->search);
-    json result = resultToJson(*job->model, r);
-    result["goal"] = job->goalText;
-    if (r.plan) {
-      // The team's view: one stream per agent, causal links, schedule, per-agent metrics.
-      try {
-        TeamPlan team = analysePlan(*job->model, *job->state, *r.plan);
-        json teamJson = teamPlanToJson(*job->model, *r.plan, team);
-        for (auto& [k, v] : teamJson.items()) result[k] = v;
-      } catch (const std::exception& e) {
-        result["streams_error"] = e.what();
-      }
+    // The search judged by the social rules, then the team's view: one stream per agent,
+    // causal links, schedule, per-agent metrics, the rules' scores.
+    PlanningRequest request;
+    request.search = job->search;
+    request.socialRules = job->options.value("social_rules", json());
+    std::unique_ptr<beliefs::BeliefExtension> beliefExtension;
+    if (job->beliefModel) {
+      std::map<EntityId, const State*> given;
+      for (const auto& [agent, belief] : job->beliefs) given[agent] = &belief;
+      beliefExtension = std::make_unique<beliefs::BeliefExtension>(job->beliefModel, given);
+      request.extensions.push_back(beliefExtension.get());
     }
+    PlanningOutcome run;
+    try {
+      run = planForTeam(*job->model, *job->state, job->goal, std::move(request));
+    } catch (const std::exception& e) {  // overrides are checked at submission: not expected
+      run.result.status = PlanStatus::Error;
+      run.result.error = e.what();
+      run.json = resultToJson(*job->model, run.result);
+    }
+    SearchResult& r = run.result;
+    json result = std::move(run.json);
+    result["goal"] = job->goalText;
     std::lock_guard lock(mutex_);
     job->result = std::move(result);
     if (job->cancel && r.status == PlanStatus::Cancelled)
@@ -1412,9 +1495,17 @@ void Service::postStatelessPlan(const json& body, std::function<void(Response)> 
     for (auto& [name, value] : body["functions"].items())
       in.functionBindings.push_back(name + "=" +
                                     (value.is_string() ? value.get<std::string>() : value.dump()));
+  json options = body.value("options", json::object());
+  try {
+    addRequestRules(in, options.value("social_rules", json()));
+  } catch (const std::invalid_argument& e) {
+    return done(errorResponse(400, "invalid_options", e.what(),
+                              {{"path", "/options/social_rules/add"}}));
+  }
   // Scripts send the same domain again and again: compiled models are cached by their text.
   std::string key = in.domainText + '\x1f' + (in.states.empty() ? "" : in.states[0].second);
   for (const auto& f : in.functionBindings) key += '\x1f' + f;
+  for (const auto& [name, text] : in.socialRules) key += '\x1e' + text;
   std::shared_ptr<const Model> model = cachedModel(key);
   if (!model) {
     try {
@@ -1437,8 +1528,7 @@ void Service::postStatelessPlan(const json& body, std::function<void(Response)> 
   }
   auto state = std::make_unique<State>(*model);
   Response err;
-  auto job = submit(nullptr, model, std::move(state), std::move(goal), goalText,
-                    body.value("options", json::object()), &err);
+  auto job = submit(nullptr, model, std::move(state), std::move(goal), goalText, options, &err);
   if (!job) return done(err);
   // Answer with the plan itself when the job finishes; the job is then forgotten.
   std::lock_guard lock(mutex_);

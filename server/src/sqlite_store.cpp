@@ -75,6 +75,13 @@ CREATE TABLE plans(
 );
 CREATE INDEX plans_by_session ON plans(session_id, ord);
 )sql",
+    // 1 -> 2: counters that must never go back (the id ceiling).
+    R"sql(
+CREATE TABLE meta(
+  key TEXT PRIMARY KEY,
+  value INTEGER NOT NULL
+);
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -97,6 +104,8 @@ enum Stmt : int {
   kGetPlan,
   kListPlans,
   kDeleteSessionPlans,
+  kGetMeta,
+  kPutMeta,
   kStmtCount
 };
 
@@ -126,6 +135,9 @@ constexpr const char* kSql[] = {
     "SELECT id, session_id, record, updated_ms FROM plans WHERE id = ?1",
     "SELECT id, session_id, record, updated_ms FROM plans WHERE session_id = ?1 ORDER BY ord",
     "DELETE FROM plans WHERE session_id = ?1",
+    "SELECT value FROM meta WHERE key = ?1",
+    "INSERT INTO meta(key, value) VALUES(?1, ?2) ON CONFLICT(key) DO UPDATE SET value = "
+    "max(value, excluded.value)",
 };
 static_assert(std::size(kSql) == kStmtCount);
 
@@ -162,6 +174,8 @@ class SqliteStore final : public Store {
   bool appendUpdate(const StoredUpdate& u) override;
   std::vector<StoredUpdate> updates(const std::string& sessionId, int64_t afterSeq) override;
   int64_t lastSeq(const std::string& sessionId) override;
+  uint64_t idCeiling() override;
+  void raiseIdCeiling(uint64_t ceiling) override;
   void putPlan(const StoredPlan& p) override;
   std::optional<StoredPlan> plan(const std::string& id) override;
   std::vector<StoredPlan> plans(const std::string& sessionId) override;
@@ -472,6 +486,20 @@ int64_t SqliteStore::lastSeq(const std::string& sessionId) {
   Query q(*this, kLastSeq, "lastSeq");
   q.bind(1, sessionId);
   return q.step() ? q.integer(0) : 0;
+}
+
+uint64_t SqliteStore::idCeiling() {
+  std::lock_guard lock(mu_);
+  static const std::string key = "id_ceiling";
+  Query q(*this, kGetMeta, "idCeiling");
+  q.bind(1, key);
+  return q.step() ? static_cast<uint64_t>(q.integer(0)) : 0;
+}
+
+void SqliteStore::raiseIdCeiling(uint64_t ceiling) {
+  std::lock_guard lock(mu_);
+  static const std::string key = "id_ceiling";
+  Query(*this, kPutMeta, "raiseIdCeiling").bind(1, key).bind(2, static_cast<int64_t>(ceiling)).run();
 }
 
 void SqliteStore::putPlan(const StoredPlan& p) {

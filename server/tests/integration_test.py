@@ -258,6 +258,56 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(status, 400)
         self.assertEqual(body["error"]["details"]["path"], "/goal")
 
+    def test_social_rules_judge_session_plans(self):
+        s = self.server
+        sid = session_id(s, "cleantable")
+        # The domain's hard rule PutDownForHuman makes the handover plan (15) win over 14.
+        status, body, _ = s.request("POST", "/v1/sessions/%s/plans" % sid, {"goal": "CleanTable(TABLE1)"})
+        self.assertEqual(status, 202, body)
+        plan = s.wait_plan(body["id"])["result"]
+        self.assertEqual(plan["cost"], 15)
+        self.assertIn("GiveObject", [a["name"] for a in plan["actions"]])
+        rules = {r["name"]: r for r in plan["social_rules"]["rules"]}
+        self.assertTrue(rules["PutDownForHuman"]["score"]["satisfied"])
+        self.assertGreater(rules["PutDownForHuman"]["rejected_prefixes"], 0)
+        # Overridden per request: switched off, the put-down plan is cheaper.
+        status, body, _ = s.request("POST", "/v1/sessions/%s/plans" % sid, {"goal": "CleanTable(TABLE1)", "options": {"social_rules": {"disable": ["PutDownForHuman"]}}})
+        plan = s.wait_plan(body["id"])["result"]
+        self.assertEqual(plan["cost"], 14)
+        self.assertNotIn("GiveObject", [a["name"] for a in plan["actions"]])
+        status, body, _ = s.request("POST", "/v1/sessions/%s/plans" % sid, {"goal": "CleanTable(TABLE1)", "options": {"social_rules": False}})
+        plan = s.wait_plan(body["id"])["result"]
+        self.assertEqual(plan["cost"], 14)
+        self.assertNotIn("social_rules", plan)
+        # A bad override is answered at once, naming the place.
+        status, body, _ = s.request("POST", "/v1/sessions/%s/plans" % sid, {"goal": "CleanTable(TABLE1)", "options": {"social_rules": {"disable": ["NoSuchRule"]}}})
+        self.assertEqual(status, 400, body)
+        self.assertEqual(body["error"]["details"]["path"], "/options/social_rules")
+        self.assertIn("NoSuchRule", body["error"]["message"])
+        status, body, _ = s.request("POST", "/v1/sessions/%s/plans" % sid, {"goal": "CleanTable(TABLE1)", "options": {"social_rules": {"add": "x"}}})
+        self.assertEqual(status, 400, body)
+        self.assertEqual(body["error"]["details"]["path"], "/options/social_rules/add")
+
+    def test_stateless_plan_with_added_rule(self):
+        here = os.path.dirname(os.path.abspath(__file__))
+        ex = os.path.join(here, "..", "..", "examples", "cleantable")
+        with open(os.path.join(ex, "cleantable.hatp")) as f:
+            domain = f.read()
+        with open(os.path.join(ex, "problem.hatp")) as f:
+            state = f.read()
+        req = {"domain": domain, "state": state, "goal": "CleanTable(TABLE1)", "options": {"social_rules": {"disable": "*"}}}
+        status, body, _ = self.server.request("POST", "/v1/plan", req)
+        self.assertEqual(status, 200, body)
+        self.assertEqual(body["cost"], 14)
+        # The same rule, given by the request as a soft one: the penalty (5) is dearer than the handover.
+        req["options"]["social_rules"]["add"] = ("undesirableSequence NoPutDown { pattern { Place(Robot R, O, F); "
+                                                 "Pick(Human H, O, F); }; within 1 on O; penalty 5; }")
+        req["options"]["social_rules"]["enable"] = ["NoPutDown"]
+        status, body, _ = self.server.request("POST", "/v1/plan", req)
+        self.assertEqual(status, 200, body)
+        self.assertEqual(body["cost"], 15, body.get("social_rules"))
+        self.assertEqual(body["social_rules"]["rules"][-1]["name"], "NoPutDown")
+
     def test_cancel_really_stops_the_search(self):
         s = self.server
         status, body, _ = s.request("POST", "/v1/domains", {"name": "loop2", "source": LOOP_DOMAIN})
@@ -457,9 +507,18 @@ class ServerTest(unittest.TestCase):
             st, body, _ = server.request("POST", "/v1/sessions/%s/updates" % sess["id"],
                                          {"seq": acked, "changes": [{"entity": "X", "attribute": "n", "value": 0}]})
             self.assertFalse(body["applied"])
-            # New ids do not collide with old ones.
+            # New ids do not collide with old ones, even with a deleted one's after a restart.
             st, sess2, _ = server.request("POST", "/v1/sessions", {"domain": dom["id"]})
             self.assertNotEqual(sess2["id"], sess["id"])
+            st, _, _ = server.request("DELETE", "/v1/sessions/" + sess2["id"])
+            self.assertEqual(st, 200)
+            server.stop(signal.SIGKILL)
+            server.start()
+            st, sess3, _ = server.request("POST", "/v1/sessions", {"domain": dom["id"]})
+            self.assertEqual(st, 201, sess3)
+            self.assertNotIn(sess3["id"], (sess["id"], sess2["id"], dom["id"], job["id"], job2["id"]))
+            st, _, _ = server.request("GET", "/v1/sessions/" + sess2["id"])
+            self.assertEqual(st, 404)
         finally:
             server.stop()
             shutil.rmtree(server.data_dir, ignore_errors=True)

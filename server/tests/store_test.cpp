@@ -246,6 +246,16 @@ TEST_P(StoreTest, LastSeq) {
   EXPECT_EQ(store_->lastSeq("t"), big);
 }
 
+TEST_P(StoreTest, IdCeilingOnlyGoesUp) {
+  EXPECT_EQ(store_->idCeiling(), 0u);
+  store_->raiseIdCeiling(64);
+  EXPECT_EQ(store_->idCeiling(), 64u);
+  store_->raiseIdCeiling(10);  // lower: ignored
+  EXPECT_EQ(store_->idCeiling(), 64u);
+  store_->raiseIdCeiling(128);
+  EXPECT_EQ(store_->idCeiling(), 128u);
+}
+
 TEST_P(StoreTest, DeleteSessionCascades) {
   store_->putSession({"s1", "d", {{"n", 1}}, 1});
   store_->putSession({"s2", "d", {{"n", 2}}, 2});
@@ -537,7 +547,7 @@ TEST_F(SqliteStoreTest, DataSurvivesCloseAndReopen) {
 TEST_F(SqliteStoreTest, UsesWalModeAndSchemaVersion) {
   openSqliteStore(dbPath());
   EXPECT_EQ(rawQuery("PRAGMA journal_mode"), "wal");  // WAL mode is persistent
-  EXPECT_EQ(rawQuery("PRAGMA user_version"), "1");
+  EXPECT_EQ(rawQuery("PRAGMA user_version"), "2");
   EXPECT_EQ(rawQuery("PRAGMA application_id"), std::to_string(0x48415450));
 }
 
@@ -599,15 +609,28 @@ TEST_F(SqliteStoreTest, ForeignDatabaseIsRefused) {
 
 TEST_F(SqliteStoreTest, NewerSchemaVersionIsRefused) {
   { openSqliteStore(dbPath())->putDomain({"d", "n", "s", 1}); }
-  rawExec("PRAGMA user_version=2");
+  rawExec("PRAGMA user_version=3");
   try {
     openSqliteStore(dbPath());
     FAIL() << "expected StoreError";
   } catch (const StoreError& e) {
-    EXPECT_NE(std::string(e.what()).find("schema version 2"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("schema version 3"), std::string::npos) << e.what();
   }
-  rawExec("PRAGMA user_version=1");
+  rawExec("PRAGMA user_version=2");
   EXPECT_EQ(openSqliteStore(dbPath())->domains().size(), 1u);
+}
+
+// A data directory written before the id ceiling existed (schema 1) is migrated on open.
+TEST_F(SqliteStoreTest, SchemaOneIsMigrated) {
+  { openSqliteStore(dbPath())->putDomain({"d7", "n", "s", 1}); }
+  rawExec("DROP TABLE meta");
+  rawExec("PRAGMA user_version=1");
+  auto store = openSqliteStore(dbPath());
+  EXPECT_EQ(rawQuery("PRAGMA user_version"), "2");
+  EXPECT_EQ(store->domains().size(), 1u);
+  EXPECT_EQ(store->idCeiling(), 0u);
+  store->raiseIdCeiling(64);
+  EXPECT_EQ(openSqliteStore(dbPath())->idCeiling(), 64u);
 }
 
 TEST_F(SqliteStoreTest, ErrorsNameTheOperationAndTheSqliteMessage) {

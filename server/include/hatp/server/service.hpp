@@ -50,6 +50,9 @@ struct Event {
   uint64_t id;
   std::string type;
   nlohmann::json data;
+  // The event as a server-sent-events frame ("id:", "event:", "data:"), built once when it
+  // is published and shared by every stream that sends it.
+  std::shared_ptr<const std::string> sse;
 };
 
 // A session's event log; subscribers are called (on the publisher's thread) for each new
@@ -69,7 +72,8 @@ class EventLog {
   size_t keep_;
   uint64_t nextId_ = 1;
   std::deque<Event> events_;
-  std::map<uint64_t, std::function<void(const Event&)>> listeners_;
+  // Shared so that publishing copies pointers, not functions, to call outside the lock.
+  std::map<uint64_t, std::shared_ptr<const std::function<void(const Event&)>>> listeners_;
   uint64_t nextToken_ = 1;
   bool closed_ = false;
 };
@@ -171,6 +175,7 @@ class Service {
   std::map<std::string, std::shared_ptr<Session>> sessions_;
   std::map<std::string, std::shared_ptr<Job>> jobs_;
   uint64_t nextId_ = 1;
+  uint64_t idCeiling_ = 0;  // ids below it are reserved in the store
   std::function<void(const std::string&, std::shared_ptr<EventLog>)> sessionWatcher_;
 
   std::mutex queueMutex_;

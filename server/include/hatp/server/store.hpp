@@ -69,6 +69,12 @@ class Store {
   virtual void putPlan(const StoredPlan& p) = 0;  // insert or replace
   virtual std::optional<StoredPlan> plan(const std::string& id) = 0;
   virtual std::vector<StoredPlan> plans(const std::string& sessionId) = 0;  // in creation order
+
+  // Ids are never given twice, even after the newest object was deleted and the server
+  // restarted: the service reserves blocks of ids by raising this ceiling (0 when never set)
+  // before it hands them out. The ceiling never goes down.
+  virtual uint64_t idCeiling() = 0;
+  virtual void raiseIdCeiling(uint64_t ceiling) = 0;
 };
 
 // SQLite in WAL mode at `path` (created if missing). Throws StoreError.
