@@ -119,6 +119,40 @@ BeliefReport analysePlanBeliefs(const BeliefModel& bm, const State& world0,
   return report;
 }
 
+bool applyObserved(const BeliefModel& bm, State& world, const std::map<EntityId, State*>& beliefs,
+                   uint32_t action, std::span<const Value> args, bool evenIfBlocked) {
+  const Model& m = *bm.model;
+  const ActionSchema& schema = m.actions[action];
+  // The tracker works on copies: its undo entries must not outlive it on the caller's trail.
+  State scratch = world;
+  std::vector<State> initial = initialBeliefs(bm, world);
+  for (size_t k = 0; k < bm.agents.size(); ++k)
+    if (auto it = beliefs.find(bm.agents[k]); it != beliefs.end() && it->second)
+      initial[k] = *it->second;
+  BeliefTracker tracker(std::shared_ptr<const BeliefModel>(std::shared_ptr<void>(), &bm),
+                        std::move(initial));
+  std::vector<Value> frame(std::max<size_t>(schema.frameSize, args.size()), kNull);
+  std::copy(args.begin(), args.end(), frame.begin());
+  StepView view{action, args, 0, 0};
+  if (!tracker.beforeApply(view, scratch, nullptr) && !evenIfBlocked) return false;
+  AccessLog log;
+  Evaluator ev(m, scratch);
+  ev.log = &log;
+  ev.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
+  view.writes = log.writes;
+  tracker.afterApply(view, scratch);
+  // The same effects on the caller's world, then the beliefs back.
+  Evaluator wev(m, world);
+  std::copy(args.begin(), args.end(), frame.begin());
+  wev.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
+  for (size_t k = 0; k < bm.agents.size(); ++k)
+    if (auto it = beliefs.find(bm.agents[k]); it != beliefs.end() && it->second) {
+      *it->second = tracker.belief(static_cast<uint32_t>(k));
+      it->second->commit();
+    }
+  return true;
+}
+
 json divergenceJson(const Model& m, const Divergence& d, bool withRelevance) {
   const AttributeInfo& info = m.attributes[d.attr];
   json j = {{"entity", m.entities[d.entity].name}, {"attribute", info.name}};

@@ -118,3 +118,38 @@ TEST(Tracker, SessionBeliefsReplaceTheDomains) {
 
 }  // namespace
 }  // namespace hatp::beliefs::test
+
+namespace hatp::beliefs::test {
+namespace {
+
+// Execution (a server session): the robot's move, seen or not depending on where Sally is.
+TEST(Tracker, ExecutedActionsUpdateBeliefsByTheRules) {
+  Loaded l = load(example("sally_anne.hatp"));
+  const Model& m = *l.model;
+  State world(m);
+  State sally = world;
+  std::map<EntityId, State*> beliefs{{m.findEntity("SALLY"), &sally}};
+  auto id = [&](const char* n) { return static_cast<Value>(m.findEntity(n)); };
+  std::vector<Value> leave{id("SALLY")};
+  ASSERT_TRUE(applyObserved(*l.beliefs, world, beliefs, m.findAction("Leave"), leave));
+  std::vector<Value> move{id("ROBOT"), id("MARBLE"), id("BASKET"), id("BOX")};
+  ASSERT_TRUE(applyObserved(*l.beliefs, world, beliefs, m.findAction("MoveObject"), move));
+  AttrId on = m.findAttribute(m.findType("Object"), "on");
+  EXPECT_EQ(world.atom(on, m.findEntity("MARBLE")), id("BOX"));
+  EXPECT_EQ(sally.atom(on, m.findEntity("MARBLE")), id("BASKET"));  // she was out
+  auto d = divergences(world, sally);
+  ASSERT_EQ(d.size(), 1u);
+  // Back in the room, her fetching from the box is blocked by her belief.
+  std::vector<Value> enter{id("SALLY")};
+  ASSERT_TRUE(applyObserved(*l.beliefs, world, beliefs, m.findAction("Enter"), enter));
+  std::vector<Value> fetch{id("SALLY"), id("MARBLE"), id("BOX")};
+  State before = world;
+  EXPECT_FALSE(applyObserved(*l.beliefs, world, beliefs, m.findAction("Fetch"), fetch, false));
+  EXPECT_TRUE(world == before);
+  std::vector<Value> tell{id("ROBOT"), id("SALLY"), id("MARBLE")};
+  ASSERT_TRUE(applyObserved(*l.beliefs, world, beliefs, m.findAction("Tell"), tell));
+  EXPECT_TRUE(divergences(world, sally).empty());
+}
+
+}  // namespace
+}  // namespace hatp::beliefs::test

@@ -45,6 +45,14 @@ struct BeliefReport {
 BeliefReport analysePlanBeliefs(const BeliefModel& bm, const State& world,
                                 const std::vector<State>& beliefs, const Plan& plan);
 
+// An action executed in the world (a server session's): applies its effects to `world` and
+// updates the tracked agents' `beliefs` by the observability rules, as during planning.
+// Agents absent from `beliefs` are left alone. Returns false, changing nothing, when the
+// action is not applicable in its actor's beliefs (it still happened: the caller decides);
+// throws EvalError when its effects fail.
+bool applyObserved(const BeliefModel& bm, State& world, const std::map<EntityId, State*>& beliefs,
+                   uint32_t action, std::span<const Value> args, bool evenIfBlocked = true);
+
 // {"agent", "entity", "attribute", "world", "belief", "known"} per divergence.
 nlohmann::json divergenceJson(const Model& model, const Divergence& d, bool withRelevance);
 
