@@ -162,3 +162,51 @@ TEST(BeliefModel, LexicalErrorsAndUnclosedThings) {
 
 }  // namespace
 }  // namespace hatp::beliefs::test
+
+namespace hatp::beliefs::test {
+namespace {
+
+// Bad input never crashes: mutated observability and beliefs blocks either compile or give
+// diagnostics with a position.
+TEST(BeliefModel, MutatedBlocksGiveDiagnostics) {
+  std::string base = readFile(example("two_humans.hatp"));
+  size_t from = base.find("observability {");
+  ASSERT_NE(from, std::string::npos);
+  const char bytes[] = "{};,.=<>-\"/*# aZ09\n";
+  uint64_t seed = 12345;
+  auto next = [&] {
+    seed = seed * 6364136223846793005ull + 1442695040888963407ull;
+    return static_cast<size_t>(seed >> 33);
+  };
+  int compiled = 0, rejected = 0;
+  for (int i = 0; i < 400; ++i) {
+    std::string text = base;
+    for (int k = 0; k < 3; ++k) {
+      size_t pos = from + next() % (text.size() - from);
+      switch (next() % 3) {
+        case 0:
+          text[pos] = bytes[next() % (sizeof bytes - 1)];
+          break;
+        case 1:
+          text.erase(pos, 1 + next() % 8);
+          break;
+        default:
+          text.insert(pos, 1, bytes[next() % (sizeof bytes - 1)]);
+          break;
+      }
+    }
+    try {
+      loadText(text);
+      ++compiled;
+    } catch (const DiagnosticError& e) {
+      ++rejected;
+      ASSERT_FALSE(e.diagnostics().empty());
+      for (const Diagnostic& d : e.diagnostics()) EXPECT_GT(d.line, 0u) << d.format();
+    }
+  }
+  EXPECT_GT(rejected, 0);
+  EXPECT_EQ(compiled + rejected, 400);
+}
+
+}  // namespace
+}  // namespace hatp::beliefs::test
