@@ -600,7 +600,9 @@ TaskResult pickTask(GeometricWorld& world, int agent, int object, const TaskOpti
   if (a.effectors.empty()) return fail(r, t0, "'" + a.name + "' has no end effector");
   world.collision().syncOccupancy();
   const Eigen::Vector3d toObject = obj.pose.translation() - Eigen::Vector3d(a.base.x, a.base.y, 0);
-  Eigen::Vector3d preferred(toObject.x(), toObject.y(), -std::hypot(toObject.x(), toObject.y()));
+  // From above and from the agent's side: top grasps first, then those facing the agent.
+  Eigen::Vector3d preferred(toObject.x(), toObject.y(),
+                            -2 * std::hypot(toObject.x(), toObject.y()));
   preferred.normalize();
   auto grasps = orderedGrasps(world, agent, object, o.effector, preferred, o.seed);
   r.candidates = int(grasps.size());

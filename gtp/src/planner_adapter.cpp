@@ -430,8 +430,10 @@ hatp::FunctionResult PlannerAdapter::evaluate(Predicate predicate, const hatp::F
   const bool alternatives = options_.strategy == 2 && movesWorld(predicate);
   const uint32_t alt = alternatives ? call.alternative : 0;
   std::shared_ptr<const GeometricSolution> s;
+  std::string failure = "no alternative " + std::to_string(alt) + " (at most " +
+                        std::to_string(options_.alternatives) + ")";
   if (alt < options_.alternatives) {
-    if (auto* found = solutionAt(q, alt, nullptr)) s = *found;
+    if (auto* found = solutionAt(q, alt, &failure)) s = *found;
   }
   if (!s && options_.strategy == 1 && !repairing_ && !stack_.empty()) {
     s = repair(q);
@@ -448,6 +450,9 @@ hatp::FunctionResult PlannerAdapter::evaluate(Predicate predicate, const hatp::F
     recent_[serial_ % kRecent] = std::move(r);
   if (!s) {
     ++stats_.failures;
+    std::string args;
+    for (int i = 0; i < q.argc; ++i) args += (i ? ", " : "") + entityName(q.args[i]);
+    lastFailure_ = std::string(predicateName(predicate)) + "(" + args + "): " + failure;
     return result;
   }
   result.number = 1;
@@ -603,6 +608,7 @@ void PlannerAdapter::prepare(hatp::SearchOptions& options) {
   recent_.clear();
   captured_.clear();
   hasCapture_ = false;
+  lastFailure_.clear();
   baseHash_ = worldHash();
   auto user = options.onPlan;
   options.onPlan = [this, user](const hatp::Plan& plan) {
@@ -651,6 +657,7 @@ void PlannerAdapter::annotate(const hatp::SearchResult& result, nlohmann::json& 
                      {"strategy", options_.strategy},
                      {"alternatives", options_.alternatives},
                      {"stats", stats_.toJson()}};
+  if (!lastFailure_.empty()) out["geometry"]["last_failure"] = lastFailure_;
 }
 
 hatp::SearchResult planWithGeometry(const hatp::Model& model, hatp::State& state,

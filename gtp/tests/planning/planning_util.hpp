@@ -55,14 +55,14 @@ inline SceneDesc sceneJson(const nlohmann::json& j, const std::string& relativeD
   return parseScene(j, o);
 }
 
-inline SearchResult plan(Geo& g, const std::string& goal, SearchMode mode = SearchMode::First,
-                         const std::string& extraState = "") {
+inline SearchResult plan(Geo& g, const std::string& goal, SearchMode mode = SearchMode::First) {
   State state(*g.model);
   SearchOptions o;
   o.mode = mode;
   o.timeLimit = std::chrono::milliseconds(60000);
-  (void)extraState;
-  return planWithGeometry(*g.model, state, compileGoal(*g.model, goal), o, *g.adapter);
+  SearchResult r = planWithGeometry(*g.model, state, compileGoal(*g.model, goal), o, *g.adapter);
+  if (!r.plan && r.error.empty()) r.error = g.adapter->lastFailure();
+  return r;
 }
 
 inline std::string actions(const Model& model, const SearchResult& r) {

@@ -73,7 +73,7 @@ struct TaskOptions {
   VisibilityOptions visibility;
   static IkOptions defaultIk() {
     IkOptions o;
-    o.restarts = 8;
+    o.restarts = 20;
     o.positionTolerance = 5e-4;
     o.orientationTolerance = 5e-3;
     return o;

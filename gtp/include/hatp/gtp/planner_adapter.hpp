@@ -134,6 +134,8 @@ class PlannerAdapter : public hatp::ActionHook, public hatp::Undoable {
   hatp::FunctionResult evaluate(Predicate predicate, const hatp::FunctionCall& call);
 
   const AdapterStats& stats() const { return stats_; }
+  // "canGive(R, book, H): ..." for the latest false answer (empty when none).
+  const std::string& lastFailure() const { return lastFailure_; }
   void resetStats() { stats_ = {}; }
   void clearCache() { cache_.clear(); }
   size_t cacheSize() const { return cache_.size(); }
@@ -213,6 +215,7 @@ class PlannerAdapter : public hatp::ActionHook, public hatp::Undoable {
   uint64_t serial_ = 0;
   uint32_t lastAlternative_ = 0;
   bool repairing_ = false;
+  std::string lastFailure_;
   // Per plan the search reported: the solutions of its geometric actions, in plan order.
   std::vector<std::vector<std::shared_ptr<const GeometricSolution>>> captured_;
   bool hasCapture_ = false;
