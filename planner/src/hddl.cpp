@@ -1073,9 +1073,10 @@ class Translator {
   // ---------------------------------------------------------------- task networks
   // Subtasks and their order, as HATP task calls. Returns false when they are not totally
   // ordered (only possible when partial order is allowed).
+  // `anySize`: the initial task network as a goal list, which has no limit on its length.
   bool taskNetwork(const SExprs& s, uint32_t subs, uint32_t ordering, bool ordered,
                    const Scope& scope, std::vector<ast::TaskCall>& out, const std::string& where,
-                   SourceLoc whereLoc) {
+                   SourceLoc whereLoc, bool anySize = false) {
     struct Sub {
       std::string label;
       uint32_t call;
@@ -1104,7 +1105,7 @@ class Translator {
           list.push_back({"", item});
       }
     }
-    if (list.size() > kMaxSubtasks) {
+    if (list.size() > kMaxSubtasks && !anySize) {
       sink_.error(whereLoc, where + " has " + std::to_string(list.size()) + " subtasks; at most " +
                                 std::to_string(kMaxSubtasks) + " are supported");
       return true;
@@ -1117,9 +1118,9 @@ class Translator {
                     "subtask label " + quoted(list[i].label) + " is used twice in " + where);
     }
     size_t count = list.size();
-    std::vector<uint64_t> preds(count, 0);
+    std::vector<std::vector<size_t>> preds(count);
     if (ordered) {
-      for (size_t i = 1; i < count; ++i) preds[i] = uint64_t(1) << (i - 1);
+      for (size_t i = 1; i < count; ++i) preds[i].push_back(i - 1);
       if (ordering != kNone && s.size(ordering) > 0)
         sink_.error(s.loc(ordering), "ordering constraints with ordered subtasks in " + where);
     } else if (ordering != kNone) {
@@ -1148,18 +1149,26 @@ class Translator {
           sink_.error(s.loc(item), "subtask " + quoted(a->first) + " cannot come before itself");
           continue;
         }
-        preds[b->second] |= uint64_t(1) << a->second;
+        preds[b->second].push_back(a->second);
       }
     }
-    // Topological order; total when exactly one subtask is ready at every step.
+    // Topological order (Kahn, smallest index first); total when exactly one subtask is ready
+    // at every step.
+    std::vector<std::vector<size_t>> succs(count);
+    std::vector<size_t> waiting(count, 0);
+    for (size_t i = 0; i < count; ++i) {
+      std::sort(preds[i].begin(), preds[i].end());
+      preds[i].erase(std::unique(preds[i].begin(), preds[i].end()), preds[i].end());
+      waiting[i] = preds[i].size();
+      for (size_t j : preds[i]) succs[j].push_back(i);
+    }
+    std::set<size_t> ready;
+    for (size_t i = 0; i < count; ++i)
+      if (waiting[i] == 0) ready.insert(i);
     std::vector<size_t> order;
-    uint64_t done = 0;
     bool total = true;
     std::string unordered;
     while (order.size() < count) {
-      std::vector<size_t> ready;
-      for (size_t i = 0; i < count; ++i)
-        if (!(done >> i & 1) && (preds[i] & ~done) == 0) ready.push_back(i);
       if (ready.empty()) {
         sink_.error(whereLoc, "the ordering constraints of " + where + " form a cycle");
         return true;
@@ -1169,10 +1178,13 @@ class Translator {
         auto name = [&](size_t i) {
           return list[i].label.empty() ? "#" + std::to_string(i + 1) : list[i].label;
         };
-        unordered = quoted(name(ready[0])) + " and " + quoted(name(ready[1]));
+        unordered = quoted(name(*ready.begin())) + " and " + quoted(name(*std::next(ready.begin())));
       }
-      order.push_back(ready[0]);
-      done |= uint64_t(1) << ready[0];
+      size_t next = *ready.begin();
+      ready.erase(ready.begin());
+      order.push_back(next);
+      for (size_t j : succs[next])
+        if (--waiting[j] == 0) ready.insert(j);
     }
     if (!total && !opt_.allowPartialOrder) {
       sink_.error(whereLoc, "partial order is not supported (total-order fragment): subtasks " +
@@ -1197,8 +1209,7 @@ class Translator {
       if (total) {
         if (k > 0) tc.after.push_back({label(emit[k - 1]), tc.loc});
       } else {
-        for (size_t j = 0; j < count; ++j)
-          if (preds[i] >> j & 1) tc.after.push_back({label(j), tc.loc});
+        for (size_t j : preds[i]) tc.after.push_back({label(j), tc.loc});
       }
       const Signature* sig = nullptr;
       if (auto it = tasks_.find(tc.name); it != tasks_.end())
@@ -1432,7 +1443,8 @@ class Translator {
     if (params.empty() && conds.empty()) {
       std::vector<ast::TaskCall> calls;
       Scope none;
-      if (taskNetwork(s, subs, ordering, ordered, none, calls, "the initial task network", loc)) {
+      if (taskNetwork(s, subs, ordering, ordered, none, calls, "the initial task network", loc,
+                      true)) {
         for (const auto& c : calls) {
           HddlGoalTask g;
           g.name = c.name;
