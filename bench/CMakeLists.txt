@@ -21,3 +21,6 @@ add_subdirectory(ipc)
 
 # beliefs_bench: belief-aware planning on the cube-stacking scenarios (bench/beliefs).
 add_subdirectory(beliefs)
+
+# hatp_dds_bench: execution over DDS against hatpd --dds (bench/dds).
+add_subdirectory(dds)
