@@ -227,7 +227,9 @@ async function submitGoal(ev) {
   const status = $('goal-status');
   status.className = 'muted';
   try {
-    const job = await state.client.requestPlan(state.sessionId, $('goal').value, { mode: $('mode').value });
+    const options = { mode: $('mode').value };
+    if ($('belief-aware').checked) options.belief_aware = true;
+    const job = await state.client.requestPlan(state.sessionId, $('goal').value, options);
     status.textContent = `${job.id} queued…`;
     const done = await state.client.waitPlan(job.id, 130000);
     status.textContent = `${done.id}: ${done.status}${done.result?.status ? ` (${done.result.status})` : ''}`;

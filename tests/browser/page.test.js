@@ -2,7 +2,7 @@
 // download). HATPD=path/to/hatpd SCREENSHOT_DIR=dir node --test page.test.js
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
-import { existsSync, mkdirSync } from 'node:fs';
+import { existsSync, mkdirSync, readFileSync } from 'node:fs';
 import { join } from 'node:path';
 import { startHatpd } from '../../clients/js/test/hatpd.js';
 import { HatpClient } from '../../clients/js/src/hatp.js';
@@ -51,6 +51,14 @@ after(async () => {
 });
 
 const skip = noChromium ? `${CHROMIUM} is absent (apt-get install chromium)` : false;
+
+// Tests after the first reuse its page; run alone, they open it.
+async function ensureLoaded() {
+  if (!page.url().startsWith(server.url)) {
+    await page.goto(`${server.url}/`);
+    await page.waitForSelector('#sessions li[data-session]');
+  }
+}
 
 async function laneAgents() {
   return page.$$eval('#gantt g.lane', (lanes) => lanes.map((l) => l.dataset.agent));
@@ -114,6 +122,7 @@ test('the page shows the DWR streams, follows the events and redraws on replan',
 
 test('social rule scores of the clean-table plan', { skip }, async () => {
   const api = new HatpClient(server.url);
+  await ensureLoaded();
   const ct = await api.findSession('cleantable');
   await page.click(`#sessions li[data-session="${ct.id}"]`);
   await page.waitForSelector(`#sessions li[data-session="${ct.id}"].selected`);
@@ -132,6 +141,44 @@ test('social rule scores of the clean-table plan', { skip }, async () => {
   const shown = await page.$$eval('#social tr[data-rule]', (rs) => rs.map((r) => r.dataset.rule));
   assert.deepEqual(shown, rules.map((r) => r.name));
   await page.screenshot({ path: join(SHOTS, 'page-cleantable.png'), fullPage: true });
+});
+
+test('belief-aware plan: the inform action highlighted, divergences per step', { skip }, async (t) => {
+  const api = new HatpClient(server.url);
+  const source = readFileSync(new URL('../../examples/beliefs/sally_anne.hatp', import.meta.url), 'utf8');
+  const d = await api.createDomain(source, 'sally_anne');
+  const s = await api.createSession(d.id, { name: 'sally-anne' });
+  await ensureLoaded();
+  await page.click('#refresh');
+  await page.click(`#sessions li[data-session="${s.id}"]`);
+  await page.waitForSelector(`#sessions li[data-session="${s.id}"].selected`);
+  await page.waitForSelector('#live.on');
+  await page.fill('#goal', 'SallyAnne(SALLY, ROBOT, MARBLE, BOX)');
+  await page.selectOption('#mode', 'optimal');
+  await page.check('#belief-aware');
+  await page.click('#plan-button');
+  await page.waitForFunction(() => /succeeded|failed/.test(document.querySelector('#goal-status').textContent), null, { timeout: 30000 });
+  const planId = await page.$eval('#gantt', (g) => g.dataset.plan);
+  const job = await api.getPlan(planId);
+  assert.equal(job.session, s.id);
+  if (!job.result.beliefs) {
+    t.skip('this hatpd does not report beliefs yet');
+    return;
+  }
+  const sync = job.result.beliefs.sync_actions;
+  assert.ok(sync.length > 0, 'no belief synchronisation in the plan');
+  const shownSync = await page.$$eval('#gantt g.bar.sync', (gs) => [...new Set(gs.map((g) => Number(g.dataset.action)))]);
+  assert.deepEqual(shownSync.sort(), [...sync].sort());
+  assert.deepEqual(await page.$$eval('.schedule tr.sync', (rs) => rs.map((r) => Number(r.dataset.action))), sync);
+  // The step where Sally's false belief is largest: after the robot moved the marble.
+  const steps = job.result.beliefs.steps;
+  const k = steps.findIndex((st) => Object.values(st.divergences).some((l) => l.length));
+  assert.ok(k >= 0, 'no divergence in the beliefs report');
+  await page.$eval('#step', (el, v) => { el.value = String(v); el.dispatchEvent(new Event('input')); }, k);
+  const [agent, list] = Object.entries(steps[k].divergences).find(([, l]) => l.length);
+  const rows = await page.$$eval(`#step-view .divergence[data-agent="${agent}"] tbody tr`, (rs) => rs.map((r) => r.cells[0].textContent));
+  assert.deepEqual(rows, list.map((x) => `${x.entity}.${x.attribute}`));
+  await page.screenshot({ path: join(SHOTS, 'page-beliefs.png'), fullPage: true });
 });
 
 test('no request left the server, no script error', { skip }, () => {
