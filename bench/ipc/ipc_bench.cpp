@@ -162,7 +162,12 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
     }
   } catch (const hatp::DiagnosticError& e) {
     status = "error";
-    message = e.diagnostics().empty() ? e.what() : e.diagnostics().front().format();
+    message = e.what();
+    for (const auto& d : e.diagnostics())
+      if (d.severity == hatp::Severity::Error) {
+        message = d.format();
+        break;
+      }
   } catch (const std::bad_alloc&) {
     status = "memory";
   } catch (const std::exception& e) {
