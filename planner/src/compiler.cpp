@@ -1064,7 +1064,8 @@ class ModelBuilder {
     for (uint32_t i = 0; i < d.tasks.size(); ++i) {
       const auto& t = d.tasks[i];
       TaskRef ref = taskRef(t.name, t.args, t.loc, scope);
-      ref.label = t.label.empty() ? "#" + std::to_string(i + 1) : t.label;
+      // append, not "#" + to_string(): GCC 12 warns wrongly (-Wrestrict) on the latter.
+      ref.label = t.label.empty() ? std::string("#").append(std::to_string(i + 1)) : t.label;
       for (const auto& [label, loc] : t.after) {
         auto it = labels.find(label);
         if (it == labels.end()) {
