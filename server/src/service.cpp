@@ -943,11 +943,26 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
         parseAttrValue(m, schema.params[k].type, a["args"][k], frame[k], why);
       }
       try {
-        Evaluator world(m, *s.world);
-        world.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
-        // Until observability rules exist (belief-aware planning), every agent observes
-        // every action's effects; beliefs diverge only through updates.
+        // The agents a domain's observability block tracks learn what they observe of the
+        // action (beliefs/, docs/beliefs.md); every other agent observes all its effects.
+        std::shared_ptr<const beliefs::BeliefModel> bm;
+        try {
+          bm = beliefs::compileBeliefModel(m);
+        } catch (const DiagnosticError&) {
+        }
+        std::map<EntityId, State*> tracked;
+        if (bm && bm->declared)
+          for (auto& [agent, belief] : s.beliefs)
+            if (bm->tracked(agent) >= 0) tracked[agent] = belief.get();
+        if (tracked.empty()) {
+          Evaluator world(m, *s.world);
+          world.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
+        } else {
+          std::vector<Value> args(frame.begin(), frame.begin() + schema.params.size());
+          beliefs::applyObserved(*bm, *s.world, tracked, actionId, args);
+        }
         for (auto& [agent, belief] : s.beliefs) {
+          if (tracked.count(agent)) continue;
           std::vector<Value> f2 = frame;
           Evaluator bev(m, *belief);
           bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
@@ -1071,6 +1086,18 @@ void Service::checkPlanStillValid(const std::shared_ptr<Session>& s, const std::
       State world = *s->world;
       std::map<EntityId, State> beliefs;
       for (auto& [a, b] : s->beliefs) beliefs.emplace(a, *b);
+      // Agents tracked by the domain's observability block follow its rules (beliefs/);
+      // the others see every effect.
+      std::shared_ptr<const beliefs::BeliefModel> bm;
+      try {
+        bm = beliefs::compileBeliefModel(m);
+      } catch (const DiagnosticError&) {
+      }
+      if (bm && !bm->declared) bm.reset();
+      std::map<EntityId, State*> tracked;
+      if (bm)
+        for (auto& [agent, belief] : beliefs)
+          if (bm->tracked(agent) >= 0) tracked[agent] = &belief;
       const json& actions = job->result["actions"];
       for (size_t i = 0; i < actions.size() && why.empty(); ++i) {
         if (s->done[i]) continue;
@@ -1090,7 +1117,7 @@ void Service::checkPlanStillValid(const std::shared_ptr<Session>& s, const std::
           }
           if (!schema.agentParams.empty()) {
             auto it = beliefs.find(static_cast<EntityId>(frame[schema.agentParams[0]]));
-            if (it != beliefs.end()) {
+            if (it != beliefs.end() && !tracked.count(it->first)) {
               std::vector<Value> f2 = frame;
               Evaluator bev(m, it->second);
               if (!bev.test(schema.precondition, f2.data())) {
@@ -1101,8 +1128,19 @@ void Service::checkPlanStillValid(const std::shared_ptr<Session>& s, const std::
               }
             }
           }
-          ev.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
+          if (tracked.empty()) {
+            ev.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
+          } else {
+            std::vector<Value> args(frame.begin(), frame.begin() + schema.params.size());
+            if (!beliefs::applyObserved(*bm, world, tracked, actionId, args, false)) {
+              why = "action " + std::to_string(i) + " (" + schema.name +
+                    ") not applicable in the beliefs of " +
+                    m.entities[frame[schema.agentParams[0]]].name;
+              break;
+            }
+          }
           for (auto& [agent, belief] : beliefs) {
+            if (tracked.count(agent)) continue;
             std::vector<Value> f2 = frame;
             Evaluator bev(m, belief);
             bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
@@ -1550,6 +1588,116 @@ void Service::postStatelessPlan(const json& body, std::function<void(Response)> 
 
 Response Service::update(const std::string& sessionId, const json& body) {
   return postUpdate(sessionId, body);
+}
+
+// postUpdate for several bodies with one journal commit: at thousands of updates per second
+// the commit is most of the cost.
+std::vector<Response> Service::updateGroup(const std::string& id, const std::vector<json>& bodies) {
+  std::vector<Response> out(bodies.size());
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, id);
+  }
+  if (!s) {
+    for (auto& r : out) r = errorResponse(404, "not_found", "no session " + id);
+    return out;
+  }
+  std::vector<json> summaries(bodies.size());
+  std::vector<int64_t> seqs(bodies.size(), 0);
+  std::vector<size_t> applied;  // indices of the bodies applied (tentatively)
+  bool failedAction = false;
+  {
+    std::lock_guard lock(s->mutex);
+    size_t worldMark = s->world->mark();
+    std::vector<size_t> beliefMarks;
+    for (auto& [a, b] : s->beliefs) beliefMarks.push_back(b->mark());
+    std::vector<bool> doneBefore = s->done;
+    bool invalidBefore = s->invalid;
+    int64_t lastSeqBefore = s->lastSeq;
+    std::vector<std::pair<std::string, std::optional<int64_t>>> sourcesBefore;
+    std::vector<StoredUpdate> stored;
+    for (size_t i = 0; i < bodies.size(); ++i) {
+      const json& body = bodies[i];
+      int64_t seq = body.contains("seq") ? body["seq"].get<int64_t>() : s->lastSeq + 1;
+      if (seq <= s->lastSeq) {
+        out[i] = ok({{"applied", false},
+                     {"seq", seq},
+                     {"last_seq", s->lastSeq},
+                     {"reason", "duplicate or stale sequence number: already applied or superseded"}});
+        continue;
+      }
+      std::string source = body.value("source", "");
+      int64_t sourceSeq = body.value("source_seq", int64_t(0));
+      auto it = s->sourceSeqs.find(source);
+      if (sourceSeq > 0 && it != s->sourceSeqs.end() && sourceSeq <= it->second) {
+        out[i] = ok({{"applied", false},
+                     {"source", source},
+                     {"source_seq", sourceSeq},
+                     {"last_source_seq", it->second},
+                     {"reason", "duplicate or stale source_seq: already applied or superseded"}});
+        continue;
+      }
+      json body2 = body;
+      body2["seq"] = seq;
+      if (auto err = applyUpdate(*s, body2, false, &summaries[i])) {  // undoes its own part
+        out[i] = *err;
+        continue;
+      }
+      if (body2.contains("action_status"))
+        body2["action_status"]["_effects_applied"] = summaries[i]["action_status"]["effects_applied"];
+      stored.push_back({id, seq, std::move(body2), nowMs()});
+      seqs[i] = seq;
+      s->lastSeq = seq;
+      if (sourceSeq > 0) {
+        sourcesBefore.emplace_back(source, it == s->sourceSeqs.end()
+                                               ? std::nullopt
+                                               : std::optional<int64_t>(it->second));
+        s->sourceSeqs[source] = sourceSeq;
+      }
+      applied.push_back(i);
+    }
+    std::string storeError;
+    try {
+      std::vector<bool> fresh = store_->appendUpdates(stored);
+      if (std::find(fresh.begin(), fresh.end(), false) != fresh.end())
+        storeError = "sequence number already stored";
+    } catch (const StoreError& e) {
+      storeError = e.what();
+    }
+    if (!storeError.empty()) {
+      s->world->undoTo(worldMark);
+      size_t k = 0;
+      for (auto& [a, b] : s->beliefs) b->undoTo(beliefMarks[k++]);
+      s->done = doneBefore;
+      s->invalid = invalidBefore;
+      s->lastSeq = lastSeqBefore;
+      for (auto r = sourcesBefore.rbegin(); r != sourcesBefore.rend(); ++r) {
+        if (r->second)
+          s->sourceSeqs[r->first] = *r->second;
+        else
+          s->sourceSeqs.erase(r->first);
+      }
+      for (size_t i : applied) out[i] = errorResponse(500, "storage_error", storeError);
+      return out;
+    }
+    s->world->commit();
+    for (auto& [a, b] : s->beliefs) b->commit();
+    for (size_t i : applied)
+      failedAction = failedAction || (summaries[i]["action_status"].is_object() &&
+                                      summaries[i]["action_status"].value("status", "") == "failed" &&
+                                      !summaries[i]["action_status"].contains("ignored"));
+  }
+  for (size_t i : applied) {
+    json event = {{"seq", seqs[i]}};
+    for (auto& [k, v] : summaries[i].items()) event[k] = v;
+    s->events->publish("update_applied", event);
+    json answer = {{"applied", true}, {"seq", seqs[i]}};
+    for (auto& [k, v] : summaries[i].items()) answer[k] = v;
+    out[i] = ok(answer);
+  }
+  if (!applied.empty()) checkPlanStillValid(s, failedAction ? "an action failed" : "world update");
+  return out;
 }
 
 std::optional<Service::ExecutionView> Service::executionView(const std::string& sessionId,
