@@ -3,3 +3,9 @@
 add_executable(hatp_ipc_bench ipc_bench.cpp)
 target_link_libraries(hatp_ipc_bench PRIVATE hatp_planner CLI11::CLI11)
 target_compile_definitions(hatp_ipc_bench PRIVATE HATP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# Smoke test: the first problem of three domains (one of them recursive), plans verified;
+# skipped when the benchmark folder is absent.
+add_test(NAME ipc_bench_quick COMMAND hatp_ipc_bench --domain Barman-BDI --domain Transport
+         --domain Childsnack --problems-per-domain 1 --limit-ms 10000 --jobs 1 --require-solved)
+set_tests_properties(ipc_bench_quick PROPERTIES TIMEOUT 120 SKIP_RETURN_CODE 77)

@@ -363,6 +363,8 @@ int main(int argc, char** argv) {
   app.add_flag("--no-ancestor-pruning", noAncestors, "turn the repeated-ancestor pruning off");
   app.add_flag("--no-indexed-bindings", noIndex, "enumerate SELECT candidates by type");
   app.add_flag("--progress", progress, "one line per problem on stderr");
+  bool requireSolved = false;
+  app.add_flag("--require-solved", requireSolved, "exit 1 unless every problem is solved (tests)");
   CLI11_PARSE(app, argc, argv);
   if (!childDomain.empty()) child({"", childDomain, childProblem}, c, 1);
   if (noLoop) c.loopCheck = false;
@@ -370,7 +372,7 @@ int main(int argc, char** argv) {
   if (noIndex) c.indexedBindings = false;
   if (!fs::is_directory(root)) {
     std::cerr << "hatp_ipc_bench: no benchmark folder '" << root << "' (use --root)\n";
-    return 2;
+    return 77;  // CTest's skip code: the benchmark problems are not part of the project
   }
   std::vector<Problem> problems = listProblems(root, domains);
   if (perDomain > 0) {
@@ -445,5 +447,6 @@ int main(int argc, char** argv) {
   };
   for (const auto& [name, r] : rows) print(name, r);
   print("**total**", total);
+  if (requireSolved && total.solved < total.problems) return 1;
   return total.invalid ? 1 : 0;
 }
