@@ -145,11 +145,27 @@ bool applyObserved(const BeliefModel& bm, State& world, const std::map<EntityId,
   Evaluator wev(m, world);
   std::copy(args.begin(), args.end(), frame.begin());
   wev.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
-  for (size_t k = 0; k < bm.agents.size(); ++k)
-    if (auto it = beliefs.find(bm.agents[k]); it != beliefs.end() && it->second) {
-      *it->second = tracker.belief(static_cast<uint32_t>(k));
-      it->second->commit();
-    }
+  // Changed fact by fact through the beliefs' own trails, so that a caller's undo still works.
+  std::vector<Value> scratchSet;
+  for (size_t k = 0; k < bm.agents.size(); ++k) {
+    auto it = beliefs.find(bm.agents[k]);
+    if (it == beliefs.end() || !it->second) continue;
+    const State& learnt = tracker.belief(static_cast<uint32_t>(k));
+    State& target = *it->second;
+    for (AttrId a = 0; a < m.attributes.size(); ++a)
+      for (EntityId e : m.types[m.attributes[a].owner].members) {
+        if (!differs(learnt, target, a, e)) continue;
+        if (!m.attributes[a].isSet) {
+          target.assign(a, e, learnt.atom(a, e));
+          continue;
+        }
+        auto want = learnt.set(a, e);
+        scratchSet.assign(target.set(a, e).begin(), target.set(a, e).end());
+        for (Value v : scratchSet)
+          if (!std::binary_search(want.begin(), want.end(), v)) target.erase(a, e, v);
+        for (Value v : want) target.insert(a, e, v);
+      }
+  }
   return true;
 }
 

@@ -47,7 +47,8 @@ BeliefReport analysePlanBeliefs(const BeliefModel& bm, const State& world,
 
 // An action executed in the world (a server session's): applies its effects to `world` and
 // updates the tracked agents' `beliefs` by the observability rules, as during planning.
-// Agents absent from `beliefs` are left alone. Returns false, changing nothing, when the
+// Agents absent from `beliefs` are left alone; both the world and the beliefs change through
+// their trails. Returns false, changing nothing, when the
 // action is not applicable in its actor's beliefs (it still happened: the caller decides);
 // throws EvalError when its effects fail.
 bool applyObserved(const BeliefModel& bm, State& world, const std::map<EntityId, State*>& beliefs,
