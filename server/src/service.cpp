@@ -1590,6 +1590,116 @@ Response Service::update(const std::string& sessionId, const json& body) {
   return postUpdate(sessionId, body);
 }
 
+// postUpdate for several bodies with one journal commit: at thousands of updates per second
+// the commit is most of the cost.
+std::vector<Response> Service::updateGroup(const std::string& id, const std::vector<json>& bodies) {
+  std::vector<Response> out(bodies.size());
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, id);
+  }
+  if (!s) {
+    for (auto& r : out) r = errorResponse(404, "not_found", "no session " + id);
+    return out;
+  }
+  std::vector<json> summaries(bodies.size());
+  std::vector<int64_t> seqs(bodies.size(), 0);
+  std::vector<size_t> applied;  // indices of the bodies applied (tentatively)
+  bool failedAction = false;
+  {
+    std::lock_guard lock(s->mutex);
+    size_t worldMark = s->world->mark();
+    std::vector<size_t> beliefMarks;
+    for (auto& [a, b] : s->beliefs) beliefMarks.push_back(b->mark());
+    std::vector<bool> doneBefore = s->done;
+    bool invalidBefore = s->invalid;
+    int64_t lastSeqBefore = s->lastSeq;
+    std::vector<std::pair<std::string, std::optional<int64_t>>> sourcesBefore;
+    std::vector<StoredUpdate> stored;
+    for (size_t i = 0; i < bodies.size(); ++i) {
+      const json& body = bodies[i];
+      int64_t seq = body.contains("seq") ? body["seq"].get<int64_t>() : s->lastSeq + 1;
+      if (seq <= s->lastSeq) {
+        out[i] = ok({{"applied", false},
+                     {"seq", seq},
+                     {"last_seq", s->lastSeq},
+                     {"reason", "duplicate or stale sequence number: already applied or superseded"}});
+        continue;
+      }
+      std::string source = body.value("source", "");
+      int64_t sourceSeq = body.value("source_seq", int64_t(0));
+      auto it = s->sourceSeqs.find(source);
+      if (sourceSeq > 0 && it != s->sourceSeqs.end() && sourceSeq <= it->second) {
+        out[i] = ok({{"applied", false},
+                     {"source", source},
+                     {"source_seq", sourceSeq},
+                     {"last_source_seq", it->second},
+                     {"reason", "duplicate or stale source_seq: already applied or superseded"}});
+        continue;
+      }
+      json body2 = body;
+      body2["seq"] = seq;
+      if (auto err = applyUpdate(*s, body2, false, &summaries[i])) {  // undoes its own part
+        out[i] = *err;
+        continue;
+      }
+      if (body2.contains("action_status"))
+        body2["action_status"]["_effects_applied"] = summaries[i]["action_status"]["effects_applied"];
+      stored.push_back({id, seq, std::move(body2), nowMs()});
+      seqs[i] = seq;
+      s->lastSeq = seq;
+      if (sourceSeq > 0) {
+        sourcesBefore.emplace_back(source, it == s->sourceSeqs.end()
+                                               ? std::nullopt
+                                               : std::optional<int64_t>(it->second));
+        s->sourceSeqs[source] = sourceSeq;
+      }
+      applied.push_back(i);
+    }
+    std::string storeError;
+    try {
+      std::vector<bool> fresh = store_->appendUpdates(stored);
+      if (std::find(fresh.begin(), fresh.end(), false) != fresh.end())
+        storeError = "sequence number already stored";
+    } catch (const StoreError& e) {
+      storeError = e.what();
+    }
+    if (!storeError.empty()) {
+      s->world->undoTo(worldMark);
+      size_t k = 0;
+      for (auto& [a, b] : s->beliefs) b->undoTo(beliefMarks[k++]);
+      s->done = doneBefore;
+      s->invalid = invalidBefore;
+      s->lastSeq = lastSeqBefore;
+      for (auto r = sourcesBefore.rbegin(); r != sourcesBefore.rend(); ++r) {
+        if (r->second)
+          s->sourceSeqs[r->first] = *r->second;
+        else
+          s->sourceSeqs.erase(r->first);
+      }
+      for (size_t i : applied) out[i] = errorResponse(500, "storage_error", storeError);
+      return out;
+    }
+    s->world->commit();
+    for (auto& [a, b] : s->beliefs) b->commit();
+    for (size_t i : applied)
+      failedAction = failedAction || (summaries[i]["action_status"].is_object() &&
+                                      summaries[i]["action_status"].value("status", "") == "failed" &&
+                                      !summaries[i]["action_status"].contains("ignored"));
+  }
+  for (size_t i : applied) {
+    json event = {{"seq", seqs[i]}};
+    for (auto& [k, v] : summaries[i].items()) event[k] = v;
+    s->events->publish("update_applied", event);
+    json answer = {{"applied", true}, {"seq", seqs[i]}};
+    for (auto& [k, v] : summaries[i].items()) answer[k] = v;
+    out[i] = ok(answer);
+  }
+  if (!applied.empty()) checkPlanStillValid(s, failedAction ? "an action failed" : "world update");
+  return out;
+}
+
 std::optional<Service::ExecutionView> Service::executionView(const std::string& sessionId,
                                                              const std::string& knownPlan) {
   std::shared_ptr<Session> s;

@@ -172,6 +172,7 @@ class SqliteStore final : public Store {
   bool deleteSession(const std::string& id) override;
   std::vector<StoredSession> sessions() override;
   bool appendUpdate(const StoredUpdate& u) override;
+  std::vector<bool> appendUpdates(const std::vector<StoredUpdate>& us) override;
   std::vector<StoredUpdate> updates(const std::string& sessionId, int64_t afterSeq) override;
   int64_t lastSeq(const std::string& sessionId) override;
   uint64_t idCeiling() override;
@@ -470,6 +471,27 @@ bool SqliteStore::appendUpdate(const StoredUpdate& u) {
       .bind(4, u.receivedMs)
       .run();
   return sqlite3_changes(db_) > 0;
+}
+
+// One commit for the group: the commit, not the insert, is what costs (the DDS bridge applies
+// what arrived together in one group).
+std::vector<bool> SqliteStore::appendUpdates(const std::vector<StoredUpdate>& us) {
+  std::vector<std::string> bodies;
+  for (const auto& u : us) bodies.push_back(toText(u.body, "appendUpdates"));
+  std::lock_guard lock(mu_);
+  std::vector<bool> out;
+  Transaction tx(*this, "appendUpdates");
+  for (size_t i = 0; i < us.size(); ++i) {
+    Query(*this, kAppendUpdate, "appendUpdates")
+        .bind(1, us[i].sessionId)
+        .bind(2, us[i].seq)
+        .bind(3, bodies[i])
+        .bind(4, us[i].receivedMs)
+        .run();
+    out.push_back(sqlite3_changes(db_) > 0);
+  }
+  tx.commit();
+  return out;
 }
 
 std::vector<StoredUpdate> SqliteStore::updates(const std::string& sessionId, int64_t afterSeq) {

@@ -48,25 +48,48 @@ void DdsBridge::run() {
     // World updates first: a status often refers to a world the same source just reported.
     takeAll<hatp_dds_WorldUpdate>(updates_, [&](const auto& u) { onUpdate(u); });
     takeAll<hatp_dds_ActionStatus>(statuses_, [&](const auto& s) { onStatus(s); });
+    flush();
   }
 }
 
-void DdsBridge::apply(const std::string& session, const json& body, const std::string& what) {
-  auto reject = [&](const std::string& why) {
-    ++counters_.rejected;
-    spdlog::warn("dds: {} rejected: {}", what, why);
-    if (auto log = service_.events(session))
-      log->publish("update_rejected", {{"via", "dds"}, {"sample", what}, {"error", why}});
-  };
+// What arrived together is applied in arrival order, one group (one journal commit) per run of
+// samples for the same session.
+void DdsBridge::flush() {
+  size_t i = 0;
+  while (i < pending_.size()) {
+    size_t j = i;
+    std::vector<json> bodies;
+    while (j < pending_.size() && pending_[j].session == pending_[i].session &&
+           bodies.size() < kMaxGroup)
+      bodies.push_back(std::move(pending_[j++].body));
+    std::vector<server::Response> rs = service_.updateGroup(pending_[i].session, bodies);
+    for (size_t k = 0; k < rs.size(); ++k) {
+      if (rs[k].status != 200)
+        reject(pending_[i + k].session, pending_[i + k].what, rs[k].body.dump());
+      else if (rs[k].body.value("applied", false))
+        ++counters_.applied;
+      else
+        ++counters_.duplicates;
+    }
+    i = j;
+  }
+  pending_.clear();
+}
+
+void DdsBridge::reject(const std::string& session, const std::string& what,
+                       const std::string& why) {
+  ++counters_.rejected;
+  spdlog::warn("dds: {} rejected: {}", what, why);
+  if (auto log = service_.events(session))
+    log->publish("update_rejected", {{"via", "dds"}, {"sample", what}, {"error", why}});
+}
+
+void DdsBridge::apply(const std::string& session, json body, const std::string& what) {
   if (auto v = server::validateRequest("update_request", body))
-    return reject("does not match update_request at '" + (v->path.empty() ? "/" : v->path) +
-                  "': " + v->message);
-  server::Response r = service_.update(session, body);
-  if (r.status != 200) return reject(r.body.dump());
-  if (r.body.value("applied", false))
-    ++counters_.applied;
-  else
-    ++counters_.duplicates;
+    return reject(session, what,
+                  "does not match update_request at '" + (v->path.empty() ? "/" : v->path) +
+                      "': " + v->message);
+  pending_.push_back({session, std::move(body), what});
 }
 
 void DdsBridge::onUpdate(const hatp_dds_WorldUpdate& u) {
@@ -75,13 +98,7 @@ void DdsBridge::onUpdate(const hatp_dds_WorldUpdate& u) {
                      ", source_seq " + std::to_string(u.source_seq) + ")";
   json body;
   std::string error;
-  if (!worldUpdateToRequest(u, body, error)) {
-    ++counters_.rejected;
-    spdlog::warn("dds: {} rejected: {}", what, error);
-    if (auto log = service_.events(session))
-      log->publish("update_rejected", {{"via", "dds"}, {"sample", what}, {"error", error}});
-    return;
-  }
+  if (!worldUpdateToRequest(u, body, error)) return reject(session, what, error);
   apply(session, body, what);
 }
 
@@ -89,11 +106,7 @@ void DdsBridge::onStatus(const hatp_dds_ActionStatus& s) {
   std::string session = s.session ? s.session : "", plan = s.plan ? s.plan : "";
   std::string what = "ActionStatus(plan " + plan + ", action " + std::to_string(s.action) +
                      ", " + actionStateName(s.state) + ")";
-  if (s.action < 0) {
-    ++counters_.rejected;
-    spdlog::warn("dds: {} rejected: negative action index", what);
-    return;
-  }
+  if (s.action < 0) return reject(session, what, "negative action index");
   json status = {{"plan", plan}, {"action", s.action}, {"status", actionStateName(s.state)}};
   if (s.reason && *s.reason) status["reason"] = s.reason;
   if (s.skip_effects) status["apply_effects"] = false;

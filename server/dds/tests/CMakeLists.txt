@@ -13,3 +13,7 @@ endforeach()
 add_executable(executor_tests executor_test.cpp)
 target_link_libraries(executor_tests PRIVATE hatp_exec GTest::gtest_main)
 gtest_discover_tests(executor_tests DISCOVERY_TIMEOUT 60)
+
+add_executable(group_commit_tests group_commit_test.cpp)
+target_link_libraries(group_commit_tests PRIVATE hatp_server GTest::gtest_main)
+gtest_discover_tests(group_commit_tests DISCOVERY_TIMEOUT 60)

@@ -106,6 +106,11 @@ class Service {
   // For front ends other than HTTP (server/dds): the updates route with a body already
   // valid against update_request (same ordering, deduplication, journal, events, replanning).
   Response update(const std::string& sessionId, const nlohmann::json& body);
+  // Group commit: the updates one after the other, as `update` would (each its own sequence
+  // number, deduplication, journal entry and event), journaled in one transaction; the plan
+  // is checked once, after the last. One answer per body.
+  std::vector<Response> updateGroup(const std::string& sessionId,
+                                    const std::vector<nlohmann::json>& bodies);
   // The plan a session executes, as the execution layer needs it. `result` (the plan job's
   // result: actions, streams, order...) is filled only when the plan is not `knownPlan`.
   struct ExecutionView {

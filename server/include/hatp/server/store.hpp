@@ -62,6 +62,13 @@ class Store {
   // Appends to the session's journal. False if (session, seq) is already there: an update is
   // never stored twice.
   virtual bool appendUpdate(const StoredUpdate& u) = 0;
+  // Group commit: appends several updates at once (SQLite: one transaction, all or none).
+  // Per update, false if (session, seq) was already there.
+  virtual std::vector<bool> appendUpdates(const std::vector<StoredUpdate>& us) {
+    std::vector<bool> out;
+    for (const auto& u : us) out.push_back(appendUpdate(u));
+    return out;
+  }
   // The session's updates with seq > afterSeq, in seq order.
   virtual std::vector<StoredUpdate> updates(const std::string& sessionId, int64_t afterSeq) = 0;
   virtual int64_t lastSeq(const std::string& sessionId) = 0;  // 0 when none

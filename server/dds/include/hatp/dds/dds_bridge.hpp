@@ -5,9 +5,12 @@
 // publishes the executor's PlanVersion and PlanDispatch samples.
 //
 // Threads: one thread of the bridge waits on the readers (a waitset, no listener) and applies
-// samples in arrival order; the executor's thread writes plans and dispatches.
+// samples in arrival order, what arrived together for one session as one group (one journal
+// commit, Service::updateGroup); the executor's thread writes plans and dispatches.
 #include <atomic>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "hatp/dds/dds_common.hpp"
 #include "hatp/dds/executor.hpp"
@@ -33,7 +36,9 @@ class DdsBridge : public ExecutionSink {
 
  private:
   void run();
-  void apply(const std::string& session, const nlohmann::json& body, const std::string& what);
+  void apply(const std::string& session, nlohmann::json body, const std::string& what);
+  void flush();
+  void reject(const std::string& session, const std::string& what, const std::string& why);
   void onUpdate(const hatp_dds_WorldUpdate& u);
   void onStatus(const hatp_dds_ActionStatus& s);
 
@@ -44,6 +49,13 @@ class DdsBridge : public ExecutionSink {
   std::atomic<bool> stopping_{false};
   std::thread thread_;
   Counters counters_;
+  struct Pending {
+    std::string session;
+    nlohmann::json body;
+    std::string what;
+  };
+  std::vector<Pending> pending_;  // taken, not applied yet (bridge thread only)
+  static constexpr size_t kMaxGroup = 256;
 };
 
 }  // namespace hatp::dds
