@@ -13,6 +13,11 @@ if(NODE_EXECUTABLE)
            COMMAND ${NODE_EXECUTABLE} --test ${CMAKE_CURRENT_SOURCE_DIR}/js/test/client.test.js)
   set_tests_properties(js_client PROPERTIES TIMEOUT 120 ENVIRONMENT "HATPD=$<TARGET_FILE:hatpd>")
 
+  # The TypeScript declarations, compiled by tsc from tests/browser's npm packages.
+  add_test(NAME js_client_types
+           COMMAND ${NODE_EXECUTABLE} --test ${PROJECT_SOURCE_DIR}/tests/browser/types.test.js)
+  set_tests_properties(js_client_types PROPERTIES TIMEOUT 120)
+
   # The page served at /, in Debian's Chromium through playwright-core (tests/browser; its
   # node_modules come from `npm ci`, which scripts/setup.sh test runs). Skipped, with a
   # message, only when /usr/bin/chromium is absent. Screenshots go to this build directory.

@@ -43,11 +43,14 @@ install_packages() {
 }
 
 # The browser test's npm packages (playwright-core, which drives Debian's chromium: no browser
-# download), from tests/browser/package-lock.json, when they are missing.
+# download; typescript for the client's declarations), from tests/browser/package-lock.json,
+# when they are missing or older than the lock file.
 install_browser_test_deps() {
-  if [ ! -d "$ROOT/tests/browser/node_modules/playwright-core" ]; then
+  local dir="$ROOT/tests/browser"
+  if [ ! -f "$dir/node_modules/.package-lock.json" ] ||
+     [ "$dir/package-lock.json" -nt "$dir/node_modules/.package-lock.json" ]; then
     echo "setup: npm ci in tests/browser"
-    (cd "$ROOT/tests/browser" && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --no-audit --no-fund)
+    (cd "$dir" && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --no-audit --no-fund)
   fi
 }
 

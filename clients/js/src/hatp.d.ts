@@ -135,7 +135,7 @@ export interface PlanOptions {
   social_rules?: Json;
   belief_aware?: Json;
   geometric?: Json;
-  [option: string]: Json | undefined;
+  [option: string]: unknown;
 }
 
 export interface PlanAction {
@@ -146,7 +146,11 @@ export interface PlanAction {
   agents: string[];
   cost: number;
   duration: number;
-  [extra: string]: Json;
+  /** Belief-aware plans: an inform action that corrects an agent's belief. */
+  belief_sync?: boolean;
+  /** ...added by the search where a false belief blocked an action. */
+  inserted?: boolean;
+  [extra: string]: unknown;
 }
 
 export interface TreeNode {
@@ -204,9 +208,55 @@ export interface PlanResult {
   schedule?: ScheduledAction[];
   makespan?: number;
   metrics?: Record<string, AgentMetrics>;
-  social_rules?: Json;
+  social_rules?: SocialRulesReport;
+  beliefs?: BeliefsReport;
   error?: Json;
-  [extra: string]: Json | undefined;
+  [extra: string]: unknown;
+}
+
+export interface SocialRuleScore {
+  value: number;
+  bound: number;
+  satisfied: boolean;
+  violations: number;
+  penalty: number;
+  [detail: string]: unknown;
+}
+
+export interface SocialRuleReport {
+  name: string;
+  kind: string;
+  hard: boolean;
+  mode: 'hard' | 'soft';
+  enabled: boolean;
+  weight?: number;
+  score: SocialRuleScore | null;
+  satisfied: boolean | null;
+  penalty: number | null;
+  [extra: string]: unknown;
+}
+
+export interface SocialRulesReport {
+  rules: SocialRuleReport[];
+  humans: string[];
+  penalty: number | null;
+  [extra: string]: unknown;
+}
+
+export interface StepDivergence extends Divergence {
+  known?: boolean;
+  matters?: boolean;
+  needed_by?: number | null;
+  synced_by?: number | null;
+}
+
+export interface BeliefsReport {
+  agents: string[];
+  sync_actions: number[];
+  blocked: { action: number; agent: string | null }[];
+  /** steps[0]: before the first action; then after each action (`after`). */
+  steps: { after: number | null; divergences: Record<string, StepDivergence[]> }[];
+  [extra: string]: unknown;
 }
 
 export type JobStatus = 'queued' | 'running' | 'succeeded' | 'failed' | 'cancelled';
