@@ -829,15 +829,17 @@ TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
   std::vector<std::pair<double, Eigen::Isometry3d>> scored;
   for (int tries = 0; tries < o.handoverSamples * 30 && int(scored.size()) < o.handoverSamples;
        ++tries) {
-    // In the ball of one of the receiver's arms (usually the shorter reach), then checked
-    // against the giver's.
+    // In the smaller of the two arms' reach balls (the giver's or one of the receiver's),
+    // then checked against the other.
     const size_t e = size_t(tries) % receiverCenters.size();
-    const double r = 0.8 * b.effectors[e].chain.maxReach();
+    const double rg = 0.85 * giverChain.maxReach(), rr = 0.85 * b.effectors[e].chain.maxReach();
+    const bool inGiver = rg < rr;
+    const double r = inGiver ? rg : rr;
     Eigen::Vector3d p(rng.uniform(-r, r), rng.uniform(-r, r), rng.uniform(-r, r));
     if (p.norm() > r) continue;
-    p += receiverCenters[e];
+    p += inGiver ? giverCenter : receiverCenters[e];
     if (p.z() < 0.8 || p.z() > 1.45) continue;
-    if ((p - giverCenter).norm() > 0.85 * giverChain.maxReach()) continue;
+    if ((p - (inGiver ? receiverCenters[e] : giverCenter)).norm() > (inGiver ? rr : rg)) continue;
     Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
     pose.linear() =
         Eigen::AngleAxisd(rng.uniform(-0.4, 0.4), Eigen::Vector3d::UnitZ()).toRotationMatrix() *

@@ -73,7 +73,14 @@ struct AdapterOptions {
   uint32_t alternatives = 3;      // geometric instances tried per action (k)
   uint32_t backtrackBudget = 64;  // strategy 1: task evaluations per failure
   bool cache = true;
-  TaskOptions task;  // seeds, limits, planMotions...
+  // Seeds, limits, planMotions... Planning asks many questions, most of them answered quickly
+  // or not at all: single queries get shorter time limits than the tasks' defaults.
+  TaskOptions task = [] {
+    TaskOptions t;
+    t.navigate.timeLimit = 0.5;
+    t.motion.timeLimit = 0.25;
+    return t;
+  }();
 };
 
 struct AdapterStats {
