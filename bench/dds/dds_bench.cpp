@@ -51,9 +51,10 @@ json http(uint16_t port, const std::string& method, const std::string& path,
     throw std::runtime_error("cannot connect to hatpd");
   }
   std::string payload = body.is_null() ? "" : body.dump();
-  std::string req = method + " " + path + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n" +
-                    "Content-Type: application/json\r\nContent-Length: " +
-                    std::to_string(payload.size()) + "\r\n\r\n" + payload;
+  std::string req =
+      method + " " + path + " HTTP/1.1\r\nHost: x\r\nConnection: close\r\n" +
+      "Content-Type: application/json\r\nContent-Length: " + std::to_string(payload.size()) +
+      "\r\n\r\n" + payload;
   for (size_t off = 0; off < req.size();) {
     ssize_t n = write(fd, req.data() + off, req.size() - off);
     if (n <= 0) break;
@@ -96,8 +97,8 @@ struct Bench {
       if (!got.empty()) return got;
       dds_waitset_wait(ws, nullptr, 0, DDS_MSECS(100));
     }
-    throw std::runtime_error("no dispatch for " + session + " within " +
-                             std::to_string(timeoutMs) + " ms");
+    throw std::runtime_error("no dispatch for " + session + " within " + std::to_string(timeoutMs) +
+                             " ms");
   }
 };
 
@@ -137,10 +138,9 @@ std::vector<double> statusLatencies(Bench& b, const Scenario& sc, int runs) {
       begun.insert(action["id"].get<int>());
       for (const char* st : {"started", "succeeded"}) {
         auto t0 = Clock::now();
-        writeActionStatus(b.statuses, {{"session", sid},
-                                       {"plan", plan},
-                                       {"action", action["id"]},
-                                       {"status", st}});
+        writeActionStatus(
+            b.statuses,
+            {{"session", sid}, {"plan", plan}, {"action", action["id"]}, {"status", st}});
         auto ds = b.nextDispatch(sid);
         lat.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
         for (auto& d : ds) latest[d["agent"]] = d;
@@ -236,19 +236,25 @@ int main(int argc, char** argv) {
     for (int i = 0; i < 1000 && !port; ++i) {
       std::ifstream in(portFile);
       int v = 0;
-      if (in >> v) port = static_cast<uint16_t>(v);
-      else std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      if (in >> v)
+        port = static_cast<uint16_t>(v);
+      else
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     if (!port) throw std::runtime_error("hatpd did not start (" + hatpd + ")");
     DdsOptions opts{domain, partition};
     Participant p(opts);
-    Bench b{p, p.reader(Topic::PlanDispatch), p.writer(Topic::ActionStatus),
-            p.writer(Topic::WorldUpdate), check(dds_create_waitset(p.entity()), "waitset"), port,
+    Bench b{p,
+            p.reader(Topic::PlanDispatch),
+            p.writer(Topic::ActionStatus),
+            p.writer(Topic::WorldUpdate),
+            check(dds_create_waitset(p.entity()), "waitset"),
+            port,
             ""};
-    check(dds_waitset_attach(b.ws, check(dds_create_readcondition(b.dispatches, DDS_ANY_STATE),
-                                         "readcondition"),
-                             0),
-          "attach");
+    check(
+        dds_waitset_attach(
+            b.ws, check(dds_create_readcondition(b.dispatches, DDS_ANY_STATE), "readcondition"), 0),
+        "attach");
     // Wait until hatpd's readers matched ours.
     for (dds_entity_t w : {b.statuses, b.updates})
       for (int i = 0; i < 500; ++i) {
@@ -263,7 +269,9 @@ int main(int argc, char** argv) {
       if (d["name"] == "dwr") dwrDomain = d["id"];
       if (d["name"] == "cleantable") ctDomain = d["id"];
     }
-    Scenario dwr{"DWR (paper)", dwrDomain, hatp::embedded::kDwrProblem,
+    Scenario dwr{"DWR (paper)",
+                 dwrDomain,
+                 hatp::embedded::kDwrProblem,
                  "Transport(C1,P21); Transport(C2,P22)",
                  {{"changes",
                    {{{"entity", "R1"}, {"attribute", "at"}, {"value", "L2"}},
@@ -274,11 +282,14 @@ int main(int argc, char** argv) {
                     {{"entity", "L1"}, {"attribute", "occupied"}, {"value", true}},
                     {{"entity", "L2"}, {"attribute", "occupied"}, {"value", false}}}}}};
     // The human loses sight of CUP2 (no plan then: it fails), then sees it again (new plan).
-    Scenario ct{"clean table (human-robot)", ctDomain, hatp::embedded::kCleanTableProblem,
-                "CleanTable(TABLE1)",
-                {{"changes", {{{"entity", "HUMAN1"}, {"attribute", "visible"}, {"remove", "CUP2"}}}}},
-                {{"changes", {{{"entity", "HUMAN1"}, {"attribute", "visible"}, {"add", "CUP2"}}}}},
-                false};
+    Scenario ct{
+        "clean table (human-robot)",
+        ctDomain,
+        hatp::embedded::kCleanTableProblem,
+        "CleanTable(TABLE1)",
+        {{"changes", {{{"entity", "HUMAN1"}, {"attribute", "visible"}, {"remove", "CUP2"}}}}},
+        {{"changes", {{{"entity", "HUMAN1"}, {"attribute", "visible"}, {"add", "CUP2"}}}}},
+        false};
 
     std::printf("| scenario | sample -> PlanDispatch | samples | p50 ms | p99 ms | max ms |\n");
     std::printf("|:--|:--|--:|--:|--:|--:|\n");
@@ -290,9 +301,10 @@ int main(int argc, char** argv) {
       auto wl = updateLatencies(b, *sc, worldRuns);
       // For the clean table only the restoring update yields a new version (the breaking one
       // is not measured: no plan can replace the broken one).
-      std::printf("| %s | WorldUpdate -> dispatch of the replanned version | %zu | %.3f | %.3f | %.3f |\n",
-                  sc->name.c_str(), wl.size(), percentile(wl, 0.5), percentile(wl, 0.99),
-                  percentile(wl, 1.0));
+      std::printf(
+          "| %s | WorldUpdate -> dispatch of the replanned version | %zu | %.3f | %.3f | %.3f |\n",
+          sc->name.c_str(), wl.size(), percentile(wl, 0.5), percentile(wl, 0.99),
+          percentile(wl, 1.0));
       std::fflush(stdout);
     }
 
@@ -304,13 +316,13 @@ int main(int argc, char** argv) {
     b.nextDispatch(sid);
     auto t0 = Clock::now();
     for (int i = 1; i <= updates; ++i)
-      writeWorldUpdate(b.updates,
-                       {{"session", sid},
-                        {"source", "burst"},
-                        {"source_seq", i},
-                        {"changes",
-                         {{{"entity", "R1"}, {"attribute", "path"},
-                           {i % 2 ? "add" : "remove", "L2"}}}}});
+      writeWorldUpdate(
+          b.updates,
+          {{"session", sid},
+           {"source", "burst"},
+           {"source_seq", i},
+           {"changes",
+            {{{"entity", "R1"}, {"attribute", "path"}, {i % 2 ? "add" : "remove", "L2"}}}}});
     auto written = Clock::now();
     int64_t seq = 0;
     while (seq < updates && Clock::now() - t0 < std::chrono::seconds(120)) {
@@ -318,7 +330,8 @@ int main(int argc, char** argv) {
       if (seq < updates) std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
     double secs = std::chrono::duration<double>(Clock::now() - t0).count();
-    std::printf("\n| burst | updates | written in s | applied and persisted in s | updates/s | lost |\n");
+    std::printf(
+        "\n| burst | updates | written in s | applied and persisted in s | updates/s | lost |\n");
     std::printf("|:--|--:|--:|--:|--:|--:|\n");
     std::printf("| DWR session executing, SQLite journal | %d | %.3f | %.3f | %.0f | %lld |\n",
                 updates, std::chrono::duration<double>(written - t0).count(), secs,

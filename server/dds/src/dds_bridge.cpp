@@ -24,7 +24,9 @@ DdsBridge::DdsBridge(server::Service& service, const DdsOptions& options)
   }
 }
 
-DdsBridge::~DdsBridge() { stop(); }
+DdsBridge::~DdsBridge() {
+  stop();
+}
 
 void DdsBridge::start() {
   thread_ = std::thread([this] { run(); });
@@ -104,8 +106,8 @@ void DdsBridge::onUpdate(const hatp_dds_WorldUpdate& u) {
 
 void DdsBridge::onStatus(const hatp_dds_ActionStatus& s) {
   std::string session = s.session ? s.session : "", plan = s.plan ? s.plan : "";
-  std::string what = "ActionStatus(plan " + plan + ", action " + std::to_string(s.action) +
-                     ", " + actionStateName(s.state) + ")";
+  std::string what = "ActionStatus(plan " + plan + ", action " + std::to_string(s.action) + ", " +
+                     actionStateName(s.state) + ")";
   if (s.action < 0) return reject(session, what, "negative action index");
   json status = {{"plan", plan}, {"action", s.action}, {"status", actionStateName(s.state)}};
   if (s.reason && *s.reason) status["reason"] = s.reason;

@@ -84,20 +84,28 @@ Qos topicQos(Topic t, bool writer) {
 
 const dds_topic_descriptor_t* descriptor(Topic t) {
   switch (t) {
-    case Topic::WorldUpdate: return &hatp_dds_WorldUpdate_desc;
-    case Topic::ActionStatus: return &hatp_dds_ActionStatus_desc;
-    case Topic::PlanVersion: return &hatp_dds_PlanVersion_desc;
-    case Topic::PlanDispatch: return &hatp_dds_PlanDispatch_desc;
+    case Topic::WorldUpdate:
+      return &hatp_dds_WorldUpdate_desc;
+    case Topic::ActionStatus:
+      return &hatp_dds_ActionStatus_desc;
+    case Topic::PlanVersion:
+      return &hatp_dds_PlanVersion_desc;
+    case Topic::PlanDispatch:
+      return &hatp_dds_PlanDispatch_desc;
   }
   return nullptr;
 }
 
 const char* topicName(Topic t) {
   switch (t) {
-    case Topic::WorldUpdate: return "hatp_WorldUpdate";
-    case Topic::ActionStatus: return "hatp_ActionStatus";
-    case Topic::PlanVersion: return "hatp_PlanVersion";
-    case Topic::PlanDispatch: return "hatp_PlanDispatch";
+    case Topic::WorldUpdate:
+      return "hatp_WorldUpdate";
+    case Topic::ActionStatus:
+      return "hatp_ActionStatus";
+    case Topic::PlanVersion:
+      return "hatp_PlanVersion";
+    case Topic::PlanDispatch:
+      return "hatp_PlanDispatch";
   }
   return "";
 }
@@ -108,12 +116,13 @@ Participant::Participant(const DdsOptions& options) {
   ensureDomain(options.domain);
   participant_ = dds_create_participant(options.domain, nullptr, nullptr);
   if (participant_ < 0)
-    throw DdsError("creating a DDS participant on domain " + std::to_string(options.domain) +
-                   ": " + dds_strretcode(participant_));
+    throw DdsError("creating a DDS participant on domain " + std::to_string(options.domain) + ": " +
+                   dds_strretcode(participant_));
   Qos q(dds_create_qos());
   if (!options.partition.empty()) dds_qset_partition1(q.get(), options.partition.c_str());
   try {
-    publisher_ = check(dds_create_publisher(participant_, q.get(), nullptr), "dds_create_publisher");
+    publisher_ =
+        check(dds_create_publisher(participant_, q.get(), nullptr), "dds_create_publisher");
     subscriber_ =
         check(dds_create_subscriber(participant_, q.get(), nullptr), "dds_create_subscriber");
   } catch (...) {
@@ -165,7 +174,9 @@ dds_sequence_string SampleArena::strings(const std::vector<std::string>& items) 
 
 namespace {
 
-std::string text(const char* s) { return s ? s : ""; }
+std::string text(const char* s) {
+  return s ? s : "";
+}
 
 std::vector<std::string> texts(const dds_sequence_string& seq) {
   std::vector<std::string> out;
@@ -201,9 +212,12 @@ hatp_dds_ChangeOp changeOp(const json& c, const std::string& path, std::string& 
 
 const char* opKey(hatp_dds_ChangeOp op) {
   switch (op) {
-    case hatp_dds_CHANGE_ADD: return "add";
-    case hatp_dds_CHANGE_REMOVE: return "remove";
-    default: return "value";
+    case hatp_dds_CHANGE_ADD:
+      return "add";
+    case hatp_dds_CHANGE_REMOVE:
+      return "remove";
+    default:
+      return "value";
   }
 }
 
@@ -279,8 +293,8 @@ bool worldUpdateToRequest(const hatp_dds_WorldUpdate& s, json& body, std::string
   auto parseValue = [&](const char* v, const std::string& path, json& out) {
     out = json::parse(text(v), nullptr, false);
     if (out.is_discarded() || out.is_object()) {
-      error = path + ": not a JSON value (string, number, boolean, null or array): '" + text(v) +
-              "'";
+      error =
+          path + ": not a JSON value (string, number, boolean, null or array): '" + text(v) + "'";
       return false;
     }
     return true;
@@ -335,9 +349,12 @@ json worldUpdateToJson(const hatp_dds_WorldUpdate& s) {
 
 const char* actionStateName(hatp_dds_ActionState s) {
   switch (s) {
-    case hatp_dds_ACTION_STARTED: return "started";
-    case hatp_dds_ACTION_SUCCEEDED: return "succeeded";
-    case hatp_dds_ACTION_FAILED: return "failed";
+    case hatp_dds_ACTION_STARTED:
+      return "started";
+    case hatp_dds_ACTION_SUCCEEDED:
+      return "succeeded";
+    case hatp_dds_ACTION_FAILED:
+      return "failed";
   }
   return "unknown";
 }
@@ -371,18 +388,26 @@ void writeActionStatus(dds_entity_t writer, const json& st) {
 }
 
 json actionStatusToJson(const hatp_dds_ActionStatus& s) {
-  return {{"session", text(s.session)},       {"plan", text(s.plan)},
-          {"action", s.action},               {"agent", text(s.agent)},
-          {"status", actionStateName(s.state)}, {"reason", text(s.reason)},
-          {"skip_effects", s.skip_effects},   {"timestamp_ns", s.timestamp_ns}};
+  return {{"session", text(s.session)},
+          {"plan", text(s.plan)},
+          {"action", s.action},
+          {"agent", text(s.agent)},
+          {"status", actionStateName(s.state)},
+          {"reason", text(s.reason)},
+          {"skip_effects", s.skip_effects},
+          {"timestamp_ns", s.timestamp_ns}};
 }
 
 const char* planStateName(hatp_dds_PlanState s) {
   switch (s) {
-    case hatp_dds_PLAN_EXECUTING: return "executing";
-    case hatp_dds_PLAN_INVALID: return "invalid";
-    case hatp_dds_PLAN_COMPLETED: return "completed";
-    case hatp_dds_PLAN_FAILED: return "failed";
+    case hatp_dds_PLAN_EXECUTING:
+      return "executing";
+    case hatp_dds_PLAN_INVALID:
+      return "invalid";
+    case hatp_dds_PLAN_COMPLETED:
+      return "completed";
+    case hatp_dds_PLAN_FAILED:
+      return "failed";
   }
   return "unknown";
 }
@@ -401,10 +426,18 @@ json planVersionToJson(const hatp_dds_PlanVersion& s) {
   for (uint32_t i = 0; i < s.order._length; ++i)
     order.push_back({s.order._buffer[i].before, s.order._buffer[i].after});
   for (uint32_t i = 0; i < s.done._length; ++i) done.push_back(s.done._buffer[i]);
-  return {{"topic", "PlanVersion"},       {"session", text(s.session)}, {"plan", text(s.plan)},
-          {"version", s.version},         {"goal", text(s.goal)},       {"state", planStateName(s.state)},
-          {"reason", text(s.reason)},     {"replaces", text(s.replaces)}, {"actions", actions},
-          {"order", order},               {"done", done},               {"timestamp_ns", s.timestamp_ns}};
+  return {{"topic", "PlanVersion"},
+          {"session", text(s.session)},
+          {"plan", text(s.plan)},
+          {"version", s.version},
+          {"goal", text(s.goal)},
+          {"state", planStateName(s.state)},
+          {"reason", text(s.reason)},
+          {"replaces", text(s.replaces)},
+          {"actions", actions},
+          {"order", order},
+          {"done", done},
+          {"timestamp_ns", s.timestamp_ns}};
 }
 
 json planDispatchToJson(const hatp_dds_PlanDispatch& s) {

@@ -12,10 +12,14 @@ using nlohmann::json;
 
 const char* execStateName(ExecState s) {
   switch (s) {
-    case ExecState::Executing: return "executing";
-    case ExecState::Invalid: return "invalid";
-    case ExecState::Completed: return "completed";
-    case ExecState::Failed: return "failed";
+    case ExecState::Executing:
+      return "executing";
+    case ExecState::Invalid:
+      return "invalid";
+    case ExecState::Completed:
+      return "completed";
+    case ExecState::Failed:
+      return "failed";
   }
   return "unknown";
 }
@@ -96,9 +100,13 @@ AgentDispatch computeDispatch(const ExecPlan& plan, const std::string& agent,
 
 Executor::Executor(server::Service& service) : service_(service) {}
 
-Executor::~Executor() { stop(); }
+Executor::~Executor() {
+  stop();
+}
 
-void Executor::addSink(ExecutionSink* sink) { sinks_.push_back(sink); }
+void Executor::addSink(ExecutionSink* sink) {
+  sinks_.push_back(sink);
+}
 
 void Executor::start() {
   thread_ = std::thread([this] { run(); });
@@ -217,8 +225,8 @@ void Executor::refresh(const std::string& id, SessionExec& s) {
   // Invalid while a new version may come: the Service marks the plan invalid before it queues
   // the replan, so only a replan that failed (or is off) makes execution fail.
   bool replanOn = view->options.value("replan", true);
-  ExecState state = allDone          ? ExecState::Completed
-                    : !view->invalid ? ExecState::Executing
+  ExecState state = allDone                                                 ? ExecState::Completed
+                    : !view->invalid                                        ? ExecState::Executing
                     : !view->replanPending && (s.replanFailed || !replanOn) ? ExecState::Failed
                                                                             : ExecState::Invalid;
   PlanVersionInfo info;

@@ -1,7 +1,7 @@
 // What each agent is told to do, from a plan's order, its streams and the reports so far.
-#include <gtest/gtest.h>
-
 #include "hatp/dds/executor.hpp"
+
+#include <gtest/gtest.h>
 
 using namespace hatp::dds;
 using nlohmann::json;
@@ -51,7 +51,8 @@ TEST(Executor, ReadyWhenEveryPredecessorSucceeded) {
 
 TEST(Executor, StartedActionsRunAndAreNotDispatchedAgain) {
   auto p = parseExecPlan(handoverPlan());
-  AgentDispatch d = computeDispatch(*p, "H", {true, false, false, false}, {1}, ExecState::Executing);
+  AgentDispatch d =
+      computeDispatch(*p, "H", {true, false, false, false}, {1}, ExecState::Executing);
   EXPECT_TRUE(d.ready.empty());
   EXPECT_EQ(d.running, (std::vector<uint32_t>{1}));
   EXPECT_EQ(d.remaining, 2u);

@@ -1,10 +1,10 @@
 // Group commit (Service::updateGroup, Store::appendUpdates): updates applied together behave
 // as if posted one by one, and survive a restart exactly once.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <boost/asio/io_context.hpp>
 #include <filesystem>
-#include <unistd.h>
 
 #include "hatp/server/service.hpp"
 

@@ -33,7 +33,8 @@ json parseAssignment(const std::string& text, const char* key) {
   std::string valueText = text.substr(eq + 1);
   json value = json::parse(valueText, nullptr, false);
   if (value.is_discarded()) value = valueText;
-  return {{"entity", text.substr(0, dot)}, {"attribute", text.substr(dot + 1, eq - dot - 1)},
+  return {{"entity", text.substr(0, dot)},
+          {"attribute", text.substr(dot + 1, eq - dot - 1)},
           {key, value}};
 }
 
@@ -167,13 +168,20 @@ int agent(const Common& c, const AgentOptions& o) {
   bool failedOnce = false;
   auto deadline = Clock::now() + std::chrono::milliseconds(c.timeoutMs);
   auto report = [&](const Busy& b, const char* status, const std::string& reason) {
-    json st = {{"session", o.session}, {"plan", b.plan},     {"action", b.action},
-               {"agent", o.agent},     {"status", status}};
+    json st = {{"session", o.session},
+               {"plan", b.plan},
+               {"action", b.action},
+               {"agent", o.agent},
+               {"status", status}};
     if (!reason.empty()) st["reason"] = reason;
     int64_t t = nowNs();  // before the write: the report cannot be heard earlier
     writeActionStatus(statuses, st);
-    printLine({{"agent", o.agent},   {"event", status}, {"plan", b.plan},
-               {"action", b.action}, {"name", b.name},    {"t_ns", t}});
+    printLine({{"agent", o.agent},
+               {"event", status},
+               {"plan", b.plan},
+               {"action", b.action},
+               {"name", b.name},
+               {"t_ns", t}});
   };
   while (Clock::now() < deadline) {
     auto wake = busy ? std::min(busy->until, deadline) : deadline;
@@ -305,7 +313,8 @@ int main(int argc, char** argv) {
       for (const auto& s : removes) u["changes"].push_back(parseAssignment(s, "remove"));
       for (const auto& s : observe) {
         size_t colon = s.find(':');
-        if (colon == std::string::npos) throw std::invalid_argument("--observe " + s + ": AGENT:...");
+        if (colon == std::string::npos)
+          throw std::invalid_argument("--observe " + s + ": AGENT:...");
         json o = parseAssignment(s.substr(colon + 1), "value");
         o["agent"] = s.substr(0, colon);
         if (!u.contains("observations")) u["observations"] = json::array();

@@ -39,8 +39,8 @@ struct ExecAction {
 // A plan as the executor uses it, parsed once per plan version.
 struct ExecPlan {
   std::vector<ExecAction> actions;
-  std::vector<std::pair<uint32_t, uint32_t>> order;      // before -> after
-  std::vector<std::vector<uint32_t>> predecessors;       // per action
+  std::vector<std::pair<uint32_t, uint32_t>> order;                    // before -> after
+  std::vector<std::vector<uint32_t>> predecessors;                     // per action
   std::vector<std::pair<std::string, std::vector<uint32_t>>> streams;  // per agent, plan order
 };
 // From a plan job's result (the `hatp plan --json` object with the team view). Without the
