@@ -15,6 +15,7 @@
 #include "hatp/plan_io.hpp"
 #include "hatp/plan_render.hpp"
 #include "hatp/planning.hpp"
+#include "hatp/gtp/planner_adapter.hpp"
 #include "hatp/search.hpp"
 #include "hatp/social_rules.hpp"
 #include "hatp/streams.hpp"
@@ -170,6 +171,9 @@ struct PlanOptions {
   std::string socialRules;  // JSON overrides, or @FILE holding them
   bool noSocialRules = false;
   bool beliefAware = false;  // --belief-aware (beliefs/, docs/beliefs.md)
+  std::string scene;          // --scene: the GTP's geometric predicates (gtp/, docs/gtp.md)
+  int geometricStrategy = 2;
+  uint32_t alternatives = 3;
 };
 
 // Compiles the domain's observability and beliefs blocks, printing diagnostics; null when they
@@ -387,9 +391,30 @@ int runPlan(LoadOptions lo, const PlanOptions& po) {
   }
   if (!parseSocialRules(po, lo.socialRules)) return 2;
   hatp::FunctionRegistry registry;
+  std::unique_ptr<hatp::gtp::PlannerAdapter> geometry;
+  if (!po.scene.empty()) {
+    try {
+      hatp::gtp::AdapterOptions go;
+      go.strategy = po.geometricStrategy;
+      go.alternatives = po.alternatives;
+      geometry = hatp::gtp::loadPlannerAdapter(po.scene, go);
+    } catch (const std::exception& e) {
+      std::cerr << "hatp: " << po.scene << ": " << e.what() << "\n";
+      return 2;
+    }
+    geometry->registerFunctions(registry);
+  }
   int code = 0;
   auto model = load(lo, registry, code);
   if (!model) return code;
+  if (geometry) {
+    try {
+      geometry->bind(*model);
+    } catch (const std::invalid_argument& e) {
+      std::cerr << e.what() << "\n";
+      return 1;
+    }
+  }
   hatp::Goal goal;
   try {
     goal = hatp::compileGoal(*model, po.goal);
@@ -408,6 +433,7 @@ int runPlan(LoadOptions lo, const PlanOptions& po) {
     beliefs = std::make_unique<hatp::beliefs::BeliefExtension>(bm);
     request.extensions.push_back(beliefs.get());
   }
+  if (geometry) request.extensions.push_back(geometry.get());
   hatp::PlanningOutcome run;
   try {
     run = hatp::planForTeam(*model, state, goal, std::move(request));
@@ -449,6 +475,17 @@ int main(int argc, char** argv) {
   plan->add_flag("--belief-aware", planOpts.beliefAware,
                  "plan with each agent's beliefs: the domain's observability block, inform "
                  "actions where a false belief blocks an agent (docs/beliefs.md)");
+  plan->add_option("--scene", planOpts.scene,
+                   "GTP scene (JSON, schemas/scene.schema.json): geometric predicates canNavigate, "
+                   "canPick, canPlace, canGive, canShow, canMakeAccessible, canSee, canReach, "
+                   "pathLength (docs/gtp.md)");
+  plan->add_option("--geometric-strategy", planOpts.geometricStrategy,
+                   "with --scene: 1 backtracks over earlier geometric choices first, 2 lets the "
+                   "planner retry actions with other geometric instances (default 2)")
+      ->check(CLI::IsMember({1, 2}));
+  plan->add_option("--alternatives", planOpts.alternatives,
+                   "with --scene: geometric instances tried per action (default 3)")
+      ->check(CLI::Range(1, 64));
   plan->add_option("--time-limit-ms", planOpts.timeLimitMs, "stop after this time, keep the best plan");
   plan->add_option("--node-limit", planOpts.nodeLimit, "stop after this many expansions");
   plan->add_option("--depth-limit", planOpts.depthLimit, "maximum nesting of decompositions");

@@ -86,5 +86,9 @@ if(BUILD_TESTING OR NOT DEFINED BUILD_TESTING)
     target_compile_definitions(gtp_planning_tests PRIVATE
       HATP_GTP_DIR="${CMAKE_CURRENT_SOURCE_DIR}" HATP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
     gtest_discover_tests(gtp_planning_tests DISCOVERY_TIMEOUT 60 TEST_PREFIX "gtp.")
+    # hatp plan --scene, as a user runs it (the hatp target is defined in cli/).
+    add_test(NAME gtp.cli_scene COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tests/cli_scene_test.sh
+                                        $<TARGET_FILE:hatp> ${PROJECT_SOURCE_DIR})
+    set_tests_properties(gtp.cli_scene PROPERTIES TIMEOUT 120)
   endif()
 endif()

@@ -413,6 +413,23 @@ hatp::FunctionResult PlannerAdapter::evaluate(Predicate predicate, const hatp::F
     }
     q.args[i] = int32_t(call.args[i]);
   }
+  if (searchState_ && &call.state != searchState_ && !replay_.empty()) {
+    // A replay of the plan found (the geometry is back at the start): its own solutions.
+    const Predicate as = predicate == Predicate::PathLength ? Predicate::Navigate : predicate;
+    for (const auto& [rq, sol] : replay_) {
+      if (rq.predicate != as || rq.argc != q.argc || !std::equal(rq.args, rq.args + 4, q.args))
+        continue;
+      if (predicate == Predicate::PathLength) {
+        const auto& path = sol->task.basePath;
+        for (size_t i = 1; i < path.size(); ++i)
+          result.number += std::hypot(path[i].x - path[i - 1].x, path[i].y - path[i - 1].y);
+      } else {
+        result.number = 1;
+        result.attachment = attach(sol);
+      }
+      return result;
+    }
+  }
   q.state = stateHash();
   if (predicate == Predicate::PathLength) {
     // The same query as canNavigate's, usually answered from the cache.
@@ -607,6 +624,8 @@ void PlannerAdapter::prepare(hatp::SearchOptions& options) {
   stack_.clear();
   recent_.clear();
   captured_.clear();
+  replay_.clear();
+  searchState_ = nullptr;
   hasCapture_ = false;
   lastFailure_.clear();
   baseHash_ = worldHash();
@@ -614,6 +633,7 @@ void PlannerAdapter::prepare(hatp::SearchOptions& options) {
   options.onPlan = [this, user](const hatp::Plan& plan) {
     // The stack holds one record per geometric action of the plan, in order.
     captured_.assign(plan.actions.size(), {});
+    replay_.clear();
     size_t k = 0;
     for (size_t i = 0; i < plan.actions.size(); ++i) {
       const uint32_t a = plan.actions[i].action;
@@ -623,7 +643,10 @@ void PlannerAdapter::prepare(hatp::SearchOptions& options) {
         break;
       }
       for (const CallRecord& c : stack_[k].calls)
-        if (c.solution) captured_[i].push_back(c.solution);
+        if (c.solution) {
+          captured_[i].push_back(c.solution);
+          replay_.emplace_back(c.query, c.solution);
+        }
       ++k;
     }
     hasCapture_ = !captured_.empty() || plan.actions.empty();
@@ -641,16 +664,27 @@ void PlannerAdapter::finish(hatp::SearchResult& result) {
   }
 }
 
-void PlannerAdapter::annotate(const hatp::SearchResult& result, nlohmann::json& out) const {
+void PlannerAdapter::prepare(hatp::SearchOptions& options, const hatp::State& initial) {
+  if (&initial.model() != model_) bind(initial.model());
+  prepare(options);
+  searchState_ = &initial;
+}
+
+void PlannerAdapter::annotate(const hatp::SearchResult& result, nlohmann::json& out) {
   if (result.plan && out.contains("actions") && out["actions"].is_array() &&
       out["actions"].size() == result.plan->actions.size()) {
+    // The solutions as finally chosen (finish()), or the ones the search attached.
+    const bool captured = hasCapture_ && captured_.size() == result.plan->actions.size();
     for (size_t i = 0; i < result.plan->actions.size(); ++i) {
       const auto& action = result.plan->actions[i];
-      if (action.attachments.empty()) continue;
       nlohmann::json list = nlohmann::json::array();
-      for (const auto& a : action.attachments)
-        list.push_back(nlohmann::json::parse(a->toJson(), nullptr, false));
-      out["actions"][i]["attachments"] = list;
+      if (captured && action.action < actions_.size() && actions_[action.action].geometric) {
+        for (const auto& s : captured_[i]) list.push_back(solutionJson(*s, *world_));
+      } else {
+        for (const auto& a : action.attachments)
+          list.push_back(nlohmann::json::parse(a->toJson(), nullptr, false));
+      }
+      if (!list.empty()) out["actions"][i]["attachments"] = list;
     }
   }
   out["geometry"] = {{"scene", world_->name()},
@@ -658,6 +692,12 @@ void PlannerAdapter::annotate(const hatp::SearchResult& result, nlohmann::json& 
                      {"alternatives", options_.alternatives},
                      {"stats", stats_.toJson()}};
   if (!lastFailure_.empty()) out["geometry"]["last_failure"] = lastFailure_;
+}
+
+std::unique_ptr<PlannerAdapter> loadPlannerAdapter(const std::string& sceneFile,
+                                                   AdapterOptions options) {
+  auto world = std::make_shared<GeometricWorld>(loadSceneFile(sceneFile));
+  return std::make_unique<PlannerAdapter>(std::move(world), std::move(options));
 }
 
 hatp::SearchResult planWithGeometry(const hatp::Model& model, hatp::State& state,

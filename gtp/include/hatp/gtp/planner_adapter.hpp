@@ -47,6 +47,7 @@
 #include "hatp/gtp/manipulation.hpp"
 #include "hatp/gtp/world.hpp"
 #include "hatp/model.hpp"
+#include "hatp/planning.hpp"
 #include "hatp/search.hpp"
 #include "hatp/state.hpp"
 
@@ -106,7 +107,9 @@ struct GeometricSolution {
   nlohmann::json details;  // canSee: the visibility result
 };
 
-class PlannerAdapter : public hatp::ActionHook, public hatp::Undoable {
+class PlannerAdapter : public hatp::ActionHook,
+                       public hatp::Undoable,
+                       public hatp::PlanningExtension {
  public:
   explicit PlannerAdapter(std::shared_ptr<GeometricWorld> world, AdapterOptions options = {});
   ~PlannerAdapter() override;
@@ -131,7 +134,9 @@ class PlannerAdapter : public hatp::ActionHook, public hatp::Undoable {
   void finish(hatp::SearchResult& result);
   // The same for the plan's JSON (resultToJson's object): actions[i].attachments, and
   // "geometry": the strategy and the statistics.
-  void annotate(const hatp::SearchResult& result, nlohmann::json& out) const;
+  void annotate(const hatp::SearchResult& result, nlohmann::json& out) override;
+  // PlanningExtension (hatp::planForTeam): bind to the state's model, then prepare.
+  void prepare(hatp::SearchOptions& options, const hatp::State& initial) override;
 
   // ActionHook and Undoable.
   bool afterApply(const hatp::StepView& step, hatp::State& state) override;
@@ -222,11 +227,20 @@ class PlannerAdapter : public hatp::ActionHook, public hatp::Undoable {
   uint64_t serial_ = 0;
   uint32_t lastAlternative_ = 0;
   bool repairing_ = false;
+  // The State the search runs on: calls on another State (the team analysis replaying the
+  // plan) are answered from the solutions of the plan reported last.
+  const hatp::State* searchState_ = nullptr;
+  std::vector<std::pair<Query, std::shared_ptr<const GeometricSolution>>> replay_;
   std::string lastFailure_;
   // Per plan the search reported: the solutions of its geometric actions, in plan order.
   std::vector<std::vector<std::shared_ptr<const GeometricSolution>>> captured_;
   bool hasCapture_ = false;
 };
+
+// An adapter on the world of a scene file (loadSceneFile's errors: SceneError with the JSON
+// path, or ModelError).
+std::unique_ptr<PlannerAdapter> loadPlannerAdapter(const std::string& sceneFile,
+                                                   AdapterOptions options = {});
 
 // hatp::search with the adapter prepared and finished around it.
 hatp::SearchResult planWithGeometry(const hatp::Model& model, hatp::State& state,
