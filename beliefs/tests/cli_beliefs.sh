@@ -26,6 +26,10 @@ contains "the false belief is shown" "$TMP/text" "SALLY believes MARBLE.on = BAS
 "$HATP" plan "$E/sally_anne.hatp" -g "$G" --belief-aware --json > "$TMP/plan.json"; check "belief-aware JSON" 0 $?
 contains "JSON marks the sync action" "$TMP/plan.json" '"belief_sync": true'
 contains "JSON has the beliefs object" "$TMP/plan.json" '"sync_actions": ['
+"$HATP" verify "$E/sally_anne.hatp" --plan "$TMP/plan.json" > "$TMP/verify" 2>&1; check "verify accepts a plan with an inserted inform" 0 $?
+contains "verify counts the inserted action" "$TMP/verify" "valid: 5 actions"
+python3 -c "import json,sys; p=json.load(open(sys.argv[1])); [a.pop('inserted',None) for a in p['actions']]; json.dump(p,open(sys.argv[2],'w'))" "$TMP/plan.json" "$TMP/noinsert.json"
+"$HATP" verify "$E/sally_anne.hatp" --plan "$TMP/noinsert.json" > "$TMP/verify2" 2>&1; check "verify rejects the inform when it is not marked inserted" 1 $?
 
 "$HATP" plan "$E/sally_anne.hatp" -g "$G" > "$TMP/plain" 2>&1; check "plan without beliefs" 0 $?
 lacks "no Tell without belief tracking" "$TMP/plain" "Tell("

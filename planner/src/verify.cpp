@@ -174,6 +174,24 @@ class Verifier {
     ++next_;
   }
 
+  // A leaf for an action the search inserted (a belief-synchronisation action) rather than a
+  // subtask of the method: its plan step is marked "inserted". It must still apply in the world.
+  bool insertedLeaf(const json& n) const {
+    if (!n.is_object() || !n.contains("action") || !n["action"].is_number_unsigned()) return false;
+    const json& actions = plan_["actions"];
+    uint64_t i = n["action"].get<uint64_t>();
+    return actions.is_array() && i < actions.size() && actions[i].is_object() &&
+           actions[i].value("inserted", false) == true;
+  }
+
+  void visitInserted(const json& n, const std::string& where) {
+    std::string name = field(n, "task", where).is_string() ? n["task"].get<std::string>() : "";
+    uint32_t id = m_.findAction(name);
+    if (id == kNone) fail(where + ": inserted action '" + name + "' is not an action of the domain");
+    std::vector<Value> args = parseArgs(field(n, "args", where), m_.actions[id].params, where);
+    visitAction(n, id, args, where + " (inserted " + name + ")");
+  }
+
   std::string describeStep(const ActionSchema& a, const std::vector<Value>& args) const {
     std::string s = a.name + "(";
     for (size_t i = 0; i < args.size(); ++i) s += (i ? ", " : "") + m_.valueText(a.params[i].type, args[i]);
@@ -229,13 +247,20 @@ class Verifier {
       if (!eval_.test(b.condition, frame.data()))
         fail(here + ": binding " + b.var + " = " + m_.entities[v].name + " does not satisfy its condition");
     }
-    if (children.size() != d.tasks.size())
-      fail(here + ": " + std::to_string(children.size()) + " children for " +
+    size_t insertedChildren = 0;
+    for (const json& c : children)
+      if (c.is_number_unsigned() && insertedLeaf(node(c.get<uint64_t>()))) ++insertedChildren;
+    if (children.size() - insertedChildren != d.tasks.size())
+      fail(here + ": " + std::to_string(children.size() - insertedChildren) + " children for " +
            std::to_string(d.tasks.size()) + " subtasks");
     uint64_t done = 0;
     for (size_t k = 0; k < children.size(); ++k) {
       if (!children[k].is_number_unsigned()) fail(here + ": children must be node ids");
       const json& child = node(children[k].get<uint64_t>());
+      if (insertedLeaf(child)) {
+        visitInserted(child, here + " child " + std::to_string(k));
+        continue;
+      }
       std::string childTask = child.contains("task") && child["task"].is_string() ? child["task"].get<std::string>() : "";
       // The child is one of the subtasks ready now (predecessors done) with these arguments.
       bool matched = false;
