@@ -91,10 +91,19 @@ class Reader {
     std::vector<uint64_t> roots;
     for (size_t k = 1; k < rootLine.tokens.size(); ++k) roots.push_back(parseId(rootLine, rootLine.tokens[k]));
     for (++i; i < lines.size(); ++i) decomposition(lines[i]);
-    for (uint64_t r : roots)
+    // A tree: every step is used once, as a root or as one decomposition's child (so no cycle
+    // can be reached from the roots, and the replay ends).
+    std::unordered_map<uint64_t, size_t> usedAt;
+    for (uint64_t r : roots) {
       if (!ids_.count(r)) bad(rootLine.number, "root " + std::to_string(r) + " is not a step of the plan");
-    for (const auto& [id, line] : childRefs_)
+      if (!usedAt.emplace(r, rootLine.number).second)
+        bad(rootLine.number, "step " + std::to_string(r) + " is a root twice");
+    }
+    for (const auto& [id, line] : childRefs_) {
       if (!ids_.count(id)) bad(line, "child " + std::to_string(id) + " is not a step of the plan");
+      if (auto [it, fresh] = usedAt.emplace(id, line); !fresh)
+        bad(line, "step " + std::to_string(id) + " is already used on line " + std::to_string(it->second));
+    }
     return assemble(roots, rootLine.number);
   }
 

@@ -6,6 +6,7 @@
 #include <bit>
 #include <cmath>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "hatp/eval.hpp"
 
@@ -139,6 +140,9 @@ class Verifier {
     if (depth > 100000) fail("tree too deep");
     std::string name = field(n, "task", where).is_string() ? n["task"].get<std::string>() : "";
     std::string here = where + " (node " + n["id"].dump() + ")";
+    // A node reached twice (shared or its own descendant) would replay forever: a tree uses
+    // each node once.
+    if (!visited_.insert(&n).second) fail(here + ": the node is used twice in the tree");
     if (name != taskName(primitive, id))
       fail(here + ": expected task " + taskName(primitive, id) + ", the tree has '" + name + "'");
     if (primitive) return visitAction(n, id, args, here);
@@ -347,6 +351,7 @@ class Verifier {
   double cost_ = 0;
   bool indexed_ = false;
   std::unordered_map<uint64_t, const json*> byId_;
+  std::unordered_set<const json*> visited_;
 };
 
 }  // namespace

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "hatp/hddl.hpp"
+#include "hatp/plan_io.hpp"
 #include "hatp/search.hpp"
 
 namespace hatp {
@@ -263,11 +264,36 @@ TEST_F(IpcPlanCheck, MalformedTextFailsWithAMessage) {
         std::string("==>\n0 move b c\n0 move c d\nroot 0\n<==\n"),
         std::string("==>\nroot 1\n1 tour c a -> tour-both 9\n<==\n"),
         std::string("==>\nroot 1\n1 move c a -> tour-both\n<==\n"),
-        std::string("==>\nroot 1\n1 tour c -> tour-both\n<==\n"), std::string("==>\nroot 1 2\n<==\n")}) {
+        std::string("==>\nroot 1\n1 tour c -> tour-both\n<==\n"), std::string("==>\nroot 1 2\n<==\n"),
+        // A step used twice, and a decomposition that contains itself (no endless replay).
+        std::string("==>\n0 move b c\nroot 0 0\n<==\n"),
+        std::string("==>\n0 move c d\nroot 1\n1 reach d -> reach-via 1 0\n<==\n")}) {
     VerifyResult v = check(text);
     EXPECT_FALSE(v.valid) << text;
     EXPECT_FALSE(v.violation.empty()) << text;
   }
+}
+
+TEST(HddlVerifyJson, ANodeThatContainsItselfIsRejected) {
+  HddlProblem p = loadLoops("loops-go.hddl");
+  SearchResult r = run(p, hddlDefaults());
+  ASSERT_TRUE(r.plan);
+  nlohmann::json j = planToJson(*p.model, *r.plan);
+  State initial(*p.model);
+  ASSERT_TRUE(verifyPlan(*p.model, initial, p.goal, j).valid);
+  // The root go(d) decomposes into move and go(d) again: point that child at the root itself.
+  auto& nodes = j["tree"]["nodes"];
+  uint64_t root = j["tree"]["roots"][0].get<uint64_t>();
+  bool changed = false;
+  for (auto& n : nodes)
+    if (n["id"].get<uint64_t>() == root && n["children"].size() == 2) {
+      n["children"][1] = root;
+      changed = true;
+    }
+  ASSERT_TRUE(changed) << j.dump();
+  VerifyResult v = verifyPlan(*p.model, initial, p.goal, j);
+  EXPECT_FALSE(v.valid);
+  EXPECT_NE(v.violation.find("used twice"), std::string::npos) << v.violation;
 }
 
 // ------------------------------------------------------------------ IPC 2020 problems
