@@ -1733,7 +1733,7 @@ std::string planToIpc(const Model& model, const Plan& plan) {
     std::string s;
     for (size_t k = 0; k < args.size(); ++k) {
       ValueType t = k < params.size() ? params[k].type : ValueType::integer();
-      s += " " + model.valueText(t, args[k]);
+      s.append(" ").append(model.valueText(t, args[k]));
     }
     return s;
   };

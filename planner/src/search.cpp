@@ -735,7 +735,7 @@ class Engine {
     d.line = loc.line;
     d.column = loc.column;
     std::string s = d.file.empty() ? "<input>" : d.file;
-    if (d.line) s += ":" + std::to_string(d.line) + ":" + std::to_string(d.column);
+    if (d.line) s.append(":").append(std::to_string(d.line)).append(":").append(std::to_string(d.column));
     return s;
   }
 
