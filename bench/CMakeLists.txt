@@ -24,3 +24,6 @@ add_subdirectory(beliefs)
 
 # hatp_dds_bench: execution over DDS against hatpd --dds (bench/dds).
 add_subdirectory(dds)
+
+# gtp_bench: the geometric task planner (bench/gtp).
+add_subdirectory(gtp)
