@@ -32,8 +32,10 @@ TEST(GeoNav, WithoutTheObstacleTheShorterNorthRouteWins) {
 
 TEST(GeoNav, ARobotBoxedInByTheMapLeavesTheTripToAnother) {
   nlohmann::json scene = sceneJson();
-  // Sensed clutter all around R1.
+  // Sensed clutter all around R1 (and the north corridor clear, so that R2's trip is a plain
+  // one whatever the machine's load: R1's enclosed queries are what this is about).
   auto& boxes = scene["occupancy"]["boxes"];
+  boxes = nlohmann::json::array();
   boxes.push_back({{"min", {-0.9, -0.9, 0.0}}, {"max", {0.9, -0.7, 1.0}}});
   boxes.push_back({{"min", {-0.9, 0.7, 0.0}}, {"max", {0.9, 0.9, 1.0}}});
   boxes.push_back({{"min", {-0.9, -0.9, 0.0}}, {"max", {-0.7, 0.9, 1.0}}});
