@@ -550,6 +550,12 @@ class Engine {
     uint32_t frame = newFrame(a.frameSize, args, argc);
     uint32_t attachBegin = static_cast<uint32_t>(attachments_.size());
     eval_.alternative = alternative;
+    // The alternative number is this action's only: whatever is evaluated after it (method
+    // preconditions, bindings) asks the predicates for their first answer.
+    struct ResetAlternative {
+      Evaluator& eval;
+      ~ResetAlternative() { eval.alternative = 0; }
+    } resetAlternative{eval_};
     eval_.moreAlternatives = false;
     eval_.attachments = a.callsPredicates ? &attachments_ : nullptr;
     bool holds = eval_.test(a.precondition, &values_[frame]);
