@@ -192,17 +192,43 @@ std::vector<GraspCandidate> orderedGrasps(const GeometricWorld& world, int agent
   return out;
 }
 
+// The chain's joints in the agent's navigation posture: where every arm goes once its hand is
+// empty again.
+Eigen::VectorXd postureJoints(const GeometricWorld& world, int agent, int effector) {
+  const Agent& a = world.agent(agent);
+  return a.effectors[size_t(effector)].chain.extract(a.navigationPosture);
+}
+
 // Where the arm goes with what it holds: a robot's navigation posture; a human keeps the arm
 // where it is (`current`).
 Eigen::VectorXd carryJoints(const GeometricWorld& world, int agent, int effector,
                             const Eigen::VectorXd& current) {
-  const Agent& a = world.agent(agent);
-  if (a.kind == "human") return current;
-  return a.effectors[size_t(effector)].chain.extract(a.navigationPosture);
+  if (world.agent(agent).kind == "human") return current;
+  return postureJoints(world, agent, effector);
 }
 
-bool isHuman(const GeometricWorld& world, int agent) {
-  return world.agent(agent).kind == "human";
+// The centre of the chain's reach ball, in the world.
+Eigen::Vector3d reachCenter(const GeometricWorld& world, int agent, int effector) {
+  return world.chainBasePose(agent, effector) *
+         world.agent(agent).effectors[size_t(effector)].chain.reachCenter();
+}
+
+WorldChange jointsChange(int agent, Eigen::VectorXd joints) {
+  WorldChange c;
+  c.kind = WorldChange::Kind::Joints;
+  c.agent = agent;
+  c.joints = std::move(joints);
+  return c;
+}
+
+WorldChange holdChange(int agent, int object, int link, const Eigen::Isometry3d& linkToObject) {
+  WorldChange c;
+  c.kind = WorldChange::Kind::Hold;
+  c.agent = agent;
+  c.object = object;
+  c.link = link;
+  c.pose = linkToObject;
+  return c;
 }
 
 bool motion(GeometricWorld& world, int agent, int effector, const Eigen::VectorXd& from,
@@ -260,6 +286,43 @@ TaskResult& succeed(TaskResult& r, Clock::time_point t0) {
   return r;
 }
 
+// The candidate loop of every task: the candidates from `firstCandidate` on, at most
+// `maxCandidates` of them, in order. `attempt(i, failures)` returns true when candidate i works
+// (having filled `r`), or false having recorded why not in `failures`. The task succeeds with the
+// first that works (r.candidate), or fails with `reason(failures, tried)`; timed from t0.
+template <class Attempt, class Reason>
+TaskResult& tryCandidates(TaskResult& r, Clock::time_point t0, const TaskOptions& o,
+                          Attempt&& attempt, Reason&& reason) {
+  Failures failures;
+  int tried = 0;
+  for (int i = std::max(0, o.firstCandidate); i < r.candidates && tried < o.maxCandidates; ++i) {
+    ++tried;
+    if (attempt(i, failures)) {
+      r.candidate = i;
+      return succeed(r, t0);
+    }
+  }
+  return fail(r, t0, reason(failures, tried));
+}
+
+// The effector with which `agent` holds `object`; -1, with `r` failed, when it does not hold it.
+int heldOrFail(const GeometricWorld& world, int agent, int object, TaskResult& r,
+               Clock::time_point t0) {
+  const int eff = holdingEffector(world, agent, object);
+  if (eff < 0)
+    fail(r, t0,
+         "'" + world.agent(agent).name + "' does not hold '" + world.object(object).name + "'");
+  return eff;
+}
+
+// The reason of a task whose candidates all failed: "<head>: no feasible <candidate> among N
+// tried (counts by kind); e.g. ...".
+auto cannot(std::string head, const char* candidate) {
+  return [head = std::move(head), candidate](const Failures& failures, int tried) {
+    return head + ": " + failures.summary(candidate, tried);
+  };
+}
+
 // Places the held object at P: IK at P and above it, the motion there from the current joints,
 // release, retreat and the motion to the carry posture. Appends motions and changes to `r`.
 bool placeAt(GeometricWorld& world, int agent, int effector, int object, const Eigen::Isometry3d& P,
@@ -309,10 +372,7 @@ bool placeAt(GeometricWorld& world, int agent, int effector, int object, const E
     r.motions.clear();
     return false;
   }
-  const Eigen::VectorXd carry = isHuman(world, agent)
-                                    ? world.agent(agent).effectors[size_t(effector)].chain.extract(
-                                          world.agent(agent).navigationPosture)
-                                    : carryJoints(world, agent, effector, atRetreat.q);
+  const Eigen::VectorXd carry = postureJoints(world, agent, effector);
   if (o.planMotions) {
     if (!segment(world, agent, effector, atPlace.q, atRetreat.q, "retreat", object, r, why) ||
         !motion(world, agent, effector, atRetreat.q, carry, "carry", o, salt * 4 + 2, r, why)) {
@@ -325,25 +385,27 @@ bool placeAt(GeometricWorld& world, int agent, int effector, int object, const E
     return false;
   }
   r.objectPose = P;
-  WorldChange place1;
-  place1.kind = WorldChange::Kind::Place;
-  place1.object = object;
-  place1.pose = P;
-  WorldChange joints;
-  joints.kind = WorldChange::Kind::Joints;
-  joints.agent = agent;
-  joints.joints = withChain(world, agent, effector, carry);
-  r.changes = {place1, joints};
+  WorldChange release;
+  release.kind = WorldChange::Kind::Place;
+  release.object = object;
+  release.pose = P;
+  r.changes = {release, jointsChange(agent, withChain(world, agent, effector, carry))};
   return true;
 }
 
-std::vector<int> supportsOrAll(const GeometricWorld& world, int support) {
-  std::vector<int> out;
+// The object's placements sampled on `support` (-1: on every support), with their support.
+std::vector<std::pair<int, Eigen::Isometry3d>> placements(const GeometricWorld& world, int object,
+                                                          int support, const TaskOptions& o) {
+  std::vector<int> supports;
   if (support >= 0) {
-    out.push_back(support);
+    supports.push_back(support);
   } else {
-    for (size_t i = 0; i < world.supports().size(); ++i) out.push_back(int(i));
+    for (size_t i = 0; i < world.supports().size(); ++i) supports.push_back(int(i));
   }
+  std::vector<std::pair<int, Eigen::Isometry3d>> out;
+  for (int s : supports)
+    for (const auto& p : samplePlacements(world, object, s, o.placementSamples, o.seed))
+      out.emplace_back(s, p);
   return out;
 }
 
@@ -610,10 +672,7 @@ TaskResult pickTask(GeometricWorld& world, int agent, int object, const TaskOpti
     return fail(r, t0,
                 "no grasp of '" + obj.name + "' (" + toString(obj.shape.type) +
                     ") fits the hands of '" + a.name + "'");
-  Failures failures;
-  int tried = 0;
-  for (int i = std::max(0, o.firstCandidate); i < r.candidates && tried < o.maxCandidates; ++i) {
-    ++tried;
+  auto attempt = [&](int i, Failures& failures) {
     const Grasp& g = grasps[size_t(i)].grasp;
     const int eff = g.effector;
     const uint64_t seed = o.seed * 1000003ull + uint64_t(i) * 17;
@@ -625,7 +684,7 @@ TaskResult pickTask(GeometricWorld& world, int agent, int object, const TaskOpti
       failures.add(
           atGrasp.why.rfind("in collision", 0) == 0 ? "grasps in collision" : "grasps out of reach",
           atGrasp.why);
-      continue;
+      return false;
     }
     IkTry atPre = solveFor(world, agent, eff, pre, atGrasp.q, o.ik, seed + 1, -1);
     if (!atPre.ok) {
@@ -633,7 +692,7 @@ TaskResult pickTask(GeometricWorld& world, int agent, int object, const TaskOpti
           "pre-grasps " + std::string(atPre.why.rfind("in collision", 0) == 0 ? "in collision"
                                                                               : "out of reach"),
           atPre.why);
-      continue;
+      return false;
     }
     r.motions.clear();
     std::string why;
@@ -641,7 +700,7 @@ TaskResult pickTask(GeometricWorld& world, int agent, int object, const TaskOpti
         (!motion(world, agent, eff, q0, atPre.q, "reach", o, uint32_t(i) * 4 + 1, r, why) ||
          !segment(world, agent, eff, atPre.q, atGrasp.q, "approach", object, r, why))) {
       failures.add("grasps without motion", why);
-      continue;
+      return false;
     }
     // Grasp: from here on the object moves with the hand.
     Scratch scratch(world);
@@ -653,7 +712,7 @@ TaskResult pickTask(GeometricWorld& world, int agent, int object, const TaskOpti
     IkTry atLift = solveFor(world, agent, eff, lift, atGrasp.q, o.ik, seed + 2, -1);
     if (!atLift.ok) {
       failures.add("grasps without lift", atLift.why);
-      continue;
+      return false;
     }
     const Eigen::VectorXd carry = carryJoints(world, agent, eff, atLift.q);
     if (o.planMotions) {
@@ -661,31 +720,19 @@ TaskResult pickTask(GeometricWorld& world, int agent, int object, const TaskOpti
           (carry != atLift.q &&
            !motion(world, agent, eff, atLift.q, carry, "carry", o, uint32_t(i) * 4 + 2, r, why))) {
         failures.add("grasps without motion", why);
-        continue;
+        return false;
       }
     } else if (!armStateValid(world, agent, eff, carry, -1, &why)) {
       failures.add("grasps with the carry posture in collision", why);
-      continue;
+      return false;
     }
-    r.candidate = i;
     r.grasp = g;
-    WorldChange hold;
-    hold.kind = WorldChange::Kind::Hold;
-    hold.agent = agent;
-    hold.object = object;
-    hold.link = tip;
-    hold.pose = linkToObject;
-    WorldChange joints;
-    joints.kind = WorldChange::Kind::Joints;
-    joints.agent = agent;
-    joints.joints = withChain(world, agent, eff, carry);
-    r.changes = {hold, joints};
-    return succeed(r, t0);
-  }
-  r.motions.clear();
-  return fail(
-      r, t0,
-      "'" + a.name + "' cannot pick '" + obj.name + "': " + failures.summary("grasp", tried));
+    r.changes = {holdChange(agent, object, tip, linkToObject),
+                 jointsChange(agent, withChain(world, agent, eff, carry))};
+    return true;
+  };
+  return tryCandidates(r, t0, o, attempt,
+                       cannot("'" + a.name + "' cannot pick '" + obj.name + "'", "grasp"));
 }
 
 TaskResult placeTask(GeometricWorld& world, int agent, int object, int support,
@@ -696,41 +743,28 @@ TaskResult placeTask(GeometricWorld& world, int agent, int object, int support,
   TaskResult r = begin("place");
   const Agent& a = world.agent(agent);
   const Object& obj = world.object(object);
-  const int eff = holdingEffector(world, agent, object);
-  if (eff < 0) return fail(r, t0, "'" + a.name + "' does not hold '" + obj.name + "'");
+  const int eff = heldOrFail(world, agent, object, r, t0);
+  if (eff < 0) return r;
   world.collision().syncOccupancy();
-  std::vector<std::pair<int, Eigen::Isometry3d>> candidates;
-  for (int s : supportsOrAll(world, support))
-    for (const auto& p : samplePlacements(world, object, s, o.placementSamples, o.seed))
-      candidates.emplace_back(s, p);
+  std::vector<std::pair<int, Eigen::Isometry3d>> candidates = placements(world, object, support, o);
   // Nearest to the arm and most stable first (a flat book before one on its edge).
-  {
-    const KinematicChain& chain = a.effectors[size_t(eff)].chain;
-    const Eigen::Vector3d center = world.chainBasePose(agent, eff) * chain.reachCenter();
-    auto key = [&](const std::pair<int, Eigen::Isometry3d>& c) {
-      const Support& s = world.supports()[size_t(c.first)];
-      const double top = (world.object(s.furniture).pose * Eigen::Vector3d(0, 0, s.z)).z();
-      return (c.second.translation() - center).norm() + 2 * (c.second.translation().z() - top);
-    };
-    std::stable_sort(candidates.begin(), candidates.end(),
-                     [&](const auto& x, const auto& y) { return key(x) < key(y); });
-  }
+  const Eigen::Vector3d center = reachCenter(world, agent, eff);
+  auto key = [&](const std::pair<int, Eigen::Isometry3d>& c) {
+    const Support& s = world.supports()[size_t(c.first)];
+    const double top = (world.object(s.furniture).pose * Eigen::Vector3d(0, 0, s.z)).z();
+    return (c.second.translation() - center).norm() + 2 * (c.second.translation().z() - top);
+  };
+  std::stable_sort(candidates.begin(), candidates.end(),
+                   [&](const auto& x, const auto& y) { return key(x) < key(y); });
   r.candidates = int(candidates.size());
   if (candidates.empty()) return fail(r, t0, "'" + obj.name + "' does not fit on the support");
-  Failures failures;
-  int tried = 0;
-  for (int i = std::max(0, o.firstCandidate); i < r.candidates && tried < o.maxCandidates; ++i) {
-    ++tried;
+  auto attempt = [&](int i, Failures& failures) {
     r.motions.clear();
-    if (placeAt(world, agent, eff, object, candidates[size_t(i)].second, o, uint32_t(i), r,
-                failures)) {
-      r.candidate = i;
-      return succeed(r, t0);
-    }
-  }
-  return fail(
-      r, t0,
-      "'" + a.name + "' cannot place '" + obj.name + "': " + failures.summary("placement", tried));
+    return placeAt(world, agent, eff, object, candidates[size_t(i)].second, o, uint32_t(i), r,
+                   failures);
+  };
+  return tryCandidates(r, t0, o, attempt,
+                       cannot("'" + a.name + "' cannot place '" + obj.name + "'", "placement"));
 }
 
 TaskResult makeAccessibleTask(GeometricWorld& world, int agent, int object, int target, int support,
@@ -742,29 +776,21 @@ TaskResult makeAccessibleTask(GeometricWorld& world, int agent, int object, int 
   const Agent& a = world.agent(agent);
   const Agent& t = world.agent(target);
   const Object& obj = world.object(object);
-  const int eff = holdingEffector(world, agent, object);
-  if (eff < 0) return fail(r, t0, "'" + a.name + "' does not hold '" + obj.name + "'");
+  const int eff = heldOrFail(world, agent, object, r, t0);
+  if (eff < 0) return r;
   world.collision().syncOccupancy();
-  std::vector<std::pair<double, Eigen::Isometry3d>> candidates;
-  for (int s : supportsOrAll(world, support))
-    for (const auto& p : samplePlacements(world, object, s, o.placementSamples, o.seed)) {
-      double d = (p.translation().head<2>() - Eigen::Vector2d(t.base.x, t.base.y)).norm();
-      candidates.emplace_back(d, p);
-    }
   // Nearest to the target first (those are the ones it can reach), then to the agent's arm.
-  {
-    const KinematicChain& chain = a.effectors[size_t(eff)].chain;
-    const Eigen::Vector3d center = world.chainBasePose(agent, eff) * chain.reachCenter();
-    for (auto& c : candidates) c.first += 0.5 * (c.second.translation() - center).norm();
+  const Eigen::Vector3d center = reachCenter(world, agent, eff);
+  std::vector<std::pair<double, Eigen::Isometry3d>> candidates;
+  for (const auto& [s, p] : placements(world, object, support, o)) {
+    const double d = (p.translation().head<2>() - Eigen::Vector2d(t.base.x, t.base.y)).norm();
+    candidates.emplace_back(d + 0.5 * (p.translation() - center).norm(), p);
   }
   std::stable_sort(candidates.begin(), candidates.end(),
                    [](const auto& x, const auto& y) { return x.first < y.first; });
   r.candidates = int(candidates.size());
   if (candidates.empty()) return fail(r, t0, "'" + obj.name + "' does not fit on the support");
-  Failures failures;
-  int tried = 0;
-  for (int i = std::max(0, o.firstCandidate); i < r.candidates && tried < o.maxCandidates; ++i) {
-    ++tried;
+  auto attempt = [&](int i, Failures& failures) {
     const Eigen::Isometry3d& P = candidates[size_t(i)].second;
     // Can the target grasp it there? The object is put there for the check.
     Grasp g;
@@ -778,18 +804,17 @@ TaskResult makeAccessibleTask(GeometricWorld& world, int agent, int object, int 
     }
     if (!reachable) {
       failures.add("placements out of the target's reach", why);
-      continue;
+      return false;
     }
     r.motions.clear();
-    if (placeAt(world, agent, eff, object, P, o, uint32_t(i), r, failures)) {
-      r.candidate = i;
-      r.otherGrasp = g;
-      return succeed(r, t0);
-    }
-  }
-  return fail(r, t0,
-              "'" + a.name + "' cannot make '" + obj.name + "' accessible to '" + t.name +
-                  "': " + failures.summary("placement", tried));
+    if (!placeAt(world, agent, eff, object, P, o, uint32_t(i), r, failures)) return false;
+    r.otherGrasp = g;
+    return true;
+  };
+  return tryCandidates(
+      r, t0, o, attempt,
+      cannot("'" + a.name + "' cannot make '" + obj.name + "' accessible to '" + t.name + "'",
+             "placement"));
 }
 
 TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
@@ -801,8 +826,8 @@ TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
   const Agent& a = world.agent(giver);
   const Agent& b = world.agent(receiver);
   const Object& obj = world.object(object);
-  const int eff = holdingEffector(world, giver, object);
-  if (eff < 0) return fail(r, t0, "'" + a.name + "' does not hold '" + obj.name + "'");
+  const int eff = heldOrFail(world, giver, object, r, t0);
+  if (eff < 0) return r;
   if (giver == receiver) return fail(r, t0, "'" + a.name + "' cannot give to itself");
   if (b.effectors.empty()) return fail(r, t0, "'" + b.name + "' has no end effector");
   world.collision().syncOccupancy();
@@ -820,11 +845,10 @@ TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
   // Hand-over poses: points in both arms' reach (the giver's arm and any of the receiver's),
   // at 0.8 to 1.4 m, the object as it is held now turned about the vertical by a little; the
   // nearest to the middle of the two reach centres first.
-  const Eigen::Vector3d giverCenter = world.chainBasePose(giver, eff) * giverChain.reachCenter();
+  const Eigen::Vector3d giverCenter = reachCenter(world, giver, eff);
   std::vector<Eigen::Vector3d> receiverCenters;
   for (size_t e = 0; e < b.effectors.size(); ++e)
-    receiverCenters.push_back(world.chainBasePose(receiver, int(e)) *
-                              b.effectors[e].chain.reachCenter());
+    receiverCenters.push_back(reachCenter(world, receiver, int(e)));
   Rng rng(o.seed * 0xA24BAED4963EE407ull + uint64_t(object));
   std::vector<std::pair<double, Eigen::Isometry3d>> scored;
   for (int tries = 0; tries < o.handoverSamples * 30 && int(scored.size()) < o.handoverSamples;
@@ -856,31 +880,27 @@ TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
     return fail(r, t0, "no point is in the reach of both '" + a.name + "' and '" + b.name + "'");
   r.candidates = int(poses.size());
   const Eigen::Isometry3d objectToTool = heldObjectToTool(world, giver, eff, object);
-  Failures failures;
-  int tried = 0;
-  for (int i = std::max(0, o.firstCandidate); i < r.candidates && tried < o.maxCandidates; ++i) {
-    ++tried;
+  auto attempt = [&](int i, Failures& failures) {
     const Eigen::Isometry3d& P = poses[size_t(i)];
     const uint64_t seed = o.seed * 1000003ull + uint64_t(i) * 31;
     const Eigen::VectorXd qa0 = chainJoints(world, giver, eff);
     IkTry giverIk = solveFor(world, giver, eff, P * objectToTool, qa0, o.ik, seed, -1);
     if (!giverIk.ok) {
       failures.add("hand-over poses out of the giver's reach", giverIk.why);
-      continue;
+      return false;
     }
     r.motions.clear();
     std::string why;
     if (o.planMotions &&
         !motion(world, giver, eff, qa0, giverIk.q, "reach", o, uint32_t(i) * 8 + 1, r, why)) {
       failures.add("hand-over poses without the giver's motion", why);
-      continue;
+      return false;
     }
     Scratch scratch(world);
     world.setJoints(giver, withChain(world, giver, eff, giverIk.q));
     // The receiver's grasp of the object where the giver holds it, from its own side.
     Eigen::Vector3d preferred(-dir.x(), -dir.y(), 0);
     auto grasps = orderedGrasps(world, receiver, object, -1, preferred, seed);
-    bool found = false;
     int graspTries = 0;
     for (const auto& gc : grasps) {
       if (gc.score < 0.2 || ++graspTries > 12) break;
@@ -915,9 +935,7 @@ TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
       const int tip = b.effectors[size_t(beff)].chain.tipLink();
       world.attach(object, receiver, tip);
       const Eigen::Isometry3d linkToObject = world.object(object).heldBy->linkToObject;
-      const Eigen::VectorXd carry =
-          isHuman(world, giver) ? a.effectors[size_t(eff)].chain.extract(a.navigationPosture)
-                                : carryJoints(world, giver, eff, giverIk.q);
+      const Eigen::VectorXd carry = postureJoints(world, giver, eff);
       const Eigen::VectorXd receiverRest = carryJoints(world, receiver, beff, recvIk.q);
       const Eigen::VectorXd giverRetreat = [&] {
         IkTry back =
@@ -946,34 +964,20 @@ TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
       } else if (!o.planMotions && !armStateValid(world, receiver, beff, receiverRest, -1, &why)) {
         continue;
       }
-      r.candidate = i;
       r.objectPose = P;
       r.grasp = Grasp{eff, objectToTool, "held"};
       r.otherGrasp = gc.grasp;
-      WorldChange hold;
-      hold.kind = WorldChange::Kind::Hold;
-      hold.agent = receiver;
-      hold.object = object;
-      hold.link = tip;
-      hold.pose = linkToObject;
-      WorldChange giverJoints;
-      giverJoints.kind = WorldChange::Kind::Joints;
-      giverJoints.agent = giver;
-      giverJoints.joints = withChain(world, giver, eff, carry);
-      WorldChange receiverJoints;
-      receiverJoints.kind = WorldChange::Kind::Joints;
-      receiverJoints.agent = receiver;
-      receiverJoints.joints = withChain(world, receiver, beff, receiverRest);
-      r.changes = {hold, giverJoints, receiverJoints};
-      found = true;
-      break;
+      r.changes = {holdChange(receiver, object, tip, linkToObject),
+                   jointsChange(giver, withChain(world, giver, eff, carry)),
+                   jointsChange(receiver, withChain(world, receiver, beff, receiverRest))};
+      return true;
     }
-    if (found) return succeed(r, t0);
     failures.add("hand-over poses the receiver cannot take from", why);
-  }
-  return fail(r, t0,
-              "'" + a.name + "' cannot give '" + obj.name + "' to '" + b.name +
-                  "': " + failures.summary("hand-over pose", tried));
+    return false;
+  };
+  return tryCandidates(r, t0, o, attempt,
+                       cannot("'" + a.name + "' cannot give '" + obj.name + "' to '" + b.name + "'",
+                              "hand-over pose"));
 }
 
 TaskResult showTask(GeometricWorld& world, int agent, int object, int viewer,
@@ -985,8 +989,8 @@ TaskResult showTask(GeometricWorld& world, int agent, int object, int viewer,
   const Agent& a = world.agent(agent);
   const Agent& v = world.agent(viewer);
   const Object& obj = world.object(object);
-  const int eff = holdingEffector(world, agent, object);
-  if (eff < 0) return fail(r, t0, "'" + a.name + "' does not hold '" + obj.name + "'");
+  const int eff = heldOrFail(world, agent, object, r, t0);
+  if (eff < 0) return r;
   if (!v.eye) return fail(r, t0, "'" + v.name + "' has no eye in the scene");
   world.collision().syncOccupancy();
   const Eigen::Vector2d pa(a.base.x, a.base.y), pv(v.base.x, v.base.y);
@@ -1010,17 +1014,14 @@ TaskResult showTask(GeometricWorld& world, int agent, int object, int viewer,
   }
   r.candidates = int(poses.size());
   const Eigen::Isometry3d objectToTool = heldObjectToTool(world, agent, eff, object);
-  Failures failures;
-  int tried = 0;
-  for (int i = std::max(0, o.firstCandidate); i < r.candidates && tried < o.maxCandidates; ++i) {
-    ++tried;
+  auto attempt = [&](int i, Failures& failures) {
     const Eigen::Isometry3d& P = poses[size_t(i)];
     const Eigen::VectorXd q0 = chainJoints(world, agent, eff);
     IkTry ik = solveFor(world, agent, eff, P * objectToTool, q0, o.ik,
                         o.seed * 1000003ull + uint64_t(i) * 13, -1);
     if (!ik.ok) {
       failures.add("poses out of reach", ik.why);
-      continue;
+      return false;
     }
     VisibilityResult seen;
     {
@@ -1030,26 +1031,21 @@ TaskResult showTask(GeometricWorld& world, int agent, int object, int viewer,
     }
     if (!seen.visible) {
       failures.add("poses not visible", seen.reason);
-      continue;
+      return false;
     }
     r.motions.clear();
     std::string why;
     if (o.planMotions && !motion(world, agent, eff, q0, ik.q, "show", o, uint32_t(i) + 1, r, why)) {
       failures.add("poses without motion", why);
-      continue;
+      return false;
     }
-    r.candidate = i;
     r.objectPose = P;
-    WorldChange joints;
-    joints.kind = WorldChange::Kind::Joints;
-    joints.agent = agent;
-    joints.joints = withChain(world, agent, eff, ik.q);
-    r.changes = {joints};
-    return succeed(r, t0);
-  }
-  return fail(r, t0,
-              "'" + a.name + "' cannot show '" + obj.name + "' to '" + v.name +
-                  "': " + failures.summary("pose", tried));
+    r.changes = {jointsChange(agent, withChain(world, agent, eff, ik.q))};
+    return true;
+  };
+  return tryCandidates(
+      r, t0, o, attempt,
+      cannot("'" + a.name + "' cannot show '" + obj.name + "' to '" + v.name + "'", "pose"));
 }
 
 TaskResult reachTask(GeometricWorld& world, int agent, int object, const TaskOptions& o) {
@@ -1098,9 +1094,7 @@ TaskResult navigateTask(GeometricWorld& world, int agent, int location, const Ta
   }
   r.candidates = int(goals.size());
   std::string last;
-  int tried = 0;
-  for (int i = std::max(0, o.firstCandidate); i < r.candidates && tried < o.maxCandidates; ++i) {
-    ++tried;
+  auto attempt = [&](int i, Failures&) {
     NavigateOptions no = o.navigate;
     no.seed = o.seed + uint32_t(i);
     NavigateResult n = navigate(world, agent, goals[size_t(i)], no);
@@ -1108,9 +1102,8 @@ TaskResult navigateTask(GeometricWorld& world, int agent, int location, const Ta
       last = n.reason;
       // A pose goal the planner cannot reach: other seeds rarely help, and the region's other
       // goals are other candidates.
-      continue;
+      return false;
     }
-    r.candidate = i;
     r.basePath = n.path;
     r.checks = n.checks;
     WorldChange base;
@@ -1118,17 +1111,14 @@ TaskResult navigateTask(GeometricWorld& world, int agent, int location, const Ta
     base.agent = agent;
     base.base = n.path.back();
     r.changes = {base};
-    if (o.navigate.usePosture) {
-      WorldChange joints;
-      joints.kind = WorldChange::Kind::Joints;
-      joints.agent = agent;
-      joints.joints = world.agent(agent).navigationPosture;
-      r.changes.push_back(joints);
-    }
-    return succeed(r, t0);
-  }
-  return fail(r, t0,
-              "'" + world.agent(agent).name + "' cannot navigate to '" + loc.name + "': " + last);
+    if (o.navigate.usePosture)
+      r.changes.push_back(jointsChange(agent, world.agent(agent).navigationPosture));
+    return true;
+  };
+  // The reason is the last candidate's: the planner's own.
+  return tryCandidates(r, t0, o, attempt, [&](const Failures&, int) {
+    return "'" + world.agent(agent).name + "' cannot navigate to '" + loc.name + "': " + last;
+  });
 }
 
 }  // namespace hatp::gtp
