@@ -10,6 +10,7 @@
 #include "embedded_examples.hpp"
 #include "hatp/beliefs/extension.hpp"
 #include "hatp/hddl.hpp"
+#include "hatp/hddl_export.hpp"
 #include "hatp/hddl_verify.hpp"
 #include "hatp/model.hpp"
 #include "hatp/plan_io.hpp"
@@ -444,6 +445,61 @@ int runPlan(LoadOptions lo, const PlanOptions& po) {
   return printResult(*model, state, run, po, po.goal);
 }
 
+// `hatp export --hddl DOMAIN [--state S] [--goal G] [--out-domain D --out-problem P]`: the
+// domain and problem as HDDL (docs/hddl-export.md); both on stdout without --out-*.
+struct ExportOptions {
+  bool hddl = false;
+  std::string goal, outDomain, outProblem;
+};
+
+int runExport(const LoadOptions& lo, const ExportOptions& eo) {
+  if (!eo.hddl) {
+    std::cerr << "hatp: export needs a format: --hddl\n";
+    return 2;
+  }
+  if (eo.outDomain.empty() != eo.outProblem.empty()) {
+    std::cerr << "hatp: give both --out-domain and --out-problem, or neither\n";
+    return 2;
+  }
+  hatp::FunctionRegistry registry;
+  int code = 0;
+  auto model = load(lo, registry, code);
+  if (!model) return code;
+  hatp::Goal goal;
+  try {
+    if (!eo.goal.empty()) goal = hatp::compileGoal(*model, eo.goal);
+  } catch (const hatp::DiagnosticError& e) {
+    printDiagnostics(e.diagnostics());
+    return 2;
+  }
+  hatp::HddlExport out;
+  try {
+    hatp::HddlExportOptions xo;
+    std::string stem = lo.domain.substr(lo.domain.find_last_of('/') + 1);
+    stem = stem.substr(0, stem.find('.'));
+    if (!stem.empty()) xo.domainName = stem;
+    if (!stem.empty()) xo.problemName = stem + "-problem";
+    out = hatp::exportHddl(*model, goal, xo);
+  } catch (const hatp::DiagnosticError& e) {
+    printDiagnostics(e.diagnostics());
+    return 1;
+  }
+  if (eo.outDomain.empty()) {
+    std::cout << out.domain << "\n" << out.problem;
+    return 0;
+  }
+  for (const auto& [path, text] : {std::pair{&eo.outDomain, &out.domain},
+                                   std::pair{&eo.outProblem, &out.problem}}) {
+    std::ofstream f(*path, std::ios::binary);
+    f << *text;
+    if (!f) {
+      std::cerr << "hatp: cannot write '" << *path << "'\n";
+      return 2;
+    }
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -504,7 +560,17 @@ int main(int argc, char** argv) {
   auto* demo = app.add_subcommand("demo", "plan the embedded Dock-Worker Robots example");
   demo->add_flag("--json", demoOpts.json, "print one JSON object");
 
+  LoadOptions exportLoad;
+  ExportOptions exportOpts;
+  auto* exportCmd = app.add_subcommand("export", "write an HATP domain and problem as HDDL");
+  addLoadOptions(exportCmd, exportLoad);
+  exportCmd->add_flag("--hddl", exportOpts.hddl, "HDDL (IPC 2020 total order, action costs)");
+  exportCmd->add_option("--goal,-g", exportOpts.goal, "the problem's tasks, e.g. 'Transport(C1,P21)'");
+  exportCmd->add_option("--out-domain", exportOpts.outDomain, "domain file (default: stdout)");
+  exportCmd->add_option("--out-problem", exportOpts.outProblem, "problem file (default: stdout)");
+
   CLI11_PARSE(app, argc, argv);
+  if (exportCmd->parsed()) return runExport(exportLoad, exportOpts);
 
   for (const auto* o : {&checkLoad, &planLoad})
     if (o->domain.empty() && o->hddl.empty() &&

@@ -10,6 +10,7 @@ add_library(hatp_planner
   src/verify.cpp
   src/hddl.cpp
   src/hddl_verify.cpp
+  src/hddl_export.cpp
   src/streams.cpp
   src/plan_render.cpp
   src/social_rules.cpp

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <charconv>
 #include <cstdio>
 #include <functional>
 #include <set>
@@ -268,6 +269,7 @@ using Scope = std::vector<Var>;
 struct EffectContext {
   std::set<std::string> conditionReads, written;
   SourceLoc conditionLoc;
+  int64_t cost = 0;  // the sum of `(increase (total-cost) N)` (action costs)
 };
 
 class Translator {
@@ -301,7 +303,7 @@ class Translator {
       else if (ieq(key, ":method"))
         methods_.push_back(sec);
       else if (ieq(key, ":functions"))
-        unsupported(s, sec, "numeric fluents (:functions)");
+        functionsSection(s, sec);
       else if (ieq(key, ":durative-action"))
         unsupported(s, sec, "durative actions (:durative-action)");
       else if (ieq(key, ":derived"))
@@ -345,7 +347,7 @@ class Translator {
       else if (ieq(key, ":constraints"))
         unsupported(s, sec, "problem constraints (:constraints)");
       else if (ieq(key, ":metric"))
-        unsupported(s, sec, "plan metrics (:metric)");
+        metricSection(s, sec);
       else
         sink_.error(s.loc(sec), "unknown or unsupported problem section " + quoted(key));
     }
@@ -411,7 +413,7 @@ class Translator {
     static const char* const kUnsupported[] = {
         ":durative-actions",   ":duration-inequalities", ":numeric-fluents",        ":fluents",
         ":object-fluents",     ":derived-predicates",    ":timed-initial-literals", ":preferences",
-        ":continuous-effects", ":action-costs"};
+        ":continuous-effects"};
     for (uint32_t i = 1; i < s.size(sec); ++i) {
       uint32_t r = s.child(sec, i);
       for (const char* u : kUnsupported)
@@ -419,6 +421,29 @@ class Translator {
           sink_.warning(s.loc(r), "requirement " + quoted(s.atom(r)) +
                                       " is not supported (ignored unless used)");
     }
+  }
+
+  // Action costs (PDDL 3.1 :action-costs): `(:functions (total-cost) - number)` only. With it,
+  // an action costs the sum of its `(increase (total-cost) N)` effects (0 without one).
+  void functionsSection(const SExprs& s, uint32_t sec) {
+    for (uint32_t i = 1; i < s.size(sec); ++i) {
+      uint32_t f = s.child(sec, i);
+      if (s.isList(f) && s.size(f) == 1 && s.head(f) == "total-cost") {
+        totalCost_ = true;
+      } else if (!s.isList(f) && s.atom(f) == "-" && i + 1 < s.size(sec) &&
+                 ieq(s.atom(s.child(sec, i + 1)), "number")) {
+        ++i;
+      } else {
+        unsupported(s, f, "numeric fluents other than (total-cost)");
+      }
+    }
+  }
+
+  void metricSection(const SExprs& s, uint32_t sec) {
+    if (s.size(sec) != 3 || !ieq(s.atom(s.child(sec, 1)), "minimize") ||
+        !s.isList(s.child(sec, 2)) || s.size(s.child(sec, 2)) != 1 ||
+        s.head(s.child(sec, 2)) != "total-cost")
+      unsupported(s, sec, "a metric other than (:metric minimize (total-cost))");
   }
 
   // `a b - t c ?x - u`: names with their types ("" when none is given), from child `start`.
@@ -1017,6 +1042,20 @@ class Translator {
       }
       return;
     }
+    if (ieq(h, "increase") && argc == 2 && totalCost_ && s.isList(s.child(n, 1)) &&
+        s.size(s.child(n, 1)) == 1 && s.head(s.child(n, 1)) == "total-cost") {
+      uint32_t v = s.child(n, 2);
+      std::string_view text = s.isList(v) ? std::string_view() : s.atom(v);
+      int64_t c = -1;
+      auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), c);
+      if (text.empty() || ec != std::errc() || end != text.data() + text.size() || c < 0 ||
+          depth > 2)
+        sink_.error(s.loc(v), "expected a non-negative integer cost in (increase (total-cost) N)"
+                              " at the top of the effect");
+      else
+        ctx.cost += c;
+      return;
+    }
     static const char* const kNumeric[] = {"increase", "decrease", "assign", "scale-up",
                                            "scale-down"};
     for (const char* k : kNumeric)
@@ -1066,7 +1105,9 @@ class Translator {
       for (const auto& p : ctx.written) preds_[predIndex_[p]].written = true;
       for (auto& e : dels) a.effects.push_back(std::move(e));
       for (auto& e : adds) a.effects.push_back(std::move(e));
+      if (totalCost_) a.cost = intExpr(ctx.cost, a.loc);
     }
+    if (totalCost_ && !a.cost) a.cost = intExpr(0, a.loc);
     out_.program.actions.push_back(std::move(a));
   }
 
@@ -1495,6 +1536,11 @@ class Translator {
         continue;
       }
       if (h == "=") {
+        // (= (total-cost) 0): the initial cost.
+        if (totalCost_ && s.size(f) == 3 && s.isList(s.child(f, 1)) &&
+            s.size(s.child(f, 1)) == 1 && s.head(s.child(f, 1)) == "total-cost" &&
+            !s.isList(s.child(f, 2)) && s.atom(s.child(f, 2)) == "0")
+          continue;
         sink_.error(loc, "numeric fluents in :init are not supported");
         continue;
       }
@@ -1618,6 +1664,7 @@ class Translator {
   std::vector<uint32_t> actions_, methods_;
   std::set<std::string> methodTasks_;
   std::set<std::string> unknownTypes_;  // reported once each
+  bool totalCost_ = false;               // (:functions (total-cost)): action costs
   uint32_t htn_ = kNone, init_ = kNone, goal_ = kNone;
 };
 
