@@ -41,6 +41,17 @@ add_subdirectory(dds)
 
 add_executable(hatpd src/main.cpp)
 target_link_libraries(hatpd PRIVATE hatp_server hatp_dds hatp_examples CLI11::CLI11)
+# jemalloc: a request builds and frees many small JSON nodes; glibc's malloc spent a third of
+# the server's CPU consolidating them (bench/server/README.md). Optional for other builds.
+find_package(PkgConfig)
+if(PkgConfig_FOUND)
+  pkg_check_modules(JEMALLOC IMPORTED_TARGET jemalloc)
+endif()
+if(JEMALLOC_FOUND)
+  target_link_libraries(hatpd PRIVATE PkgConfig::JEMALLOC)
+else()
+  message(WARNING "jemalloc not found (Debian package libjemalloc-dev): hatpd uses glibc malloc")
+endif()
 add_dependencies(hatpd hatp_embedded)
 
 add_subdirectory(tests)

@@ -137,7 +137,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
     res->set(http::field::content_type, "application/json");
     for (auto& [k, v] : r.headers) res->set(k, v);
     res->keep_alive(keepAlive_);
-    res->body() = r.body.dump();
+    res->body() = r.raw ? *r.raw : r.body.dump();
     res->prepare_payload();
     http::async_write(stream_, *res,
                       [self = shared_from_this(), res](beast::error_code ec, size_t) {

@@ -255,6 +255,9 @@ struct Service::Job {
   std::atomic<bool> cancel{false};
   std::string status = "queued";  // queued, running, succeeded, failed, cancelled
   json result;                    // the `hatp plan --json` object
+  // `result` serialized once when the job finishes: answers splice it in instead of copying
+  // and dumping the tree again for every reader.
+  std::shared_ptr<const std::string> resultText;
   int version = 0;
   std::string replaces;  // the plan this one replaces (replanning)
   int64_t createdMs = 0, startedMs = 0, finishedMs = 0;
@@ -302,10 +305,9 @@ void Service::shutdown() {
   for (auto& job : left) {
     {
       std::lock_guard lock(mutex_);
-      job->status = "cancelled";
       job->result = {{"status", "cancelled"}, {"reason", "server shutting down"}};
     }
-    finishJob(job);
+    finishJob(job, "cancelled");
   }
 }
 
@@ -1310,7 +1312,6 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
   {
     std::lock_guard lock(mutex_);
     if (job->cancel) {
-      job->status = "cancelled";
       job->result = {{"status", "cancelled"}};
     } else {
       job->status = "running";
@@ -1318,6 +1319,7 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
     }
     session = findIn(sessions_, job->sessionId);
   }
+  std::string status = "cancelled";
   if (job->status == "running") {
     if (session) session->events->publish("progress", {{"plan", job->id}, {"status", "running"}});
     // The search judged by the social rules, then the team's view: one stream per agent,
@@ -1343,41 +1345,41 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
     SearchResult& r = run.result;
     json result = std::move(run.json);
     result["goal"] = job->goalText;
+    auto text = std::make_shared<const std::string>(result.dump());
     std::lock_guard lock(mutex_);
     job->result = std::move(result);
-    if (job->cancel && r.status == PlanStatus::Cancelled)
-      job->status = "cancelled";
-    else
-      job->status = r.plan ? "succeeded" : "failed";
-    job->finishedMs = nowMs();
+    job->resultText = std::move(text);
+    if (!(job->cancel && r.status == PlanStatus::Cancelled))
+      status = r.plan ? "succeeded" : "failed";
   }
-  finishJob(job);
+  finishJob(job, status);
 }
 
-void Service::finishJob(const std::shared_ptr<Job>& job) {
+void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& status) {
   std::vector<std::function<void(Response)>> waiters;
   std::shared_ptr<Session> session;
   {
     std::lock_guard lock(mutex_);
-    waiters.swap(job->waiters);
     session = findIn(sessions_, job->sessionId);
+    if (!job->resultText) job->resultText = std::make_shared<const std::string>(job->result.dump());
   }
-  json record = jobJson(*job);
-  if (!job->sessionId.empty() && session) {
-    try {
-      store_->putPlan({job->id, job->sessionId, record, nowMs()});
-    } catch (const StoreError& e) {
-      spdlog::error("storing plan {}: {}", job->id, e.what());
-    }
-  }
+  // Readers see the job finished only together with the session's bookkeeping: a client that
+  // got the finished plan finds it current when it reports the execution of its actions.
+  auto markFinished = [&] {
+    std::lock_guard lock(mutex_);
+    job->status = status;
+    job->finishedMs = nowMs();
+    waiters.swap(job->waiters);
+  };
+  bool becameCurrent = false;
+  if (!session) markFinished();
   if (session) {
-    bool becameCurrent = false;
     {
       std::lock_guard lock(session->mutex);
       --session->activeJobs;
       if (!job->replaces.empty()) session->replanPending = false;
       // The newest successful version becomes the plan being executed.
-      if (job->status == "succeeded") {
+      if (status == "succeeded") {
         std::shared_ptr<Job> current;
         {
           std::lock_guard l2(mutex_);
@@ -1392,6 +1394,12 @@ void Service::finishJob(const std::shared_ptr<Job>& job) {
           becameCurrent = true;
         }
       }
+      markFinished();
+    }
+    try {
+      store_->putPlan({job->id, job->sessionId, jobJson(*job), nowMs()});
+    } catch (const StoreError& e) {
+      spdlog::error("storing plan {}: {}", job->id, e.what());
     }
     json ev = {{"plan", job->id},
                {"version", job->version},
@@ -1412,11 +1420,25 @@ void Service::finishJob(const std::shared_ptr<Job>& job) {
       checkPlanStillValid(session, job->replaces.empty() ? "world changed while planning"
                                                          : "world changed while replanning");
   }
-  Response r = ok(record);
-  for (auto& w : waiters) boost::asio::post(io_, [w, r] { w(r); });
+  if (waiters.empty()) return;
+  auto r = std::make_shared<const Response>(jobResponse(*job));
+  for (auto& w : waiters) boost::asio::post(io_, [w, r] { w(*r); });
 }
 
-json Service::jobJson(const Job& job) const {
+Response Service::jobResponse(const Job& job) const {
+  if (!job.finished() || !job.resultText) return ok(jobJson(job));
+  json envelope = jobJson(job, false);
+  std::string text = envelope.dump();
+  text.pop_back();  // the closing brace: the result goes last
+  text += ",\"result\":";
+  text += *job.resultText;
+  text += '}';
+  Response r;
+  r.raw = std::make_shared<const std::string>(std::move(text));
+  return r;
+}
+
+json Service::jobJson(const Job& job, bool withResult) const {
   json out = {{"id", job.id},
               {"status", job.status},
               {"goal", job.goalText},
@@ -1427,7 +1449,7 @@ json Service::jobJson(const Job& job) const {
     out["version"] = job.version;
   }
   if (!job.replaces.empty()) out["replaces"] = job.replaces;
-  if (job.finished()) out["result"] = job.result;
+  if (withResult && job.finished()) out["result"] = job.result;
   return out;
 }
 
@@ -1471,7 +1493,7 @@ void Service::getPlan(const std::string& id, int64_t waitMs, std::function<void(
     auto it = jobs_.find(id);
     if (it == jobs_.end()) return done(errorResponse(404, "not_found", "no plan " + id));
     job = it->second;
-    if (job->finished() || waitMs <= 0) return done(ok(jobJson(*job)));
+    if (job->finished() || waitMs <= 0) return done(jobResponse(*job));
     // Long-poll: answer when the job finishes or the wait expires, whichever comes first.
     auto answered = std::make_shared<std::atomic<bool>>(false);
     auto timer =
@@ -1483,12 +1505,12 @@ void Service::getPlan(const std::string& id, int64_t waitMs, std::function<void(
     });
     timer->async_wait([this, job, done, answered, timer](const boost::system::error_code&) {
       if (answered->exchange(true)) return;
-      json body;
+      Response r;
       {
         std::lock_guard lock(mutex_);
-        body = jobJson(*job);
+        r = jobResponse(*job);
       }
-      done(ok(body));
+      done(std::move(r));
     });
   }
 }
@@ -1568,19 +1590,23 @@ void Service::postStatelessPlan(const json& body, std::function<void(Response)> 
   Response err;
   auto job = submit(nullptr, model, std::move(state), std::move(goal), goalText, options, &err);
   if (!job) return done(err);
-  // Answer with the plan itself when the job finishes; the job is then forgotten.
+  // Answer with the plan itself (its result, serialized once) when the job finishes; the job
+  // is then forgotten.
   std::lock_guard lock(mutex_);
-  auto finishOnce = [this, done, id = job->id](Response r) {
-    Response plain = ok(r.body.value("result", json::object()));
+  auto finishOnce = [this, done, job](const Response&) {
+    Response plain;
     {
       std::lock_guard l(mutex_);
-      jobs_.erase(id);
+      if (job->resultText)
+        plain.raw = job->resultText;
+      else  // cancelled before it ran: finishJob has not serialized it yet
+        plain.body = job->result;
+      jobs_.erase(job->id);
     }
-    done(plain);
+    done(std::move(plain));
   };
   if (job->finished()) {
-    Response r = ok(jobJson(*job));
-    boost::asio::post(io_, [finishOnce, r] { finishOnce(r); });
+    boost::asio::post(io_, [finishOnce] { finishOnce(Response()); });
   } else {
     job->waiters.push_back(finishOnce);
   }

@@ -43,6 +43,8 @@ struct Request {
 struct Response {
   int status = 200;
   nlohmann::json body;
+  // Already serialized JSON, sent instead of `body` when set (results kept as text).
+  std::shared_ptr<const std::string> raw;
   std::vector<std::pair<std::string, std::string>> headers;
 };
 
@@ -163,8 +165,12 @@ class Service {
                               const std::string& replaces = "");
   void workerLoop();
   void runJob(const std::shared_ptr<Job>& job);
-  void finishJob(const std::shared_ptr<Job>& job);
-  nlohmann::json jobJson(const Job& job) const;
+  // The job's end (status succeeded, failed or cancelled): the session's current plan, the
+  // stored record, events, then the waiters.
+  void finishJob(const std::shared_ptr<Job>& job, const std::string& status);
+  nlohmann::json jobJson(const Job& job, bool withResult = true) const;
+  // jobJson as an answer; a finished job's result is spliced in from its serialized text.
+  Response jobResponse(const Job& job) const;
   void checkPlanStillValid(const std::shared_ptr<Session>& s, const std::string& reason);
   std::string newId(char prefix);
   std::shared_ptr<const Model> cachedModel(const std::string& key);
