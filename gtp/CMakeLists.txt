@@ -36,6 +36,7 @@ add_library(hatp_gtp STATIC
   src/navigation.cpp
   src/visibility.cpp
   src/planner.cpp
+  src/ompl_solve.cpp
   src/motion.cpp
   src/manipulation.cpp
 )

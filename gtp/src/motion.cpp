@@ -1,18 +1,13 @@
 #include "hatp/gtp/motion.hpp"
 
-#include <ompl/base/goals/GoalState.h>
 #include <ompl/base/spaces/RealVectorStateSpace.h>
-#include <ompl/geometric/PathSimplifier.h>
-#include <ompl/geometric/SimpleSetup.h>
-#include <ompl/geometric/planners/rrt/RRTConnect.h>
-#include <ompl/util/Console.h>
 
 #include <chrono>
 #include <cmath>
-#include <mutex>
 #include <nlohmann/json.hpp>
 
 #include "hatp/gtp/world.hpp"
+#include "ompl_solve.hpp"
 
 namespace hatp::gtp {
 
@@ -21,10 +16,8 @@ namespace og = ompl::geometric;
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) {
-  return std::chrono::duration<double>(Clock::now() - t).count();
-}
+using detail::Clock;
+using detail::since;
 
 std::uint_fast32_t localSeed(uint32_t seed, uint32_t salt) {
   uint32_t s = seed * 2654435761u + salt * 40503u + 7;
@@ -32,33 +25,13 @@ std::uint_fast32_t localSeed(uint32_t seed, uint32_t salt) {
 }
 
 // OMPL seeds every generator from one process-wide seed; reproducible queries need local seeds
-// in the sampler, the planner and the simplifier.
+// in the sampler, the planner and the simplifier (ompl_solve.cpp).
 class SeededSampler : public ob::RealVectorStateSampler {
  public:
   SeededSampler(const ob::StateSpace* space, uint32_t seed) : ob::RealVectorStateSampler(space) {
     rng_.setLocalSeed(localSeed(seed, 11));
   }
 };
-
-class SeededRRTConnect : public og::RRTConnect {
- public:
-  SeededRRTConnect(const ob::SpaceInformationPtr& si, uint32_t seed) : og::RRTConnect(si) {
-    rng_.setLocalSeed(localSeed(seed, 12));
-  }
-};
-
-class SeededSimplifier : public og::PathSimplifier {
- public:
-  SeededSimplifier(const ob::SpaceInformationPtr& si, const ob::GoalPtr& goal, uint32_t seed)
-      : og::PathSimplifier(si, goal) {
-    rng_.setLocalSeed(localSeed(seed, 13));
-  }
-};
-
-void quietOmpl() {
-  static std::once_flag once;
-  std::call_once(once, [] { ompl::msg::setLogLevel(ompl::msg::LOG_WARN); });
-}
 
 // Moves one chain of an agent (the world's own state change, so every body's broadphase entry
 // follows and self-collisions are found) and puts the joints back when done.
@@ -186,7 +159,6 @@ ArmMotionResult planArmMotion(GeometricWorld& world, int agent, int effector,
 ArmMotionResult planArmMotion(GeometricWorld& world, int agent, int effector,
                               const Eigen::VectorXd& start, const Eigen::VectorXd& goal,
                               const ArmMotionOptions& options) {
-  quietOmpl();
   const auto t0 = Clock::now();
   ArmMotionResult result;
   result.path.agent = agent;
@@ -227,44 +199,39 @@ ArmMotionResult planArmMotion(GeometricWorld& world, int agent, int effector,
   space->setStateSamplerAllocator([seed](const ob::StateSpace* s) -> ob::StateSamplerPtr {
     return std::make_shared<SeededSampler>(s, seed);
   });
-  og::SimpleSetup ss(space);
-  ob::SpaceInformationPtr si = ss.getSpaceInformation();
-  Eigen::VectorXd q(dof);
-  ss.setStateValidityChecker([&](const ob::State* s) {
+  auto read = [dof](const ob::State* s, Eigen::VectorXd& v) {
     const auto* rv = s->as<ob::RealVectorStateSpace::StateType>();
-    for (size_t i = 0; i < dof; ++i) q[Eigen::Index(i)] = rv->values[i];
-    return si->satisfiesBounds(s) && checker.valid(q);
-  });
-  si->setStateValidityCheckingResolution(
-      std::clamp(options.resolution / space->getMaximumExtent(), 1e-5, 0.5));
+    for (size_t i = 0; i < dof; ++i) v[Eigen::Index(i)] = rv->values[i];
+  };
   auto toState = [&](const Eigen::VectorXd& v) {
     ob::ScopedState<> st(space);
     for (size_t i = 0; i < dof; ++i)
       st[i] = std::clamp(v[Eigen::Index(i)], bounds.low[i], bounds.high[i]);
     return st;
   };
-  ss.setStartAndGoalStates(toState(start), toState(goal));
-  ss.setPlanner(std::make_shared<SeededRRTConnect>(si, seed));
-  ss.setup();
-  // timedPlannerTerminationCondition, not solve(seconds): see navigation.cpp.
-  ob::PlannerStatus status = ss.solve(ob::timedPlannerTerminationCondition(options.timeLimit));
-  if (status != ob::PlannerStatus::EXACT_SOLUTION)
+  detail::OmplQuery query;
+  query.space = space;
+  Eigen::VectorXd q(dof);
+  query.valid = [&](const ob::State* s) {
+    read(s, q);
+    return checker.valid(q);
+  };
+  query.setStartAndGoal = [&](og::SimpleSetup& ss) {
+    ss.setStartAndGoalStates(toState(start), toState(goal));
+  };
+  query.resolution = options.resolution;
+  query.timeLimit = options.timeLimit;
+  query.simplifyTimeLimit = options.simplifyTimeLimit;
+  query.plannerSeed = localSeed(seed, 12);
+  query.simplifierSeed = localSeed(seed, 13);
+  const detail::OmplSolution solution = detail::solveOmpl(query, [&](const ob::State* s) {
+    Eigen::VectorXd w(dof);
+    read(s, w);
+    result.path.waypoints.push_back(w);
+  });
+  if (solution.status != ob::PlannerStatus::EXACT_SOLUTION)
     return finish("no collision-free arm motion found in " +
                   std::to_string(int(options.timeLimit * 1000)) + " ms");
-  og::PathGeometric& path = ss.getSolutionPath();
-  if (options.simplifyTimeLimit > 0) {
-    auto ts = Clock::now();
-    SeededSimplifier simplifier(si, ss.getProblemDefinition()->getGoal(), seed);
-    simplifier.reduceVertices(path);
-    if (since(ts) < options.simplifyTimeLimit) simplifier.shortcutPath(path);
-    if (since(ts) < options.simplifyTimeLimit) simplifier.reduceVertices(path);
-  }
-  for (size_t i = 0; i < path.getStateCount(); ++i) {
-    const auto* rv = path.getState(i)->as<ob::RealVectorStateSpace::StateType>();
-    Eigen::VectorXd w(dof);
-    for (size_t k = 0; k < dof; ++k) w[Eigen::Index(k)] = rv->values[k];
-    result.path.waypoints.push_back(w);
-  }
   result.path.planned = true;
   result.ok = true;
   result.checks = checker.checks;

@@ -2,18 +2,14 @@
 
 #include <ompl/base/goals/GoalStates.h>
 #include <ompl/base/spaces/SE2StateSpace.h>
-#include <ompl/geometric/PathSimplifier.h>
-#include <ompl/geometric/SimpleSetup.h>
-#include <ompl/geometric/planners/rrt/RRTConnect.h>
-#include <ompl/util/Console.h>
 
 #include <chrono>
 #include <cmath>
-#include <mutex>
 #include <nlohmann/json.hpp>
 #include <numbers>
 
 #include "hatp/gtp/world.hpp"
+#include "ompl_solve.hpp"
 
 namespace hatp::gtp {
 
@@ -22,10 +18,8 @@ namespace og = ompl::geometric;
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) {
-  return std::chrono::duration<double>(Clock::now() - t).count();
-}
+using detail::Clock;
+using detail::since;
 
 std::uint_fast32_t localSeed(uint32_t seed, uint32_t salt) {
   uint32_t s = seed * 2654435761u + salt;
@@ -33,7 +27,7 @@ std::uint_fast32_t localSeed(uint32_t seed, uint32_t salt) {
 }
 
 // OMPL seeds its generators from one process-wide generator: per-query reproducibility needs
-// the sampler, the planner and the simplifier seeded locally.
+// the sampler, the planner and the simplifier (ompl_solve.cpp) seeded locally.
 class SeededSE2Sampler : public ob::StateSampler {
  public:
   SeededSE2Sampler(const ob::StateSpace* space, uint32_t seed) : ob::StateSampler(space) {
@@ -63,26 +57,6 @@ class SeededSE2Sampler : public ob::StateSampler {
     s->setYaw(wrapAngle(m->getYaw() + rng_.gaussian(0, stdDev)));
   }
 };
-
-class SeededRRTConnect : public og::RRTConnect {
- public:
-  SeededRRTConnect(const ob::SpaceInformationPtr& si, uint32_t seed) : og::RRTConnect(si) {
-    rng_.setLocalSeed(localSeed(seed, 2));
-  }
-};
-
-class SeededSimplifier : public og::PathSimplifier {
- public:
-  SeededSimplifier(const ob::SpaceInformationPtr& si, const ob::GoalPtr& goal, uint32_t seed)
-      : og::PathSimplifier(si, goal) {
-    rng_.setLocalSeed(localSeed(seed, 3));
-  }
-};
-
-void quietOmpl() {
-  static std::once_flag once;
-  std::call_once(once, [] { ompl::msg::setLogLevel(ompl::msg::LOG_WARN); });
-}
 
 // Moves the agent's bodies (and what it holds) to candidate base poses in a fixed posture, and
 // puts them back when done.
@@ -171,7 +145,6 @@ NavigateResult navigate(GeometricWorld& world, int agent, const Pose2& goal,
 
 NavigateResult navigate(GeometricWorld& world, int agent, const std::vector<Pose2>& goals,
                         const NavigateOptions& options) {
-  quietOmpl();
   const auto start = Clock::now();
   NavigateResult result;
   const Agent& a = world.agent(agent);
@@ -217,34 +190,37 @@ NavigateResult navigate(GeometricWorld& world, int agent, const std::vector<Pose
   space->setStateSamplerAllocator([seed](const ob::StateSpace* s) -> ob::StateSamplerPtr {
     return std::make_shared<SeededSE2Sampler>(s, seed);
   });
-  og::SimpleSetup ss(space);
-  ob::SpaceInformationPtr si = ss.getSpaceInformation();
-  ss.setStateValidityChecker([&](const ob::State* s) {
+  auto pose = [](const ob::State* s) {
     auto* se2 = s->as<ob::SE2StateSpace::StateType>();
-    return si->satisfiesBounds(s) && checker.valid(Pose2{se2->getX(), se2->getY(), se2->getYaw()});
-  });
-  si->setStateValidityCheckingResolution(
-      std::clamp(options.resolution / space->getMaximumExtent(), 1e-5, 0.5));
-
-  ob::ScopedState<ob::SE2StateSpace> s0(space);
-  s0->setXY(a.base.x, a.base.y);
-  s0->setYaw(a.base.theta);
-  ss.setStartState(s0);
-  auto goalStates = std::make_shared<ob::GoalStates>(si);
-  for (const auto& g : validGoals) {
-    ob::ScopedState<ob::SE2StateSpace> gs(space);
-    gs->setXY(g.x, g.y);
-    gs->setYaw(wrapAngle(g.theta));
-    goalStates->addState(gs);
-  }
-  ss.setGoal(goalStates);
-  ss.setPlanner(std::make_shared<SeededRRTConnect>(si, seed));
-  ss.setup();
-
-  // Not ss.solve(seconds): from 1 s on, OMPL checks the clock in a thread that sleeps up to
-  // 10 ms before it can be joined, which then dominates short queries.
-  ob::PlannerStatus status = ss.solve(ob::timedPlannerTerminationCondition(options.timeLimit));
-  result.planningSeconds = since(start);
+    return Pose2{se2->getX(), se2->getY(), se2->getYaw()};
+  };
+  detail::OmplQuery query;
+  query.space = space;
+  query.valid = [&](const ob::State* s) { return checker.valid(pose(s)); };
+  query.setStartAndGoal = [&](og::SimpleSetup& ss) {
+    ob::ScopedState<ob::SE2StateSpace> s0(space);
+    s0->setXY(a.base.x, a.base.y);
+    s0->setYaw(a.base.theta);
+    ss.setStartState(s0);
+    auto goalStates = std::make_shared<ob::GoalStates>(ss.getSpaceInformation());
+    for (const auto& g : validGoals) {
+      ob::ScopedState<ob::SE2StateSpace> gs(space);
+      gs->setXY(g.x, g.y);
+      gs->setYaw(wrapAngle(g.theta));
+      goalStates->addState(gs);
+    }
+    ss.setGoal(goalStates);
+  };
+  query.resolution = options.resolution;
+  query.timeLimit = options.timeLimit;
+  query.simplifyTimeLimit = options.simplifyTimeLimit;
+  query.collapseCloseVertices = true;
+  query.plannerSeed = localSeed(seed, 2);
+  query.simplifierSeed = localSeed(seed, 3);
+  const detail::OmplSolution solution =
+      detail::solveOmpl(query, [&](const ob::State* s) { result.path.push_back(pose(s)); });
+  const ob::PlannerStatus status = solution.status;
+  result.planningSeconds = std::chrono::duration<double>(solution.solved - start).count();
   if (status != ob::PlannerStatus::EXACT_SOLUTION) {
     std::string r =
         status == ob::PlannerStatus::TIMEOUT || status == ob::PlannerStatus::APPROXIMATE_SOLUTION
@@ -254,24 +230,7 @@ NavigateResult navigate(GeometricWorld& world, int agent, const std::vector<Pose
     result = finish(r);
     return result;
   }
-  og::PathGeometric& path = ss.getSolutionPath();
-  if (options.simplifyTimeLimit > 0) {
-    // Not SimpleSetup::simplifySolution: its B-spline smoothing and better-goal search cost 5 to
-    // 20 times the planning here, and its time limit makes the result depend on the clock. A
-    // fixed sequence of shortcuts, with the time limit checked between steps only.
-    auto t = Clock::now();
-    SeededSimplifier simplifier(si, goalStates, seed);
-    auto more = [&] { return since(t) < options.simplifyTimeLimit; };
-    simplifier.reduceVertices(path);
-    if (more()) simplifier.shortcutPath(path);
-    if (more()) simplifier.reduceVertices(path);
-    if (more()) simplifier.collapseCloseVertices(path);
-    result.simplifySeconds = since(t);
-  }
-  for (size_t i = 0; i < path.getStateCount(); ++i) {
-    auto* s = path.getState(i)->as<ob::SE2StateSpace::StateType>();
-    result.path.push_back({s->getX(), s->getY(), s->getYaw()});
-  }
+  result.simplifySeconds = solution.simplifySeconds;
   for (size_t i = 1; i < result.path.size(); ++i)
     result.length += std::hypot(result.path[i].x - result.path[i - 1].x,
                                 result.path[i].y - result.path[i - 1].y);
