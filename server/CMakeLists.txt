@@ -31,6 +31,7 @@ add_library(hatp_server
   src/validation.cpp
   src/sqlite_store.cpp
   src/memory_store.cpp
+  src/json_body.cpp
 )
 add_dependencies(hatp_server hatp_schemas hatp_web)
 target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})

@@ -51,47 +51,56 @@ json statsToJson(const SearchStats& s) {
           {"first_plan_ms", s.firstPlanMilliseconds < 0 ? json() : json(s.firstPlanMilliseconds)}};
 }
 
+// The trees below are built by moving each finished part into its parent: nlohmann's
+// initializer lists copy their elements, which made this the server's largest cost per plan.
 json planToJson(const Model& model, const Plan& plan) {
   json actions = json::array();
+  actions.get_ref<json::array_t&>().reserve(plan.actions.size());
   for (size_t i = 0; i < plan.actions.size(); ++i) {
     const PlanAction& a = plan.actions[i];
     const ActionSchema& schema = model.actions[a.action];
     json args = json::array();
-    for (size_t k = 0; k < a.args.size(); ++k) args.push_back(valueToJson(model, schema.params[k].type, a.args[k]));
-    json item = {{"id", i},
-                 {"name", schema.name},
-                 {"args", args},
-                 {"agents", actionAgents(model, a)},
-                 {"cost", number(a.cost)},
-                 {"duration", number(a.duration)}};
+    for (size_t k = 0; k < a.args.size(); ++k)
+      args.push_back(valueToJson(model, schema.params[k].type, a.args[k]));
+    json item = json::object();
+    item["id"] = i;
+    item["name"] = schema.name;
+    item["args"] = std::move(args);
+    item["agents"] = actionAgents(model, a);
+    item["cost"] = number(a.cost);
+    item["duration"] = number(a.duration);
     if (!a.attachments.empty()) {
       json att = json::array();
       for (const auto& at : a.attachments) att.push_back(json::parse(at->toJson(), nullptr, false));
-      item["attachments"] = att;
+      item["attachments"] = std::move(att);
     }
     if (a.alternative) item["alternative"] = a.alternative;
     actions.push_back(std::move(item));
   }
   json nodes = json::array();
+  nodes.get_ref<json::array_t&>().reserve(plan.tree.size());
   for (size_t i = 0; i < plan.tree.size(); ++i) {
     const PlanTreeNode& n = plan.tree[i];
-    json node = {{"id", i}};
+    json node = json::object();
+    node["id"] = i;
     json args = json::array();
     if (n.primitive) {
       const ActionSchema& schema = model.actions[n.task];
       node["task"] = schema.name;
-      for (size_t k = 0; k < n.args.size(); ++k) args.push_back(valueToJson(model, schema.params[k].type, n.args[k]));
-      node["args"] = args;
+      for (size_t k = 0; k < n.args.size(); ++k)
+        args.push_back(valueToJson(model, schema.params[k].type, n.args[k]));
+      node["args"] = std::move(args);
       node["action"] = n.action;
     } else {
       const MethodSchema& ms = model.methods[n.method];
       node["task"] = ms.name;
       for (size_t k = 0; k < n.args.size() && k < ms.params.size(); ++k)
         args.push_back(valueToJson(model, ms.params[k].type, n.args[k]));
-      node["args"] = args;
+      node["args"] = std::move(args);
       const auto& methods = model.compoundTasks[n.task].methods;
       node["method"] = ms.name;
-      node["method_index"] = static_cast<uint64_t>(std::find(methods.begin(), methods.end(), n.method) - methods.begin());
+      node["method_index"] = static_cast<uint64_t>(
+          std::find(methods.begin(), methods.end(), n.method) - methods.begin());
       node["decomposition"] = n.decomposition;
       if (n.decomposition >= 0 && !ms.decompositions[n.decomposition].name.empty())
         node["method_name"] = ms.decompositions[n.decomposition].name;
@@ -101,26 +110,28 @@ json planToJson(const Model& model, const Plan& plan) {
           if (b.slot < n.frame.size())
             bindings[b.var] = valueToJson(model, ValueType::entity(b.type), n.frame[b.slot]);
       }
-      node["bindings"] = bindings;
+      node["bindings"] = std::move(bindings);
       node["children"] = n.children;
     }
     if (n.parent != kNone) node["parent"] = n.parent;
     nodes.push_back(std::move(node));
   }
-  return {{"cost", number(plan.cost + plan.penalty)},
-          {"action_cost", number(plan.cost)},
-          {"penalty", number(plan.penalty)},
-          {"actions", actions},
-          {"tree", {{"roots", plan.roots}, {"nodes", nodes}}}};
+  json tree = json::object();
+  tree["roots"] = plan.roots;
+  tree["nodes"] = std::move(nodes);
+  json out = json::object();
+  out["cost"] = number(plan.cost + plan.penalty);
+  out["action_cost"] = number(plan.cost);
+  out["penalty"] = number(plan.penalty);
+  out["actions"] = std::move(actions);
+  out["tree"] = std::move(tree);
+  return out;
 }
 
 json resultToJson(const Model& model, const SearchResult& result) {
-  json out;
+  json out = result.plan ? planToJson(model, *result.plan) : json::object();
   out["status"] = statusName(result.status);
-  if (result.plan) {
-    json plan = planToJson(model, *result.plan);
-    for (auto& [k, v] : plan.items()) out[k] = v;
-  } else {
+  if (!result.plan) {
     out["cost"] = nullptr;
     out["actions"] = json::array();
     out["tree"] = {{"roots", json::array()}, {"nodes", json::array()}};

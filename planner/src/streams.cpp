@@ -411,12 +411,15 @@ json teamPlanToJson(const Model& model, const Plan& plan, const TeamPlan& team) 
                                              {"start", number(m.start)},
                                              {"end", number(m.end)},
                                              {"effort", number(m.effort)}};
-  return {{"streams", streams},
-          {"links", links},
-          {"order", order},
-          {"schedule", schedule},
-          {"makespan", number(team.makespan)},
-          {"metrics", metrics}};
+  // Moved in: an initializer list would copy each part.
+  json out = json::object();
+  out["streams"] = std::move(streams);
+  out["links"] = std::move(links);
+  out["order"] = std::move(order);
+  out["schedule"] = std::move(schedule);
+  out["makespan"] = number(team.makespan);
+  out["metrics"] = std::move(metrics);
+  return out;
 }
 
 }  // namespace hatp

@@ -10,8 +10,9 @@
 #include "hatp/eval.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/planning.hpp"
-#include "hatp/social_rules.hpp"
+#include "hatp/server/json_body.hpp"
 #include "hatp/server/validation.hpp"
+#include "hatp/social_rules.hpp"
 #include "hatp/streams.hpp"
 #include "hatp/verify.hpp"
 
@@ -470,10 +471,16 @@ void Service::handle(const Request& req, std::function<void(Response)> done) {
   json body;
   bool needsBody = req.method == "POST";
   if (needsBody) {
-    body = json::parse(req.body, nullptr, false);
-    if (body.is_discarded())
+    JsonBodyError why;
+    auto parsed = parseJsonBody(req.body, &why);
+    if (!parsed) {
+      std::string message = "request body is not valid JSON: ";
+      message += why.message;
+      message += " (at byte " + std::to_string(why.offset) + ")";
       return done(
-          errorResponse(400, "invalid_json", "request body is not valid JSON", {{"path", "/"}}));
+          errorResponse(400, "invalid_json", message, {{"path", "/"}, {"offset", why.offset}}));
+    }
+    body = std::move(*parsed);
   }
   auto validated = [&](const char* schema) -> bool {
     if (auto v = validateRequest(schema, body)) {

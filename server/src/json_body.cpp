@@ -1,0 +1,138 @@
+#include "hatp/server/json_body.hpp"
+
+#include <rapidjson/encodedstream.h>
+#include <rapidjson/error/en.h>
+#include <rapidjson/memorystream.h>
+#include <rapidjson/reader.h>
+
+#include <vector>
+
+namespace hatp::server {
+
+namespace {
+
+using nlohmann::json;
+
+// RapidJSON lets a lone low surrogate escape (\udc00) through as an encoded surrogate, which
+// is not UTF-8 and which nlohmann's parser (and the rest of the server) rejects: strings are
+// checked again, cheaply, when they hold non-ASCII bytes.
+bool strictUtf8(const char* s, size_t n) {
+  const auto* p = reinterpret_cast<const unsigned char*>(s);
+  for (size_t i = 0; i < n;) {
+    unsigned c = p[i];
+    if (c < 0x80) {
+      ++i;
+      continue;
+    }
+    size_t len = c >= 0xF0 ? 4 : c >= 0xE0 ? 3 : 2;
+    if (c < 0xC2 || c > 0xF4 || i + len > n) return false;
+    uint32_t cp = c & (len == 2 ? 0x1F : len == 3 ? 0x0F : 0x07);
+    for (size_t k = 1; k < len; ++k) {
+      if ((p[i + k] & 0xC0) != 0x80) return false;
+      cp = (cp << 6) | (p[i + k] & 0x3F);
+    }
+    bool overlong = (len == 3 && cp < 0x800) || (len == 4 && cp < 0x10000);
+    if (overlong || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return false;
+    i += len;
+  }
+  return true;
+}
+
+// Builds the nlohmann document from the reader's events. Containers being filled are kept on
+// an explicit stack (the iterative reader and this stack keep deep nesting off the C++ stack).
+class Builder : public rapidjson::BaseReaderHandler<rapidjson::UTF8<>, Builder> {
+ public:
+  json root;
+
+  bool Null() { return add(json(nullptr)); }
+  bool Bool(bool b) { return add(json(b)); }
+  bool Int(int i) { return add(json(static_cast<int64_t>(i))); }
+  bool Uint(unsigned u) { return add(json(static_cast<uint64_t>(u))); }
+  bool Int64(int64_t i) { return add(json(i)); }
+  bool Uint64(uint64_t u) { return add(json(u)); }
+  bool Double(double d) { return add(json(d)); }
+  bool String(const char* s, rapidjson::SizeType n, bool) {
+    return strictUtf8(s, n) && add(json(std::string(s, n)));
+  }
+  bool Key(const char* s, rapidjson::SizeType n, bool) {
+    key_.assign(s, n);
+    return strictUtf8(s, n);
+  }
+  bool tooDeep = false;
+
+  bool StartObject() { return open(json::object()); }
+  bool EndObject(rapidjson::SizeType) { return close(); }
+  bool StartArray() { return open(json::array()); }
+  bool EndArray(rapidjson::SizeType) { return close(); }
+
+ private:
+  // Where the next value goes; a pointer stays valid while its container is the innermost
+  // open one (nothing is appended to its parent until it is closed).
+  json* place(json&& v) {
+    if (open_.empty()) {
+      root = std::move(v);
+      return &root;
+    }
+    json& top = *open_.back();
+    if (top.is_array()) {
+      auto& items = top.get_ref<json::array_t&>();
+      items.push_back(std::move(v));
+      return &items.back();
+    }
+    // Like nlohmann's parser, a repeated key keeps the last value.
+    json& slot = top.get_ref<json::object_t&>()[key_];
+    slot = std::move(v);
+    return &slot;
+  }
+  bool add(json&& v) {
+    place(std::move(v));
+    return true;
+  }
+  bool open(json&& container) {
+    if (open_.size() >= kMaxJsonBodyDepth) {
+      tooDeep = true;
+      return false;
+    }
+    open_.push_back(place(std::move(container)));
+    return true;
+  }
+  bool close() {
+    open_.pop_back();
+    return true;
+  }
+
+  std::vector<json*> open_;
+  std::string key_;
+};
+
+}  // namespace
+
+std::optional<json> parseJsonBody(std::string_view text, JsonBodyError* error) {
+  constexpr unsigned kFlags = rapidjson::kParseValidateEncodingFlag |
+                              rapidjson::kParseIterativeFlag | rapidjson::kParseFullPrecisionFlag;
+  // nlohmann's parser skips a UTF-8 byte order mark; so do we.
+  if (text.size() >= 3 && text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
+  rapidjson::MemoryStream memory(text.data(), text.size());
+  rapidjson::EncodedInputStream<rapidjson::UTF8<>, rapidjson::MemoryStream> in(memory);
+  rapidjson::Reader reader;
+  Builder builder;
+  rapidjson::ParseResult r = reader.Parse<kFlags>(in, builder);
+  if (!r.IsError()) return std::move(builder.root);
+  if (builder.tooDeep) {
+    if (error)
+      *error = {r.Offset(),
+                "nested deeper than " + std::to_string(kMaxJsonBodyDepth) + " arrays and objects"};
+    return std::nullopt;
+  }
+  // Bad input is rare: nlohmann's parser gives the verdict, so both readers agree on the
+  // corners where RapidJSON is stricter (0e999999 is 0 there, too big here).
+  json slow = json::parse(text.begin(), text.end(), nullptr, false);
+  if (!slow.is_discarded()) return slow;
+  if (error) {
+    error->offset = r.Offset();
+    error->message = rapidjson::GetParseError_En(r.Code());
+  }
+  return std::nullopt;
+}
+
+}  // namespace hatp::server
