@@ -341,6 +341,29 @@ class Exporter {
     }
   }
 
+  // The first call of a function in an expression, or kNone.
+  uint32_t firstCall(uint32_t e) const {
+    if (ex(e).op == Op::Call) return e;
+    std::vector<uint32_t> kids;
+    children(e, kids);
+    for (uint32_t k : kids)
+      if (uint32_t c = firstCall(k); c != kNone) return c;
+    return kNone;
+  }
+
+  void unexportable(uint32_t e, const std::string& what) {
+    uint32_t call = firstCall(e);
+    if (call != kNone) {
+      const FunctionInfo& f = m_.functions[ex(call).imm];
+      sink_.error(ex(call).loc, "the call of function '" + f.name + "' cannot be exported " + what +
+                                    ": HDDL has no evaluable functions" +
+                                    (f.external ? " (a C++ function)" : ""));
+      return;
+    }
+    sink_.error(ex(e).loc, "this expression cannot be exported " + what +
+                               ": HDDL has no arithmetic and no set sizes");
+  }
+
   // A term: a variable, a constant, or a path whose value a fresh variable holds.
   std::string term(uint32_t e, Ctx& c, Paths& p) {
     const ExprNode& n = ex(e);
@@ -372,9 +395,7 @@ class Exporter {
         return v;
       }
       default:
-        sink_.error(n.loc,
-                    "this expression cannot be exported as an HDDL term (arithmetic, "
-                    "size and function calls have no HDDL form)");
+        unexportable(e, "as an HDDL term");
         return "null";
     }
   }
@@ -474,7 +495,7 @@ class Exporter {
         if (l.type.kind == BaseKind::Number || r.type.kind == BaseKind::Number) {
           auto a = fold(n.a), b = fold(n.b);
           if (a && b) return (*a == *b) == eq ? "(and)" : "(or)";
-          sink_.error(n.loc, "a comparison of numbers cannot be exported");
+          unexportable(e, "(a comparison of numbers)");
           return "(or)";
         }
         Paths p;
