@@ -74,4 +74,16 @@ contains "verify --hddl counts actions" "$TMP/tour.verify" "valid: "
 sed 's/-> go-step/-> go-there/' "$TMP/tour.ipc" > "$TMP/tour-bad.ipc"
 "$HATP" verify --hddl "$HD" "$HP" --plan "$TMP/tour-bad.ipc" > "$TMP/tour-bad.verify"; check "verify --hddl rejects a wrong method" 1 $?
 contains "verify --hddl says why" "$TMP/tour-bad.verify" "invalid:"
+
+# export --hddl: DWR as HDDL, planned (same cost as the HATP original, 21) and verified.
+"$HATP" export --hddl "$D" -s "$P" -g 'Transport(C1,P21); Transport(C2,P22)' \
+  --out-domain "$TMP/dwr-domain.hddl" --out-problem "$TMP/dwr-problem.hddl"; check "export --hddl DWR" 0 $?
+"$HATP" check --hddl "$TMP/dwr-domain.hddl" "$TMP/dwr-problem.hddl" > "$TMP/xcheck" 2>&1; check "exported HDDL compiles" 0 $?
+contains "exported HDDL has no warnings" "$TMP/xcheck" "0 warnings"
+"$HATP" plan --hddl "$TMP/dwr-domain.hddl" "$TMP/dwr-problem.hddl" --mode optimal --format ipc > "$TMP/dwr.ipc"; check "plan the exported HDDL" 0 $?
+"$HATP" verify --hddl "$TMP/dwr-domain.hddl" "$TMP/dwr-problem.hddl" --plan "$TMP/dwr.ipc" > "$TMP/dwr.verify"; check "verify the exported plan" 0 $?
+contains "exported plan costs as much as the HATP one" "$TMP/dwr.verify" "valid: 11 actions, cost 21"
+printf 'factdatabase { define entityAttributes Agent { static atom int n; } }\nHTN {\n  action A(Agent R) { cost { R.n * 2 }; }\n}\n' > "$TMP/arith.hatp"
+"$HATP" export --hddl "$TMP/arith.hatp" -s <(echo 'R = new Agent; R.n = 3;') -g 'A(R)' > /dev/null 2> "$TMP/arith.err"; check "export refuses a cost over the state" 1 $?
+contains "export names the place" "$TMP/arith.err" "arith.hatp:3:34: error: the cost of 'A'"
 exit $fail
