@@ -32,10 +32,16 @@ add_library(hatp_server
   src/sqlite_store.cpp
   src/memory_store.cpp
   src/json_body.cpp
+  src/session_geometry.cpp
 )
 add_dependencies(hatp_server hatp_schemas hatp_web)
 target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(hatp_server PUBLIC hatp_planner hatp_beliefs Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
+# Sessions with a scene plan with the GTP (session_geometry.cpp); scene file names are looked up
+# in $HATP_GTP_MODEL_PATH, then here.
+target_link_libraries(hatp_server PRIVATE hatp_gtp_planner)
+target_compile_definitions(hatp_server PRIVATE
+  HATP_SERVER_GTP_MODELS="${PROJECT_SOURCE_DIR}/gtp/models")
 
 # Execution and DDS (server/dds): the executor, the Cyclone DDS bridge, the hatp-dds tool.
 add_subdirectory(dds)

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 
 #include "hatp/eval.hpp"
@@ -392,6 +393,23 @@ std::shared_ptr<const hatp::Attachment> PlannerAdapter::attach(
 }
 
 hatp::FunctionResult PlannerAdapter::evaluate(Predicate predicate, const hatp::FunctionCall& call) {
+  if (gate_ && !gate_()) {
+    hatp::FunctionResult symbolic;
+    symbolic.number = 1;
+    if (predicate != Predicate::PathLength) return symbolic;
+    symbolic.number = 0;
+    auto centre = [&](hatp::Value v) -> std::optional<Eigen::Vector2d> {
+      if (v < 0 || size_t(v) >= call.model.entities.size()) return std::nullopt;
+      const int l = world_->locationIndex(call.model.entities[size_t(v)].name);
+      if (l < 0) return std::nullopt;
+      const Location& loc = world_->locations()[size_t(l)];
+      return loc.pose ? Eigen::Vector2d(loc.pose->x, loc.pose->y) : loc.region.center();
+    };
+    if (call.args.size() == 3)
+      if (auto a = centre(call.args[1]), b = centre(call.args[2]); a && b)
+        symbolic.number = (*a - *b).norm();
+    return symbolic;
+  }
   ++stats_.calls;
   if (&call.model != model_) bind(call.model);
   Query q;
@@ -528,6 +546,45 @@ bool PlannerAdapter::afterApply(const hatp::StepView& step, hatp::State& state) 
   stack_.push_back(std::move(rec));
   state.pushUndo(this, stack_.size() - 1);
   return true;
+}
+
+std::string PlannerAdapter::applyExecuted(const hatp::Model& model, uint32_t action,
+                                          const std::vector<hatp::Value>& args,
+                                          uint32_t alternative) {
+  if (&model != model_) bind(model);
+  if (action >= actions_.size() || !actions_[action].geometric) return "";
+  // The world as it is now (changed since the last search): no trail, a fresh base hash.
+  stack_.clear();
+  recent_.clear();
+  baseHash_ = worldHash();
+  for (const ActionCall& ac : actions_[action].calls) {
+    if (!movesWorld(ac.predicate)) continue;
+    Query q;
+    q.predicate = ac.predicate;
+    q.argc = uint8_t(ac.params.size());
+    std::string names;
+    for (size_t i = 0; i < ac.params.size() && i < 4; ++i) {
+      const int32_t p = ac.params[i];
+      if (p >= 0 && size_t(p) < args.size())
+        q.args[i] = int32_t(args[size_t(p)]);
+      else if (p <= -2)
+        q.args[i] = -2 - p;
+      else
+        return std::string(predicateName(ac.predicate)) + ": an argument is not a parameter";
+      names += (i ? ", " : "") + entityName(q.args[i]);
+    }
+    q.state = baseHash_;
+    std::string failure = "no solution";
+    const std::shared_ptr<const GeometricSolution>* s = nullptr;
+    if (alternative < options_.alternatives) s = solutionAt(q, alternative, &failure);
+    if (!s && alternative > 0) s = solutionAt(q, 0, &failure);
+    if (!s) return std::string(predicateName(ac.predicate)) + "(" + names + "): " + failure;
+    applyChanges(*world_, (*s)->task.changes);
+    ++stats_.applied;
+    baseHash_ = worldHash();
+    return "";
+  }
+  return "";
 }
 
 void PlannerAdapter::undo(uint64_t token) {

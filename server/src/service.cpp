@@ -8,9 +8,11 @@
 
 #include "hatp/beliefs/extension.hpp"
 #include "hatp/eval.hpp"
+#include "hatp/gtp/scene.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/planning.hpp"
 #include "hatp/server/json_body.hpp"
+#include "hatp/server/session_geometry.hpp"
 #include "hatp/server/validation.hpp"
 #include "hatp/social_rules.hpp"
 #include "hatp/streams.hpp"
@@ -223,6 +225,8 @@ struct Service::Session {
   int64_t createdMs = 0;
   std::shared_ptr<const Model> model;
   std::shared_ptr<EventLog> events;
+  // The GTP world of the session's `scene` (null without one); it has its own lock.
+  std::shared_ptr<SessionGeometry> geometry;
 
   std::mutex mutex;  // guards everything below
   std::unique_ptr<State> world;
@@ -274,6 +278,7 @@ Service::Service(boost::asio::io_context& io, std::unique_ptr<Store> store, Serv
       store_(std::move(store)),
       config_(std::move(config)),
       registry_(std::move(registry)) {
+  SessionGeometry::addSymbolicFunctions(registry_);  // GTP domains compile without a scene
   started_ = std::chrono::steady_clock::now();
   for (size_t i = 0; i < std::max<size_t>(1, config_.workers); ++i)
     workers_.emplace_back([this] { workerLoop(); });
@@ -684,12 +689,35 @@ std::shared_ptr<Service::Session> Service::buildSession(const StoredSession& sto
   if (stored.spec.contains("state"))
     in.states.push_back({"state", stored.spec["state"].get<std::string>()});
   auto s = std::make_shared<Session>();
+  // A scene: its geometric predicates join the registry the session's model is compiled with.
+  FunctionRegistry registry = registry_;
+  if (stored.spec.contains("scene")) {
+    try {
+      s->geometry = std::make_shared<SessionGeometry>(stored.spec["scene"]);
+    } catch (const gtp::SceneError& e) {
+      *error = errorResponse(400, "invalid_scene", e.what(),
+                             {{"path", "/scene" + e.path()}, {"expected", e.message()}});
+      return nullptr;
+    } catch (const std::exception& e) {
+      *error = errorResponse(400, "invalid_scene", e.what(), {{"path", "/scene"}});
+      return nullptr;
+    }
+    s->geometry->registerFunctions(registry);
+  }
   try {
-    s->model = compileModel(in, registry_);
+    s->model = compileModel(in, registry);
   } catch (const DiagnosticError& e) {
     *error = errorResponse(400, "invalid_state", "the state has errors",
                            {{"path", "/state"}, {"diagnostics", diagnosticsJson(e.diagnostics())}});
     return nullptr;
+  }
+  if (s->geometry) {
+    try {
+      s->geometry->bind(*s->model);
+    } catch (const std::exception& e) {
+      *error = errorResponse(400, "invalid_scene", e.what(), {{"path", "/scene"}});
+      return nullptr;
+    }
   }
   s->id = stored.id;
   s->domainId = stored.domainId;
@@ -805,6 +833,7 @@ Response Service::getSession(const std::string& id) {
              {"domain", s->domainId},
              {"seq", s->lastSeq},
              {"world", stateJson(*s->model, *s->world)},
+             {"scene", s->geometry ? s->geometry->stateJson() : json(nullptr)},
              {"current_plan", plan}});
 }
 
@@ -874,8 +903,10 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
   std::vector<size_t> marks;
   size_t worldMark = s.world->mark();
   for (auto& [a, b] : s.beliefs) marks.push_back(b->mark());
+  const size_t geometryMark = s.geometry ? s.geometry->mark() : 0;
   auto rollback = [&] {
     s.world->undoTo(worldMark);
+    if (s.geometry) s.geometry->rollback(geometryMark);
     size_t i = 0;
     for (auto& [a, b] : s.beliefs) b->undoTo(marks[i++]);
   };
@@ -919,7 +950,17 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
       ++changes;
     }
   }
-  json statusInfo = nullptr;
+  // Scene changes (the session's geometric world).
+  json sceneInfo = nullptr;
+  if (body.contains("scene")) {
+    if (!s.geometry) return fail("/scene", "a session created with a scene");
+    try {
+      sceneInfo = s.geometry->applyScene(body["scene"]);
+    } catch (const gtp::SceneError& e) {
+      return fail("/scene" + e.path(), e.message());
+    }
+  }
+  json statusInfo = nullptr, statusGeometry = nullptr;
   if (body.contains("action_status")) {
     const json& st = body["action_status"];
     std::string planId = st["plan"].get<std::string>();
@@ -979,8 +1020,14 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
       } catch (const EvalError& e) {
         return fail("/action_status", std::string("the action's effects fail: ") + e.what());
       }
+      if (s.geometry)  // its geometric effect too (replayed at recovery as well)
+        statusGeometry = s.geometry->applyExecuted(
+            m, actionId,
+            std::vector<Value>(frame.begin(), frame.begin() + m.actions[actionId].params.size()),
+            actions[index]);
     }
     statusInfo = {{"plan", planId}, {"action", index}, {"status", status}, {"effects_applied", applyEffects}};
+    if (!statusGeometry.is_null()) statusInfo["geometry"] = statusGeometry;
     if (!current) {
       statusInfo["ignored"] = "not the current plan";
     } else {
@@ -992,6 +1039,7 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
     }
   }
   if (summary) *summary = {{"changes", changes}, {"action_status", statusInfo}};
+  if (summary && !sceneInfo.is_null()) (*summary)["scene"] = sceneInfo;
   return std::nullopt;
 }
 
@@ -1032,6 +1080,7 @@ Response Service::postUpdate(const std::string& id, const json& body) {
     size_t worldMark = s->world->mark();
     std::vector<size_t> beliefMarks;
     for (auto& [a, b] : s->beliefs) beliefMarks.push_back(b->mark());
+    const size_t geometryMark = s->geometry ? s->geometry->mark() : 0;
     std::vector<bool> doneBefore = s->done;
     bool invalidBefore = s->invalid;
     if (auto err = applyUpdate(*s, stored, false, &summary)) return *err;
@@ -1046,6 +1095,7 @@ Response Service::postUpdate(const std::string& id, const json& body) {
     }
     if (!stored_ok) {
       s->world->undoTo(worldMark);
+      if (s->geometry) s->geometry->rollback(geometryMark);
       size_t i = 0;
       for (auto& [a, b] : s->beliefs) b->undoTo(beliefMarks[i++]);
       s->done = doneBefore;
@@ -1234,6 +1284,12 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
       return nullptr;
     }
   }
+  if (options.value("geometric", false) && !(session && session->geometry)) {
+    *error = errorResponse(400, "invalid_options",
+                           "geometric planning needs a session created with a scene",
+                           {{"path", "/options/geometric"}});
+    return nullptr;
+  }
   if (options.value("belief_aware", false)) {
     try {
       job->beliefModel = beliefs::compileBeliefModel(*job->model);
@@ -1315,6 +1371,26 @@ void Service::workerLoop() {
 }
 
 void Service::runJob(const std::shared_ptr<Job>& job) {
+  // A session with a scene searches geometrically, one search at a time: a job that finds
+  // its session's geometry busy is parked (still queued) and queued again when it is free.
+  std::unique_ptr<SessionGeometry::Search> geometrySearch;
+  if (GeometryOptions::from(job->options).enabled && !job->cancel) {
+    std::shared_ptr<Session> gs;
+    {
+      std::lock_guard lock(mutex_);
+      gs = findIn(sessions_, job->sessionId);
+    }
+    if (gs && gs->geometry) {
+      geometrySearch = gs->geometry->trySearch(GeometryOptions::from(job->options), [this, job] {
+        {
+          std::lock_guard lock(queueMutex_);
+          queue_.push_front(job);
+        }
+        queueCv_.notify_one();
+      });
+      if (!geometrySearch) return;
+    }
+  }
   std::shared_ptr<Session> session;
   {
     std::lock_guard lock(mutex_);
@@ -1341,6 +1417,7 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
       beliefExtension = std::make_unique<beliefs::BeliefExtension>(job->beliefModel, given);
       request.extensions.push_back(beliefExtension.get());
     }
+    if (geometrySearch) request.extensions.push_back(geometrySearch->extension());
     PlanningOutcome run;
     try {
       run = planForTeam(*job->model, *job->state, job->goal, std::move(request));
@@ -1349,6 +1426,7 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
       run.result.error = e.what();
       run.json = resultToJson(*job->model, run.result);
     }
+    geometrySearch.reset();  // the next job of the session may search
     SearchResult& r = run.result;
     json result = std::move(run.json);
     result["goal"] = job->goalText;
@@ -1645,6 +1723,7 @@ std::vector<Response> Service::updateGroup(const std::string& id, const std::vec
     size_t worldMark = s->world->mark();
     std::vector<size_t> beliefMarks;
     for (auto& [a, b] : s->beliefs) beliefMarks.push_back(b->mark());
+    const size_t geometryMark = s->geometry ? s->geometry->mark() : 0;
     std::vector<bool> doneBefore = s->done;
     bool invalidBefore = s->invalid;
     int64_t lastSeqBefore = s->lastSeq;
@@ -1700,6 +1779,7 @@ std::vector<Response> Service::updateGroup(const std::string& id, const std::vec
     }
     if (!storeError.empty()) {
       s->world->undoTo(worldMark);
+      if (s->geometry) s->geometry->rollback(geometryMark);
       size_t k = 0;
       for (auto& [a, b] : s->beliefs) b->undoTo(beliefMarks[k++]);
       s->done = doneBefore;

@@ -6,6 +6,10 @@ find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_test(NAME server_integration
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/integration_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_integration PROPERTIES TIMEOUT 300)
+# Sessions with a scene: the GTP through the server (examples/library, examples/geonav).
+add_test(NAME server_geometry
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/geometry_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_geometry PROPERTIES TIMEOUT 300)
 
 # Throughput of the update journal (a benchmark, not a test).
 add_executable(store_bench store_bench.cpp)

@@ -37,6 +37,7 @@
 // Not thread-safe: one search at a time per adapter (and per GeometricWorld).
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -144,6 +145,18 @@ class PlannerAdapter : public hatp::ActionHook,
 
   // Called by the registered functions.
   hatp::FunctionResult evaluate(Predicate predicate, const hatp::FunctionCall& call);
+  // While `geometric` returns false (set by an owner whose model is also evaluated outside the
+  // adapter's searches, e.g. on other threads), the predicates answer symbolically and touch
+  // nothing: can* true, pathLength the straight-line distance between the two locations.
+  void setGate(std::function<bool()> geometric) { gate_ = std::move(geometric); }
+
+  // Outside a search: an action the execution layer reports done (`args`: its parameters, as
+  // model entity ids). What afterApply does, for good: the solution of its predicate that moves
+  // the world (the plan's `alternative`, else the first), computed in the world as it is now,
+  // is applied; nothing goes on a trail. "" when applied or when the action moves nothing;
+  // otherwise why not ("canNavigate(R1, L1, WB): ...", the world unchanged).
+  std::string applyExecuted(const hatp::Model& model, uint32_t action,
+                            const std::vector<hatp::Value>& args, uint32_t alternative = 0);
 
   const AdapterStats& stats() const { return stats_; }
   // "canGive(R, book, H): ..." for the latest false answer (empty when none).
@@ -235,6 +248,7 @@ class PlannerAdapter : public hatp::ActionHook,
   // Per plan the search reported: the solutions of its geometric actions, in plan order.
   std::vector<std::vector<std::shared_ptr<const GeometricSolution>>> captured_;
   bool hasCapture_ = false;
+  std::function<bool()> gate_;
 };
 
 // An adapter on the world of a scene file (loadSceneFile's errors: SceneError with the JSON
