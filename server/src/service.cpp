@@ -5,6 +5,8 @@
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <chrono>
+#include <set>
+#include <tuple>
 
 #include "hatp/beliefs/extension.hpp"
 #include "hatp/eval.hpp"
@@ -243,6 +245,51 @@ struct Service::Session {
   int activeJobs = 0;
   // Per source, the last `source_seq` applied: each (source, source_seq) is applied once.
   std::map<std::string, int64_t> sourceSeqs;
+  // Execution status of plan actions from the accepted action_status reports, per plan id and
+  // action index. The reports are journaled with the decision taken (`_accepted`), so the
+  // replay at recovery rebuilds it. A started action of a plan that is no longer current is
+  // "carried": the current plan assumes its effects until it ends.
+  enum class Run : uint8_t { Started, Succeeded, Failed };
+  std::map<std::string, std::map<size_t, Run>> runs;
+  // The domain's observability rules, compiled once (null when it has none).
+  std::shared_ptr<const beliefs::BeliefModel> observability;
+  bool observabilityCompiled = false;
+  std::set<std::pair<std::string, size_t>> running;  // the Started entries of `runs`
+  // What the update being applied changed in `runs` (to undo it when the journal fails).
+  std::vector<std::tuple<std::string, size_t, std::optional<Run>>> runUndo;
+  std::optional<Run> run(const std::string& plan, size_t action) const {
+    auto p = runs.find(plan);
+    if (p == runs.end()) return std::nullopt;
+    auto a = p->second.find(action);
+    return a == p->second.end() ? std::nullopt : std::optional<Run>(a->second);
+  }
+  void setRun(const std::string& plan, size_t action, std::optional<Run> r, bool undoable) {
+    if (undoable) runUndo.emplace_back(plan, action, this->run(plan, action));
+    if (r)
+      runs[plan][action] = *r;
+    else if (auto p = runs.find(plan); p != runs.end())
+      p->second.erase(action);
+    if (r == Run::Started)
+      running.insert({plan, action});
+    else
+      running.erase({plan, action});
+  }
+  void undoRuns() {
+    for (auto it = runUndo.rbegin(); it != runUndo.rend(); ++it)
+      setRun(std::get<0>(*it), std::get<1>(*it), std::get<2>(*it), false);
+    runUndo.clear();
+  }
+  const beliefs::BeliefModel* observed() {
+    if (!observabilityCompiled) {
+      observabilityCompiled = true;
+      try {
+        observability = beliefs::compileBeliefModel(*model);
+        if (!observability->declared) observability.reset();
+      } catch (const DiagnosticError&) {
+      }
+    }
+    return observability.get();
+  }
 };
 
 struct Service::Job {
@@ -356,6 +403,7 @@ static uint64_t idNumber(const std::string& id) {
 
 void Service::recover() {
   uint64_t maxId = 0;
+  std::vector<std::shared_ptr<Session>> executed;  // sessions executing a plan
   for (const auto& d : store_->domains()) {
     Response err;
     auto dom = compileDomain(d.id, d.name, d.source, &err);
@@ -419,14 +467,25 @@ void Service::recover() {
         last = std::max(last, u.body["source_seq"].get<int64_t>());
       }
     }
+    // Execution state (rebuilt by the replay: which actions started, succeeded, failed). A
+    // failure in the current plan means its replacement was never made: the plan is invalid.
+    if (auto r = s->runs.find(s->currentPlan); r != s->runs.end())
+      for (const auto& [action, run] : r->second)
+        if (run == Session::Run::Failed) s->invalid = true;
+    if (s->planOptions.is_object() && s->planOptions.value("execute", false)) executed.push_back(s);
     std::lock_guard lock(mutex_);
     sessions_[stored.id] = s;
   }
   for (const auto& p : store_->plans("")) maxId = std::max(maxId, idNumber(p.id));
-  std::lock_guard lock(mutex_);
-  nextId_ = std::max({nextId_, maxId + 1, store_->idCeiling()});
-  spdlog::info("recovered {} domains, {} sessions, {} plans", domains_.size(), sessions_.size(),
-               jobs_.size());
+  {
+    std::lock_guard lock(mutex_);
+    nextId_ = std::max({nextId_, maxId + 1, store_->idCeiling()});
+    spdlog::info("recovered {} domains, {} sessions, {} plans", domains_.size(), sessions_.size(),
+                 jobs_.size());
+  }
+  // Plans in execution are checked against the recovered world (a replan interrupted by the
+  // restart is made again).
+  for (const auto& s : executed) checkPlanStillValid(s, "an action failed before the restart");
 }
 
 void Service::ensureDefault(const std::string& name, const std::string& domain,
@@ -897,6 +956,70 @@ Response Service::getDivergences(const std::string& id) {
 
 // ------------------------------------------------------------------ updates
 
+// The action of a plan result (`{"name", "args"}`): its schema and frame. False when the
+// model has no such action.
+static bool planActionFrame(const Model& m, const json& a, uint32_t& id,
+                            std::vector<Value>& frame) {
+  id = a.contains("name") && a["name"].is_string() ? m.findAction(a["name"].get<std::string>())
+                                                   : kNone;
+  if (id == kNone) return false;
+  const ActionSchema& schema = m.actions[id];
+  frame.assign(std::max<size_t>(schema.frameSize, schema.params.size()), kNull);
+  if (!a.contains("args") || !a["args"].is_array()) return true;
+  const json& args = a["args"];
+  for (size_t k = 0; k < schema.params.size() && k < args.size(); ++k) {
+    std::string ignored;
+    parseAttrValue(m, schema.params[k].type, args[k], frame[k], ignored);
+  }
+  return true;
+}
+
+// An executed action's effects on `world` and `beliefs`: the agents the observability rules
+// `bm` track learn what they observe of it (beliefs/, docs/beliefs.md); every other agent
+// observes all its effects. Throws EvalError.
+static void applyExecuted(const Model& m, const beliefs::BeliefModel* bm, State& world,
+                          const std::map<EntityId, State*>& beliefs, uint32_t id,
+                          const std::vector<Value>& frame) {
+  const ActionSchema& schema = m.actions[id];
+  std::map<EntityId, State*> tracked;
+  if (bm)
+    for (auto& [agent, belief] : beliefs)
+      if (bm->tracked(agent) >= 0) tracked[agent] = belief;
+  if (tracked.empty()) {
+    std::vector<Value> f = frame;
+    Evaluator ev(m, world);
+    ev.applyEffects(schema.effectsBegin, schema.effectsEnd, f.data());
+  } else {
+    std::vector<Value> args(frame.begin(), frame.begin() + schema.params.size());
+    beliefs::applyObserved(*bm, world, tracked, id, args);
+  }
+  for (auto& [agent, belief] : beliefs) {
+    if (tracked.count(agent)) continue;
+    std::vector<Value> f = frame;
+    Evaluator bev(m, *belief);
+    bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f.data());
+  }
+}
+
+void Service::assumeRunning(Session& s, State& world, const std::map<EntityId, State*>& beliefs,
+                            bool current) {
+  const Model& m = *s.model;
+  for (const auto& [planId, index] : s.running) {
+    if (!current && planId == s.currentPlan) continue;
+    std::shared_ptr<Job> job;
+    {
+      std::lock_guard lock(mutex_);
+      job = findIn(jobs_, planId);
+    }
+    if (!job || !job->finished() || !job->result.contains("actions")) continue;
+    const json& actions = job->result["actions"];
+    uint32_t id;
+    std::vector<Value> frame;
+    if (index < actions.size() && planActionFrame(m, actions[index], id, frame))
+      applyExecuted(m, s.observed(), world, beliefs, id, frame);
+  }
+}
+
 std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool replaying,
                                              json* summary) {
   const Model& m = *s.model;
@@ -967,56 +1090,44 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
     size_t index = st["action"].get<size_t>();
     std::string status = st["status"].get<std::string>();
     bool current = planId == s.currentPlan;
-    // Live, effects apply to the current plan only; on replay, exactly when they applied live
-    // (recorded with the update), whichever plan was current then.
-    bool applyEffects = replaying ? st.value("_effects_applied", false)
-                                  : current && status == "succeeded" && index < s.done.size() &&
-                                        !s.done[index] && st.value("apply_effects", true);
-    std::shared_ptr<Job> job;
+    std::shared_ptr<Job> job, currentJob;
     {
       std::lock_guard lock(mutex_);
-      auto it = jobs_.find(planId);
-      if (it != jobs_.end()) job = it->second;
+      job = findIn(jobs_, planId);
+      if (!s.currentPlan.empty()) currentJob = findIn(jobs_, s.currentPlan);
     }
     const json empty = json::array();
     const json& actions = job && job->result.contains("actions") ? job->result["actions"] : empty;
-    if ((current || applyEffects) && index >= actions.size())
+    std::optional<Session::Run> known = s.run(planId, index);
+    // Reports on the current plan are taken. A plan this session executed before the current
+    // one may still have actions running in the world: a `started` one there is carried (the
+    // current plan assumes its effects) and its outcome is taken once. Other reports are only
+    // journaled. On replay, exactly what was taken live (recorded with the update).
+    bool accepted;
+    if (replaying) {
+      accepted = st.value("_accepted", current);
+    } else if (current) {
+      accepted = true;
+    } else {
+      bool earlier = job && currentJob && job->sessionId == s.id && job->status == "succeeded" &&
+                     job->version < currentJob->version && index < actions.size();
+      accepted = earlier && (status == "started" ? !known : known == Session::Run::Started);
+    }
+    bool applyEffects = replaying ? st.value("_effects_applied", false)
+                                  : accepted && status == "succeeded" &&
+                                        st.value("apply_effects", true) &&
+                                        (!current || (index < s.done.size() && !s.done[index]));
+    if ((current || accepted || applyEffects) && index >= actions.size())
       return fail("/action_status/action", "an action index of plan " + planId);
     if (applyEffects) {
-      const json& a = actions[index];
-      uint32_t actionId = m.findAction(a["name"].get<std::string>());
-      if (actionId == kNone) return fail("/action_status", "plan " + planId + " names an unknown action");
-      const ActionSchema& schema = m.actions[actionId];
-      std::vector<Value> frame(std::max<size_t>(schema.frameSize, schema.params.size()), kNull);
-      for (size_t k = 0; k < schema.params.size(); ++k) {
-        std::string why;
-        parseAttrValue(m, schema.params[k].type, a["args"][k], frame[k], why);
-      }
+      uint32_t actionId;
+      std::vector<Value> frame;
+      if (!planActionFrame(m, actions[index], actionId, frame))
+        return fail("/action_status", "plan " + planId + " names an unknown action");
+      std::map<EntityId, State*> beliefs;
+      for (auto& [agent, belief] : s.beliefs) beliefs[agent] = belief.get();
       try {
-        // The agents a domain's observability block tracks learn what they observe of the
-        // action (beliefs/, docs/beliefs.md); every other agent observes all its effects.
-        std::shared_ptr<const beliefs::BeliefModel> bm;
-        try {
-          bm = beliefs::compileBeliefModel(m);
-        } catch (const DiagnosticError&) {
-        }
-        std::map<EntityId, State*> tracked;
-        if (bm && bm->declared)
-          for (auto& [agent, belief] : s.beliefs)
-            if (bm->tracked(agent) >= 0) tracked[agent] = belief.get();
-        if (tracked.empty()) {
-          Evaluator world(m, *s.world);
-          world.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
-        } else {
-          std::vector<Value> args(frame.begin(), frame.begin() + schema.params.size());
-          beliefs::applyObserved(*bm, *s.world, tracked, actionId, args);
-        }
-        for (auto& [agent, belief] : s.beliefs) {
-          if (tracked.count(agent)) continue;
-          std::vector<Value> f2 = frame;
-          Evaluator bev(m, *belief);
-          bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
-        }
+        applyExecuted(m, s.observed(), *s.world, beliefs, actionId, frame);
       } catch (const EvalError& e) {
         return fail("/action_status", std::string("the action's effects fail: ") + e.what());
       }
@@ -1026,15 +1137,26 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
             std::vector<Value>(frame.begin(), frame.begin() + m.actions[actionId].params.size()),
             actions[index]);
     }
-    statusInfo = {{"plan", planId}, {"action", index}, {"status", status}, {"effects_applied", applyEffects}};
+    if (accepted) {
+      if (status != "started")
+        s.setRun(planId, index,
+                 status == "succeeded" ? Session::Run::Succeeded : Session::Run::Failed,
+                 !replaying);
+      else if (!known)
+        s.setRun(planId, index, Session::Run::Started, !replaying);
+    }
+    statusInfo = {
+        {"plan", planId}, {"action", index}, {"status", status}, {"effects_applied", applyEffects}};
     if (!statusGeometry.is_null()) statusInfo["geometry"] = statusGeometry;
-    if (!current) {
+    if (!accepted) {
       statusInfo["ignored"] = "not the current plan";
     } else {
-      if (status == "succeeded" && index < s.done.size()) s.done[index] = true;
+      if (!current) statusInfo["carried"] = true;  // an action of a replaced plan
+      if (current && status == "succeeded" && index < s.done.size()) s.done[index] = true;
       if (status == "failed") {
         statusInfo["reason"] = st.value("reason", "");
-        if (!replaying) s.invalid = true;
+        // The current plan relies on the action (its own, or assumed done when it was planned).
+        if (!replaying && !s.currentPlan.empty()) s.invalid = true;
       }
     }
   }
@@ -1083,9 +1205,15 @@ Response Service::postUpdate(const std::string& id, const json& body) {
     const size_t geometryMark = s->geometry ? s->geometry->mark() : 0;
     std::vector<bool> doneBefore = s->done;
     bool invalidBefore = s->invalid;
-    if (auto err = applyUpdate(*s, stored, false, &summary)) return *err;
-    if (stored.contains("action_status"))
+    s->runUndo.clear();
+    if (auto err = applyUpdate(*s, stored, false, &summary)) {
+      s->undoRuns();
+      return *err;
+    }
+    if (stored.contains("action_status")) {
       stored["action_status"]["_effects_applied"] = summary["action_status"]["effects_applied"];
+      stored["action_status"]["_accepted"] = !summary["action_status"].contains("ignored");
+    }
     bool stored_ok = false;
     std::string storeError = "sequence number already stored";
     try {
@@ -1100,8 +1228,10 @@ Response Service::postUpdate(const std::string& id, const json& body) {
       for (auto& [a, b] : s->beliefs) b->undoTo(beliefMarks[i++]);
       s->done = doneBefore;
       s->invalid = invalidBefore;
+      s->undoRuns();
       return errorResponse(500, "storage_error", storeError);
     }
+    s->runUndo.clear();
     s->world->commit();
     for (auto& [a, b] : s->beliefs) b->commit();
     s->lastSeq = seq;
@@ -1119,124 +1249,151 @@ Response Service::postUpdate(const std::string& id, const json& body) {
   return ok(out);
 }
 
-// Replays the remaining actions of the current plan on copies of the world and of the actors'
-// beliefs; on the first broken precondition (or a failed action) the plan is invalidated and a
-// new version is planned from the current state.
-void Service::checkPlanStillValid(const std::shared_ptr<Session>& s, const std::string& reason) {
+struct Service::Invalidation {
   std::string planId, goalText, why;
   json options;
-  int version;
-  std::unique_ptr<State> snapshot;
+  int version = 0;
+  std::unique_ptr<State> snapshot;  // the world to replan from
+};
+
+// Replays the remaining actions of the current plan on copies of the world and of the actors'
+// beliefs, after the effects of the actions of replaced plans that are still running (the
+// plan was made assuming them); on the first broken precondition (or a failed action) the plan
+// is invalidated and a new version is to be planned from the current world, with the effects
+// of every running action assumed.
+std::unique_ptr<Service::Invalidation> Service::planCheck(Session& s, const std::string& reason) {
+  // While a replacement is being planned, later updates are checked when it arrives.
+  if (s.currentPlan.empty() || s.replanPending) return nullptr;
+  std::shared_ptr<Job> job;
   {
-    std::lock_guard lock(s->mutex);
-    // While a replacement is being planned, later updates are checked when it arrives.
-    if (s->currentPlan.empty() || s->replanPending) return;
-    std::shared_ptr<Job> job;
-    {
-      std::lock_guard l2(mutex_);
-      auto it = jobs_.find(s->currentPlan);
-      if (it != jobs_.end()) job = it->second;
+    std::lock_guard l2(mutex_);
+    job = findIn(jobs_, s.currentPlan);
+  }
+  if (!job || !job->result.contains("actions")) return nullptr;
+  const Model& m = *s.model;
+  std::string why;
+  if (s.invalid) {
+    why = reason;
+  } else {
+    State world = *s.world;
+    std::map<EntityId, State> beliefs;
+    std::map<EntityId, State*> all, tracked;
+    for (auto& [a, b] : s.beliefs) all[a] = &beliefs.emplace(a, *b).first->second;
+    // Agents tracked by the domain's observability block follow its rules (beliefs/);
+    // the others see every effect.
+    const beliefs::BeliefModel* bm = s.observed();
+    if (bm)
+      for (auto& [agent, belief] : all)
+        if (bm->tracked(agent) >= 0) tracked[agent] = belief;
+    try {
+      assumeRunning(s, world, all, false);
+    } catch (const EvalError& e) {
+      why = std::string("replay error: ") + e.what();
     }
-    if (!job) return;
-    const Model& m = *s->model;
-    if (s->invalid) {
-      why = reason;
-    } else {
-      State world = *s->world;
-      std::map<EntityId, State> beliefs;
-      for (auto& [a, b] : s->beliefs) beliefs.emplace(a, *b);
-      // Agents tracked by the domain's observability block follow its rules (beliefs/);
-      // the others see every effect.
-      std::shared_ptr<const beliefs::BeliefModel> bm;
-      try {
-        bm = beliefs::compileBeliefModel(m);
-      } catch (const DiagnosticError&) {
+    const json& actions = job->result["actions"];
+    for (size_t i = 0; i < actions.size() && why.empty(); ++i) {
+      if (i < s.done.size() && s.done[i]) continue;
+      uint32_t actionId;
+      std::vector<Value> frame;
+      if (!planActionFrame(m, actions[i], actionId, frame)) {
+        why = "action " + std::to_string(i) + " is not an action of the domain";
+        break;
       }
-      if (bm && !bm->declared) bm.reset();
-      std::map<EntityId, State*> tracked;
-      if (bm)
-        for (auto& [agent, belief] : beliefs)
-          if (bm->tracked(agent) >= 0) tracked[agent] = &belief;
-      const json& actions = job->result["actions"];
-      for (size_t i = 0; i < actions.size() && why.empty(); ++i) {
-        if (s->done[i]) continue;
-        uint32_t actionId = m.findAction(actions[i]["name"].get<std::string>());
-        const ActionSchema& schema = m.actions[actionId];
-        std::vector<Value> frame(std::max<size_t>(schema.frameSize, schema.params.size()), kNull);
-        for (size_t k = 0; k < schema.params.size(); ++k) {
-          std::string ignored;
-          parseAttrValue(m, schema.params[k].type, actions[i]["args"][k], frame[k], ignored);
+      const ActionSchema& schema = m.actions[actionId];
+      try {
+        Evaluator ev(m, world);
+        std::vector<Value> f = frame;
+        if (!ev.test(schema.precondition, f.data())) {
+          why = "action " + std::to_string(i) + " (" + schema.name +
+                ") no longer applicable in the world";
+          break;
         }
-        try {
-          Evaluator ev(m, world);
-          if (!ev.test(schema.precondition, frame.data())) {
-            why = "action " + std::to_string(i) + " (" + schema.name +
-                  ") no longer applicable in the world";
-            break;
-          }
-          if (!schema.agentParams.empty()) {
-            auto it = beliefs.find(static_cast<EntityId>(frame[schema.agentParams[0]]));
-            if (it != beliefs.end() && !tracked.count(it->first)) {
-              std::vector<Value> f2 = frame;
-              Evaluator bev(m, it->second);
-              if (!bev.test(schema.precondition, f2.data())) {
-                why = "action " + std::to_string(i) + " (" + schema.name +
-                      ") not applicable in the beliefs of " +
-                      m.entities[frame[schema.agentParams[0]]].name;
-                break;
-              }
-            }
-          }
-          if (tracked.empty()) {
-            ev.applyEffects(schema.effectsBegin, schema.effectsEnd, frame.data());
-          } else {
-            std::vector<Value> args(frame.begin(), frame.begin() + schema.params.size());
-            if (!beliefs::applyObserved(*bm, world, tracked, actionId, args, false)) {
+        if (!schema.agentParams.empty()) {
+          auto it = beliefs.find(static_cast<EntityId>(frame[schema.agentParams[0]]));
+          if (it != beliefs.end() && !tracked.count(it->first)) {
+            std::vector<Value> f2 = frame;
+            Evaluator bev(m, it->second);
+            if (!bev.test(schema.precondition, f2.data())) {
               why = "action " + std::to_string(i) + " (" + schema.name +
                     ") not applicable in the beliefs of " +
                     m.entities[frame[schema.agentParams[0]]].name;
               break;
             }
           }
-          for (auto& [agent, belief] : beliefs) {
-            if (tracked.count(agent)) continue;
-            std::vector<Value> f2 = frame;
-            Evaluator bev(m, belief);
-            bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
-          }
-        } catch (const EvalError& e) {
-          why = std::string("replay error: ") + e.what();
         }
+        if (tracked.empty()) {
+          ev.applyEffects(schema.effectsBegin, schema.effectsEnd, f.data());
+        } else {
+          std::vector<Value> args(frame.begin(), frame.begin() + schema.params.size());
+          if (!beliefs::applyObserved(*bm, world, tracked, actionId, args, false)) {
+            why = "action " + std::to_string(i) + " (" + schema.name +
+                  ") not applicable in the beliefs of " +
+                  m.entities[frame[schema.agentParams[0]]].name;
+            break;
+          }
+        }
+        for (auto& [agent, belief] : beliefs) {
+          if (tracked.count(agent)) continue;
+          std::vector<Value> f2 = frame;
+          Evaluator bev(m, belief);
+          bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
+        }
+      } catch (const EvalError& e) {
+        why = std::string("replay error: ") + e.what();
       }
     }
-    if (why.empty()) return;
-    s->invalid = true;
-    s->replanPending = s->planOptions.value("replan", true);
-    planId = s->currentPlan;
-    goalText = s->goalText;
-    options = s->planOptions;
-    version = s->version;
-    snapshot = std::make_unique<State>(*s->world);
-    snapshot->commit();
   }
-  s->events->publish("plan_invalidated", {{"plan", planId}, {"version", version}, {"reason", why}});
+  if (why.empty()) return nullptr;
+  s.invalid = true;
+  s.replanPending = s.planOptions.value("replan", true);
+  auto inv = std::make_unique<Invalidation>();
+  inv->planId = s.currentPlan;
+  inv->goalText = s.goalText;
+  inv->options = s.planOptions;
+  inv->version = s.version;
+  inv->why = why;
+  // The new version starts where the running actions will have brought the world: they are
+  // not planned again, and their outcome is checked against it when it arrives.
+  inv->snapshot = std::make_unique<State>(*s.world);
+  try {
+    assumeRunning(s, *inv->snapshot, {}, true);
+  } catch (const EvalError& e) {
+    spdlog::warn("session {}: assuming the running actions' effects: {}", s.id, e.what());
+  }
+  inv->snapshot->commit();
+  return inv;
+}
+
+void Service::replan(const std::shared_ptr<Session>& s, std::unique_ptr<Invalidation> inv) {
+  s->events->publish("plan_invalidated",
+                     {{"plan", inv->planId}, {"version", inv->version}, {"reason", inv->why}});
   auto notPending = [&] {
     std::lock_guard lock(s->mutex);
     s->replanPending = false;
   };
-  if (!options.value("replan", true)) return notPending();
+  if (!inv->options.value("replan", true)) return notPending();
   Goal goal;
   try {
-    goal = compileGoal(*s->model, goalText);
+    goal = compileGoal(*s->model, inv->goalText);
   } catch (const DiagnosticError&) {
     return notPending();
   }
   Response err;
-  auto job = submit(s, s->model, std::move(snapshot), std::move(goal), goalText, options, &err, planId);
+  auto job = submit(s, s->model, std::move(inv->snapshot), std::move(goal), inv->goalText,
+                    inv->options, &err, inv->planId);
   if (!job) {
     notPending();
-    s->events->publish("replan_failed", {{"plan", planId}, {"reason", err.body["error"]}});
+    s->events->publish("replan_failed", {{"plan", inv->planId}, {"reason", err.body["error"]}});
   }
+}
+
+void Service::checkPlanStillValid(const std::shared_ptr<Session>& s, const std::string& reason) {
+  std::unique_ptr<Invalidation> inv;
+  {
+    std::lock_guard lock(s->mutex);
+    inv = planCheck(*s, reason);
+  }
+  if (inv) replan(s, std::move(inv));
 }
 
 // ------------------------------------------------------------------ plans
@@ -1702,7 +1859,10 @@ Response Service::update(const std::string& sessionId, const json& body) {
 }
 
 // postUpdate for several bodies with one journal commit: at thousands of updates per second
-// the commit is most of the cost.
+// the commit is most of the cost. The outcome is that of the bodies posted one by one: the plan
+// is checked after each (so that an update that breaks it and the next that repairs it still
+// replan), and the invalidations and replans follow the commit, each after the update that
+// caused it.
 std::vector<Response> Service::updateGroup(const std::string& id, const std::vector<json>& bodies) {
   std::vector<Response> out(bodies.size());
   std::shared_ptr<Session> s;
@@ -1717,7 +1877,7 @@ std::vector<Response> Service::updateGroup(const std::string& id, const std::vec
   std::vector<json> summaries(bodies.size());
   std::vector<int64_t> seqs(bodies.size(), 0);
   std::vector<size_t> applied;  // indices of the bodies applied (tentatively)
-  bool failedAction = false;
+  std::vector<std::unique_ptr<Invalidation>> invalidations(bodies.size());
   {
     std::lock_guard lock(s->mutex);
     size_t worldMark = s->world->mark();
@@ -1725,18 +1885,20 @@ std::vector<Response> Service::updateGroup(const std::string& id, const std::vec
     for (auto& [a, b] : s->beliefs) beliefMarks.push_back(b->mark());
     const size_t geometryMark = s->geometry ? s->geometry->mark() : 0;
     std::vector<bool> doneBefore = s->done;
-    bool invalidBefore = s->invalid;
+    bool invalidBefore = s->invalid, replanPendingBefore = s->replanPending;
     int64_t lastSeqBefore = s->lastSeq;
+    s->runUndo.clear();
     std::vector<std::pair<std::string, std::optional<int64_t>>> sourcesBefore;
     std::vector<StoredUpdate> stored;
     for (size_t i = 0; i < bodies.size(); ++i) {
       const json& body = bodies[i];
       int64_t seq = body.contains("seq") ? body["seq"].get<int64_t>() : s->lastSeq + 1;
       if (seq <= s->lastSeq) {
-        out[i] = ok({{"applied", false},
-                     {"seq", seq},
-                     {"last_seq", s->lastSeq},
-                     {"reason", "duplicate or stale sequence number: already applied or superseded"}});
+        out[i] =
+            ok({{"applied", false},
+                {"seq", seq},
+                {"last_seq", s->lastSeq},
+                {"reason", "duplicate or stale sequence number: already applied or superseded"}});
         continue;
       }
       std::string source = body.value("source", "");
@@ -1756,18 +1918,23 @@ std::vector<Response> Service::updateGroup(const std::string& id, const std::vec
         out[i] = *err;
         continue;
       }
-      if (body2.contains("action_status"))
-        body2["action_status"]["_effects_applied"] = summaries[i]["action_status"]["effects_applied"];
+      const json& st = summaries[i]["action_status"];
+      if (body2.contains("action_status")) {
+        body2["action_status"]["_effects_applied"] = st["effects_applied"];
+        body2["action_status"]["_accepted"] = !st.contains("ignored");
+      }
       stored.push_back({id, seq, std::move(body2), nowMs()});
       seqs[i] = seq;
       s->lastSeq = seq;
       if (sourceSeq > 0) {
-        sourcesBefore.emplace_back(source, it == s->sourceSeqs.end()
-                                               ? std::nullopt
-                                               : std::optional<int64_t>(it->second));
+        sourcesBefore.emplace_back(
+            source, it == s->sourceSeqs.end() ? std::nullopt : std::optional<int64_t>(it->second));
         s->sourceSeqs[source] = sourceSeq;
       }
       applied.push_back(i);
+      bool failedAction =
+          st.is_object() && st.value("status", "") == "failed" && !st.contains("ignored");
+      invalidations[i] = planCheck(*s, failedAction ? "an action failed" : "world update");
     }
     std::string storeError;
     try {
@@ -1784,7 +1951,9 @@ std::vector<Response> Service::updateGroup(const std::string& id, const std::vec
       for (auto& [a, b] : s->beliefs) b->undoTo(beliefMarks[k++]);
       s->done = doneBefore;
       s->invalid = invalidBefore;
+      s->replanPending = replanPendingBefore;
       s->lastSeq = lastSeqBefore;
+      s->undoRuns();
       for (auto r = sourcesBefore.rbegin(); r != sourcesBefore.rend(); ++r) {
         if (r->second)
           s->sourceSeqs[r->first] = *r->second;
@@ -1796,20 +1965,17 @@ std::vector<Response> Service::updateGroup(const std::string& id, const std::vec
     }
     s->world->commit();
     for (auto& [a, b] : s->beliefs) b->commit();
-    for (size_t i : applied)
-      failedAction = failedAction || (summaries[i]["action_status"].is_object() &&
-                                      summaries[i]["action_status"].value("status", "") == "failed" &&
-                                      !summaries[i]["action_status"].contains("ignored"));
+    s->runUndo.clear();
   }
   for (size_t i : applied) {
     json event = {{"seq", seqs[i]}};
     for (auto& [k, v] : summaries[i].items()) event[k] = v;
     s->events->publish("update_applied", event);
+    if (invalidations[i]) replan(s, std::move(invalidations[i]));
     json answer = {{"applied", true}, {"seq", seqs[i]}};
     for (auto& [k, v] : summaries[i].items()) answer[k] = v;
     out[i] = ok(answer);
   }
-  if (!applied.empty()) checkPlanStillValid(s, failedAction ? "an action failed" : "world update");
   return out;
 }
 
@@ -1829,6 +1995,13 @@ std::optional<Service::ExecutionView> Service::executionView(const std::string& 
   v.invalid = s->invalid;
   v.replanPending = s->replanPending;
   v.done = s->done;
+  v.running.assign(v.done.size(), false);
+  for (const auto& [plan, action] : s->running) {
+    if (plan != v.plan)
+      v.carried.emplace_back(plan, static_cast<uint32_t>(action));
+    else if (action < v.running.size())
+      v.running[action] = true;
+  }
   v.options = s->planOptions;
   if (!v.plan.empty()) {
     std::lock_guard l2(mutex_);

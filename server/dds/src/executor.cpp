@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <limits>
 
 namespace hatp::dds {
@@ -75,7 +76,7 @@ std::shared_ptr<const ExecPlan> parseExecPlan(const json& result) {
 
 AgentDispatch computeDispatch(const ExecPlan& plan, const std::string& agent,
                               const std::vector<bool>& done, const std::set<uint32_t>& started,
-                              ExecState state) {
+                              ExecState state, bool hold) {
   AgentDispatch d;
   d.agent = agent;
   d.state = state;
@@ -89,7 +90,7 @@ AgentDispatch computeDispatch(const ExecPlan& plan, const std::string& agent,
         d.running.push_back(id);
         continue;
       }
-      if (state != ExecState::Executing) continue;
+      if (state != ExecState::Executing || hold) continue;
       bool ready = std::all_of(plan.predecessors[id].begin(), plan.predecessors[id].end(),
                                [&](uint32_t p) { return p < done.size() && done[p]; });
       if (ready) d.ready.push_back(id);
@@ -98,7 +99,49 @@ AgentDispatch computeDispatch(const ExecPlan& plan, const std::string& agent,
   return d;
 }
 
-Executor::Executor(server::Service& service) : service_(service) {}
+Executor::Executor(server::Service& service) : service_(service) {
+  const char* trace = std::getenv("HATP_EXEC_TRACE");
+  tracing_ = trace && *trace && std::string(trace) != "0";
+}
+
+void Executor::traceEvent(const std::string& session, const std::string& type) {
+  auto now = Clock::now();
+  std::lock_guard lock(mutex_);
+  Trace& t = traces_[session];
+  if (type == "update_applied" && !t.active) {
+    t.applied = now;
+  } else if (type == "plan_invalidated" && !t.active) {
+    t.active = true;
+    t.invalidated = t.queued = t.started = t.found = now;
+  } else if (t.active && type == "plan_queued") {
+    t.queued = now;
+  } else if (t.active && type == "progress") {
+    t.started = now;
+  } else if (t.active && type == "plan_found") {
+    t.found = now;
+  }
+}
+
+void Executor::traceDispatched(const std::string& session) {
+  Trace t;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = traces_.find(session);
+    if (it == traces_.end() || !it->second.active) return;
+    t = it->second;
+    it->second.active = false;
+  }
+  auto ms = [](Clock::time_point a, Clock::time_point b) {
+    return std::chrono::duration<double, std::milli>(b - a).count();
+  };
+  auto now = Clock::now();
+  stepsMs_["1 update applied -> plan invalidated"].push_back(ms(t.applied, t.invalidated));
+  stepsMs_["2 invalidated -> replan queued"].push_back(ms(t.invalidated, t.queued));
+  stepsMs_["3 queued -> worker started"].push_back(ms(t.queued, t.started));
+  stepsMs_["4 worker started -> plan found"].push_back(ms(t.started, t.found));
+  stepsMs_["5 plan found -> dispatched"].push_back(ms(t.found, now));
+  stepsMs_["6 total"].push_back(ms(t.applied, now));
+}
 
 Executor::~Executor() {
   stop();
@@ -125,6 +168,15 @@ void Executor::stop() {
   }
   cv_.notify_all();
   if (thread_.joinable()) thread_.join();
+  for (auto& [step, v] : stepsMs_) {
+    if (v.empty()) continue;
+    std::sort(v.begin(), v.end());
+    auto at = [&](double q) {
+      return v[std::min(v.size() - 1, static_cast<size_t>(q * v.size()))];
+    };
+    spdlog::info("exec trace: {:<40} n {:>5} p50 {:8.3f} ms p90 {:8.3f} p99 {:8.3f} max {:8.3f}",
+                 step, v.size(), at(0.5), at(0.9), at(0.99), v.back());
+  }
 }
 
 void Executor::refreshAll() {
@@ -138,6 +190,7 @@ void Executor::watch(const std::string& session, std::shared_ptr<server::EventLo
   uint64_t token = log->subscribe(
       std::numeric_limits<uint64_t>::max() - 1,
       [this, session](const server::Event& ev) {
+        if (tracing_) traceEvent(session, ev.type);
         // Our own output comes back through the log: not a reason to dispatch again.
         if (ev.type == "dispatch" || ev.type == "execution" || ev.type == "progress" ||
             ev.type == "plan_queued")
@@ -193,11 +246,8 @@ void Executor::run() {
 
 void Executor::handle(const Item& item) {
   SessionExec& s = sessions_[item.session];
-  if (item.type == "update_applied") {
-    const json& st = item.data.value("action_status", json());
-    if (st.is_object() && !st.contains("ignored") && st.value("status", "") == "started")
-      s.started[st.value("plan", "")].insert(st.value("action", 0u));
-  } else if (item.type == "plan_invalidated") {
+  // Which actions run is the Service's (executionView): it survives restarts.
+  if (item.type == "plan_invalidated") {
     if (item.data.value("plan", "") == s.plan) s.reason = item.data.value("reason", "");
   } else if (item.type == "plan_failed" || item.type == "replan_failed") {
     s.replanFailed = true;
@@ -209,13 +259,12 @@ void Executor::refresh(const std::string& id, SessionExec& s) {
   auto view = service_.executionView(id, s.plan);
   if (!s.log || !view || view->plan.empty()) return;
   if (!view->options.is_object() || !view->options.value("execute", false)) return;
-  if (view->plan != s.plan) {
+  bool newPlan = view->plan != s.plan;
+  if (newPlan) {
     s.parsed = parseExecPlan(view->result);
     s.plan = view->plan;
     s.reason.clear();
     s.replanFailed = false;
-    for (auto it = s.started.begin(); it != s.started.end();)
-      it = it->first == s.plan ? std::next(it) : s.started.erase(it);
   }
   s.version = view->version;
   s.goal = view->goal;
@@ -244,14 +293,20 @@ void Executor::refresh(const std::string& id, SessionExec& s) {
   if (!s.versionSent || s.lastPlanSent != s.plan || s.lastState != state || s.lastDone != info.done)
     publishVersion(s, info);
 
-  static const std::set<uint32_t> none;
-  auto st = s.started.find(s.plan);
-  const std::set<uint32_t>& started = st == s.started.end() ? none : st->second;
+  std::set<uint32_t> started;
+  for (uint32_t i = 0; i < view->running.size(); ++i)
+    if (view->running[i]) started.insert(i);
+  // Actions of replaced plans still running: this plan starts from their effects.
+  bool hold = !view->carried.empty();
+  json heldBy = json::array();
+  for (const auto& [plan, action] : view->carried)
+    heldBy.push_back({{"plan", plan}, {"action", action}});
   std::set<std::string> agents;
   for (const auto& [agent, stream] : plan.streams) agents.insert(agent);
   for (const auto& [agent, d] : s.lastSent) agents.insert(agent);
   for (const auto& agent : agents) {
-    AgentDispatch d = computeDispatch(plan, agent, view->done, started, state);
+    AgentDispatch d = computeDispatch(plan, agent, view->done, started, state, hold);
+    d.heldBy = view->carried;
     d.session = id;
     d.plan = s.plan;
     d.version = s.version;
@@ -275,10 +330,12 @@ void Executor::refresh(const std::string& id, SessionExec& s) {
                                 {"ready", ready},
                                 {"running", d.running},
                                 {"remaining", d.remaining},
+                                {"waiting_for", heldBy},
                                 {"dispatch_seq", d.dispatchSeq}});
     for (ExecutionSink* sink : sinks_) sink->dispatch(info, d);
     s.lastSent[agent] = std::move(d);
   }
+  if (tracing_ && newPlan) traceDispatched(id);
 }
 
 void Executor::publishVersion(SessionExec& s, const PlanVersionInfo& info) {

@@ -31,7 +31,19 @@ DOMAINS = {
     "test_bad_samples_rejected": 186,
     "test_execute_over_http_only": 187,
     "test_cleantable_team": 188,
+    "test_running_action_carried": 189,
+    "test_carried_action_fails": 190,
+    "test_restart_running_not_redispatched": 191,
+    "test_break_and_repair_together": 192,
 }
+# C2 carried to P22 by hand: the DWR plan's Take(K1,C2,P12) no longer applies.
+C2_BY_HAND = {"changes": [
+    {"entity": "C2", "attribute": "pile", "value": "P22"},
+    {"entity": "C2", "attribute": "in", "value": "L2"},
+    {"entity": "P12", "attribute": "top", "value": None},
+    {"entity": "P12", "attribute": "contains", "remove": "C2"},
+    {"entity": "P22", "attribute": "top", "value": "C2"},
+    {"entity": "P22", "attribute": "contains", "add": "C2"}]}
 
 
 class Server:
@@ -138,6 +150,20 @@ class Events:
     def of(self, kind):
         with self.lock:
             return [d for e, d in self.events if e == kind]
+
+    def wait(self, kind, predicate=lambda d: True, timeout=15):
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            found = [d for d in self.of(kind) if predicate(d)]
+            if found:
+                return found[-1]
+            time.sleep(0.02)
+        raise AssertionError("no %s event matched; got %s" % (kind, json.dumps(self.of(kind))[-3000:]))
+
+    def dispatch(self, agent, plan):
+        """The last dispatch to `agent` for `plan`."""
+        found = [d for d in self.of("dispatch") if d["agent"] == agent and d["plan"] == plan]
+        return found[-1] if found else None
 
     def close(self):
         self.sock.close()
@@ -424,6 +450,169 @@ class DdsTest(unittest.TestCase):
             self.assertEqual(s["current_plan"]["id"], plan)
             self.assertEqual(s["current_plan"]["actions_done"], s["current_plan"]["actions"])
             self.assertEqual(s["seq"], 2 * s["current_plan"]["actions"])
+        finally:
+            srv.stop()
+
+    # ---- an action still running when its plan is replaced
+
+    def status(self, plan, action, status, *extra):
+        r = self.run_tool("status", "--session", "s2", "--plan", plan, "--action", str(action),
+                          "--status", status, *extra)
+        self.assertEqual(r.returncode, 0, r.stderr)
+
+    def replace_while_take_runs(self, srv, events):
+        """Executes DWR; K1 starts Take(K1,C1,P11) (action 0, reported over DDS); C2 is carried
+        by hand meanwhile, which breaks the plan. Returns (first plan, new plan)."""
+        first = self.execute(srv)
+        events.wait("dispatch", lambda d: d["agent"] == "K1" and d["plan"] == first and d["ready"])
+        self.status(first, 0, "started")
+        events.wait("dispatch", lambda d: d["agent"] == "K1" and d["running"] == [0])
+        r = self.run_tool("update", "--session", "s2", "--source", "tracker", "--source-seq", "1",
+                          "--json", json.dumps(C2_BY_HAND))
+        self.assertEqual(r.returncode, 0, r.stderr)
+        s = srv.wait_session(lambda s: s["current_plan"]["id"] != first and not s["current_plan"]["invalid"])
+        new = s["current_plan"]["id"]
+        # Planned from the world with the running Take done: it is not planned again.
+        actions = [a["name"] + json.dumps(a["args"], separators=(",", ":")) for a in srv.plan(new)["result"]["actions"]]
+        self.assertEqual(actions[0], 'Load["K1","R1","C1"]', actions)
+        self.assertNotIn('Take["K1","C1","P11"]', actions)
+        # Nothing of the new plan starts before the running action ends.
+        for agent in ("R1", "K1", "K2"):
+            d = events.wait("dispatch", lambda d: d["agent"] == agent and d["plan"] == new)
+            self.assertEqual(d["ready"], [], d)
+            self.assertEqual(d["waiting_for"], [{"plan": first, "action": 0}], d)
+        self.assertEqual(s["world"]["K1"]["holding"], None)  # not done yet
+        return first, new
+
+    def test_running_action_carried(self):
+        srv = self.server()
+        try:
+            events = Events(srv)
+            first, new = self.replace_while_take_runs(srv, events)
+            # The state of the running action survives a crash (journal).
+            events.close()
+            srv.stop(signal.SIGKILL)
+            srv = self.server()
+            events = Events(srv)
+            self.assertEqual(srv.session()["current_plan"]["id"], new)
+            d = events.wait("dispatch", lambda d: d["agent"] == "K1" and d["plan"] == new)
+            self.assertEqual((d["ready"], d["waiting_for"]), ([], [{"plan": first, "action": 0}]), d)
+            # Its success (over DDS, naming the replaced plan) is applied to the world once and
+            # the new plan, checked against it, stays current and goes on.
+            self.status(first, 0, "succeeded")
+            applied = events.wait("update_applied", lambda d: (d["action_status"] or {}).get("plan") == first)
+            self.assertEqual(applied["action_status"]["effects_applied"], True, applied)
+            self.assertEqual(applied["action_status"]["carried"], True, applied)
+            s = srv.session()
+            self.assertEqual((s["world"]["K1"]["holding"], s["world"]["P11"]["top"]), ("C1", None))
+            self.assertEqual(s["current_plan"]["id"], new)
+            self.assertFalse(s["current_plan"]["invalid"])
+            d = events.wait("dispatch", lambda d: d["agent"] == "K1" and d["plan"] == new and d["ready"])
+            self.assertEqual([a["name"] for a in d["ready"]], ["Load"])
+            self.assertEqual(d["waiting_for"], [])
+            # Reported again (HTTP): journaled, not applied.
+            status, body = srv.request("POST", "/v1/sessions/s2/updates", {
+                "action_status": {"plan": first, "action": 0, "status": "succeeded"}})
+            self.assertEqual(status, 200, body)
+            self.assertEqual(body["action_status"]["effects_applied"], False, body)
+            self.assertEqual(body["action_status"]["ignored"], "not the current plan")
+            self.assertEqual(events.of("plan_invalidated")[-1:], [], events.of("plan_invalidated"))
+            team = [self.agent(a) for a in ("R1", "K1", "K2")]
+            self.finish(team)
+            s = srv.session()
+            self.assertTrue(goal_reached(s), s["world"])
+            self.assertEqual(s["current_plan"]["id"], new)
+            events.close()
+        finally:
+            srv.stop()
+
+    def test_carried_action_fails(self):
+        srv = self.server()
+        try:
+            events = Events(srv)
+            first, new = self.replace_while_take_runs(srv, events)
+            # The new plan assumed the Take: its failure invalidates it and a new version is
+            # planned from the world as it is (C1 still on P11).
+            self.status(first, 0, "failed", "--reason", "gripper slipped")
+            inv = events.wait("plan_invalidated", lambda d: d["plan"] == new)
+            self.assertEqual(inv["reason"], "an action failed")
+            s = srv.wait_session(lambda s: s["current_plan"]["id"] not in (first, new)
+                                 and not s["current_plan"]["invalid"])
+            third = s["current_plan"]["id"]
+            self.assertEqual(srv.plan(third)["replaces"], new)
+            actions = [a["name"] + json.dumps(a["args"], separators=(",", ":")) for a in srv.plan(third)["result"]["actions"]]
+            self.assertEqual(actions[0], 'Take["K1","C1","P11"]', actions)
+            self.assertEqual(s["world"]["P11"]["top"], "C1")
+            team = [self.agent(a) for a in ("R1", "K1", "K2")]
+            self.finish(team)
+            s = srv.session()
+            self.assertTrue(goal_reached(s), s["world"])
+            self.assertEqual(s["current_plan"]["id"], third)
+            events.close()
+        finally:
+            srv.stop()
+
+    def test_restart_running_not_redispatched(self):
+        srv = self.server()
+        try:
+            events = Events(srv)
+            plan = self.execute(srv)
+            events.wait("dispatch", lambda d: d["agent"] == "K1" and d["plan"] == plan and d["ready"])
+            self.status(plan, 0, "started")
+            events.wait("dispatch", lambda d: d["agent"] == "K1" and d["running"] == [0])
+            events.close()
+            srv.stop(signal.SIGKILL)
+            srv = self.server()
+            # A late watcher gets K1's dispatch after the restart: Take is running, not ready.
+            r = self.run_tool("--timeout-ms", "5000", "watch", "--session", "s2", "--agent", "K1",
+                              "--topics", "dispatch", "--count", "1")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            d = json.loads(r.stdout.splitlines()[0])
+            self.assertEqual((d["plan"], d["ready"], d["running"]), (plan, [], [0]), d)
+            events = Events(srv)
+            self.status(plan, 0, "succeeded")
+            s = srv.wait_session(lambda s: s["current_plan"]["actions_done"] == 1)
+            self.assertEqual(s["world"]["K1"]["holding"], "C1")
+            self.assertEqual(s["seq"], 2)
+            d = events.wait("dispatch", lambda d: d["agent"] == "K1" and d["ready"])
+            self.assertEqual([a["name"] for a in d["ready"]], ["Load"])
+            # No dispatch after the restart offered Take again.
+            self.assertFalse([d for d in events.of("dispatch") if 0 in [a["id"] for a in d["ready"]]])
+            team = [self.agent(a) for a in ("R1", "K1", "K2")]
+            self.finish(team)
+            self.assertTrue(goal_reached(srv.session()))
+            events.close()
+        finally:
+            srv.stop()
+
+    def test_break_and_repair_together(self):
+        """An update that breaks the plan and one that repairs it, published together (one
+        group, or not): the plan is replanned either way, as when they come one by one."""
+        srv = self.server()
+        try:
+            events = Events(srv)
+            first = self.execute(srv)
+            srv.wait_session(lambda s: s["current_plan"] is not None)
+            lines = [{"topic": "update", "session": "s2", "source": "tracker", "source_seq": 1,
+                      "changes": [{"entity": "R1", "attribute": "at", "value": "L2"},
+                                  {"entity": "L1", "attribute": "occupied", "value": False},
+                                  {"entity": "L2", "attribute": "occupied", "value": True}]},
+                     {"topic": "update", "session": "s2", "source": "tracker", "source_seq": 2,
+                      "changes": [{"entity": "R1", "attribute": "at", "value": "L1"},
+                                  {"entity": "L1", "attribute": "occupied", "value": True},
+                                  {"entity": "L2", "attribute": "occupied", "value": False}]}]
+            r = subprocess.run(self.tool("publish"), input="\n".join(json.dumps(l) for l in lines),
+                               capture_output=True, text=True, timeout=20)
+            self.assertEqual(r.returncode, 0, r.stderr)
+            inv = events.wait("plan_invalidated", lambda d: d["plan"] == first)
+            self.assertIn("no longer applicable", inv["reason"])
+            s = srv.wait_session(lambda s: s["current_plan"]["id"] != first and not s["current_plan"]["invalid"])
+            self.assertEqual(s["seq"], 2)
+            self.assertEqual(s["world"]["R1"]["at"], "L1")
+            # The new version was planned from the broken world (R1 at L2) or, if it arrived
+            # after the repair, invalidated in turn: the current one fits the repaired world.
+            self.assertGreaterEqual(len(events.of("plan_invalidated")), 1)
+            events.close()
         finally:
             srv.stop()
 

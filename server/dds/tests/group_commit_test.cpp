@@ -4,7 +4,10 @@
 #include <unistd.h>
 
 #include <boost/asio/io_context.hpp>
+#include <chrono>
 #include <filesystem>
+#include <mutex>
+#include <thread>
 
 #include "hatp/server/service.hpp"
 
@@ -93,4 +96,113 @@ TEST(GroupCommit, UnknownSessionAnswersEach) {
   ASSERT_EQ(rs.size(), 2u);
   EXPECT_EQ(rs[0].status, 404);
   EXPECT_EQ(rs[1].status, 404);
+}
+
+namespace {
+
+// step needs X.ok: setting it false breaks the plan [step], true repairs it; from a broken
+// world the plan is [fix, step], which the repaired world does not break.
+const char* kGate =
+    R"(factdatabase { define entityAttributes Agent { dynamic atom int n; dynamic atom bool ok; }
+X = new Agent; X.ok = true; }
+HTN {
+  action fix(Agent X) { preconditions {}; effects { X.ok = true; }; }
+  action step(Agent X) { preconditions { X.ok == true; }; effects { X.n = X.n + 1; }; }
+  method Do(Agent X) {
+    { preconditions { X.ok == true; }; subtasks { 1: step(X); }; }
+    { preconditions { X.ok == false; }; subtasks { 1: fix(X); 2: step(X) > 1; }; }
+  }
+})";
+
+json setOk(bool v, int64_t sourceSeq) {
+  return {{"source", "tracker"},
+          {"source_seq", sourceSeq},
+          {"changes", {{{"entity", "X"}, {"attribute", "ok"}, {"value", v}}}}};
+}
+
+// A session of kGate executing the plan for "Do(X)"; its event types (as they are published).
+struct Gate {
+  boost::asio::io_context io;
+  Service s{io, openMemoryStore(), ServiceConfig{}};
+  std::string sid;
+  std::mutex mutex;
+  std::vector<std::string> types;
+  std::vector<json> data;
+  Gate() {
+    Response d = call(s, "POST", "/v1/domains", {{"name", "gate"}, {"source", kGate}});
+    EXPECT_EQ(d.status, 201) << d.body.dump();
+    sid = call(s, "POST", "/v1/sessions", {{"domain", d.body["id"]}}).body["id"];
+    std::vector<Event> backlog;
+    s.events(sid)->subscribe(
+        0,
+        [this](const Event& e) {
+          std::lock_guard lock(mutex);
+          types.push_back(e.type);
+          data.push_back(e.data);
+        },
+        backlog);
+    Response p = call(s, "POST", "/v1/sessions/" + sid + "/execute", {{"goal", "Do(X)"}});
+    EXPECT_EQ(p.status, 202) << p.body.dump();
+    waitFor("plan_found", 1);
+  }
+  size_t count(const std::string& type) {
+    std::lock_guard lock(mutex);
+    return std::count(types.begin(), types.end(), type);
+  }
+  void waitFor(const std::string& type, size_t n) {
+    for (int i = 0; i < 500 && count(type) < n; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    ASSERT_GE(count(type), n) << type;
+  }
+  // The updates, invalidations and replans queued, in order (the worker's own events come
+  // whenever it runs).
+  std::vector<std::string> outcome() {
+    std::lock_guard lock(mutex);
+    std::vector<std::string> out;
+    for (const auto& t : types)
+      if (t == "update_applied" || t == "plan_invalidated" || t == "plan_queued") out.push_back(t);
+    out.erase(out.begin(), std::find(out.begin(), out.end(), "update_applied"));
+    return out;
+  }
+};
+
+}  // namespace
+
+// "Break then repair" in one group: the plan is checked after each update, as when they come
+// one by one, so the break invalidates the plan and a new version is planned from the world
+// the break left (the repair arrives while it is planned and does not break it).
+TEST(GroupCommit, BreakThenRepairReplansLikeOneByOne) {
+  Gate one, group;
+  ASSERT_EQ(call(one.s, "POST", "/v1/sessions/" + one.sid + "/updates", setOk(false, 1)).status,
+            200);
+  ASSERT_EQ(call(one.s, "POST", "/v1/sessions/" + one.sid + "/updates", setOk(true, 2)).status,
+            200);
+  std::vector<Response> rs = group.s.updateGroup(group.sid, {setOk(false, 1), setOk(true, 2)});
+  ASSERT_EQ(rs.size(), 2u);
+  EXPECT_EQ(rs[0].body["seq"], 1);
+  EXPECT_EQ(rs[1].body["seq"], 2);
+  for (Gate* g : {&one, &group}) {
+    g->waitFor("plan_found", 2);
+    g->waitFor("replanned", 1);
+    EXPECT_EQ(g->count("plan_invalidated"), 1u);
+    Response sess = call(g->s, "GET", "/v1/sessions/" + g->sid);
+    EXPECT_EQ(sess.body["current_plan"]["version"], 2) << sess.body.dump();
+    EXPECT_EQ(sess.body["current_plan"]["invalid"], false);
+    EXPECT_EQ(sess.body["world"]["X"]["ok"], true);
+  }
+  // Same events in the same order: the invalidation (and the replan's queueing) right after
+  // the update that broke the plan.
+  std::vector<std::string> expected = {"update_applied", "plan_invalidated", "plan_queued",
+                                       "update_applied"};
+  std::vector<std::string> a = one.outcome(), b = group.outcome();
+  ASSERT_GE(a.size(), 4u);
+  ASSERT_GE(b.size(), 4u);
+  EXPECT_EQ(std::vector<std::string>(a.begin(), a.begin() + 4), expected);
+  EXPECT_EQ(std::vector<std::string>(b.begin(), b.begin() + 4), expected);
+  {
+    std::lock_guard lock(group.mutex);
+    auto it = std::find(group.types.begin(), group.types.end(), "plan_invalidated");
+    EXPECT_EQ(group.data[it - group.types.begin()]["reason"],
+              "action 0 (step) no longer applicable in the world");
+  }
 }

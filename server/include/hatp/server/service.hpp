@@ -109,8 +109,9 @@ class Service {
   // valid against update_request (same ordering, deduplication, journal, events, replanning).
   Response update(const std::string& sessionId, const nlohmann::json& body);
   // Group commit: the updates one after the other, as `update` would (each its own sequence
-  // number, deduplication, journal entry and event), journaled in one transaction; the plan
-  // is checked once, after the last. One answer per body.
+  // number, deduplication, journal entry and event, the plan checked after each, invalidation
+  // and replan after the update that caused it), journaled in one transaction. One answer per
+  // body.
   std::vector<Response> updateGroup(const std::string& sessionId,
                                     const std::vector<nlohmann::json>& bodies);
   // The plan a session executes, as the execution layer needs it. `result` (the plan job's
@@ -120,6 +121,10 @@ class Service {
     int version = 0;
     bool invalid = false, replanPending = false;
     std::vector<bool> done;
+    std::vector<bool> running;  // reported started, not ended (survives restarts: journaled)
+    // Started actions of replaced plans, not ended: the plan assumes their effects, so nothing
+    // of it is to be started before they end.
+    std::vector<std::pair<std::string, uint32_t>> carried;
     nlohmann::json options, result;
   };
   std::optional<ExecutionView> executionView(const std::string& sessionId,
@@ -172,6 +177,16 @@ class Service {
   // jobJson as an answer; a finished job's result is spliced in from its serialized text.
   Response jobResponse(const Job& job) const;
   void checkPlanStillValid(const std::shared_ptr<Session>& s, const std::string& reason);
+  struct Invalidation;
+  // Under the session's lock: checks the current plan (remaining actions replayed after the
+  // running actions of replaced plans) and marks it invalid; what to announce and replan then.
+  std::unique_ptr<Invalidation> planCheck(Session& s, const std::string& reason);
+  // Outside the lock: announces the invalidation and submits the new version.
+  void replan(const std::shared_ptr<Session>& s, std::unique_ptr<Invalidation> inv);
+  // Applies the effects of the session's running actions to `world` and `beliefs`: those of
+  // replaced plans, and with `current` those of the current plan too.
+  void assumeRunning(Session& s, State& world, const std::map<EntityId, State*>& beliefs,
+                     bool current);
   std::string newId(char prefix);
   std::shared_ptr<const Model> cachedModel(const std::string& key);
   void cacheModel(const std::string& key, std::shared_ptr<const Model> model);

@@ -11,6 +11,7 @@
 //
 // Threads: event listeners only queue; one thread of the executor reads the Service and
 // publishes. Agents get a dispatch only when what they should do changes.
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <map>
@@ -61,19 +62,22 @@ struct AgentDispatch {
   int version = 0;
   ExecState state = ExecState::Executing;
   std::vector<uint32_t> ready, running;
+  // Running actions of replaced plans (plan, action): nothing is ready before they end.
+  std::vector<std::pair<std::string, uint32_t>> heldBy;
   uint32_t remaining = 0;
   int64_t dispatchSeq = 0;
   int64_t timestampNs = 0;
   bool sameWork(const AgentDispatch& o) const {
     return plan == o.plan && version == o.version && state == o.state && ready == o.ready &&
-           running == o.running && remaining == o.remaining;
+           running == o.running && remaining == o.remaining && heldBy == o.heldBy;
   }
 };
 
-// What one agent should do in `plan` (pure: tests and the executor use it).
+// What one agent should do in `plan` (pure: tests and the executor use it). With `hold`
+// (actions of a replaced plan still run, and the plan assumes their effects), nothing is ready.
 AgentDispatch computeDispatch(const ExecPlan& plan, const std::string& agent,
                               const std::vector<bool>& done, const std::set<uint32_t>& started,
-                              ExecState state);
+                              ExecState state, bool hold = false);
 
 class ExecutionSink {
  public:
@@ -106,7 +110,6 @@ class Executor {
     std::string replaces, goal, reason;
     bool replanFailed = false;  // a plan job failed since this plan became current
     int version = 0;
-    std::map<std::string, std::set<uint32_t>> started;  // per plan id
     bool versionSent = false;
     ExecState lastState = ExecState::Executing;
     std::vector<uint32_t> lastDone;
@@ -119,6 +122,19 @@ class Executor {
     std::string type;  // event type, "" to refresh only
     nlohmann::json data;
   };
+  // HATP_EXEC_TRACE=1: when each step of a replan was published (the listeners run on the
+  // publishing thread), from the update that broke the plan to the new version's dispatch;
+  // a summary per step is logged at stop().
+  using Clock = std::chrono::steady_clock;
+  struct Trace {
+    Clock::time_point applied, invalidated, queued, started, found;
+    bool active = false;
+  };
+  bool tracing_ = false;
+  std::map<std::string, Trace> traces_;                 // per session, guarded by mutex_
+  std::map<std::string, std::vector<double>> stepsMs_;  // executor thread only
+  void traceEvent(const std::string& session, const std::string& type);
+  void traceDispatched(const std::string& session);
 
   void watch(const std::string& session, std::shared_ptr<server::EventLog> log);
   void run();
