@@ -4,66 +4,33 @@ drive it over real HTTP. Usage: integration_test.py PATH_TO_HATPD [unittest args
 import http.client
 import json
 import os
-import shutil
 import signal
 import socket
-import subprocess
 import sys
-import tempfile
 import threading
 import time
 import unittest
 
+from hatpd_process import Hatpd
+from shared_domains import LOOP_DOMAIN
+
 HATPD = None
+EXAMPLES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "examples")
+
+
+def example(*parts):
+    with open(os.path.join(EXAMPLES, *parts)) as f:
+        return f.read()
+
 
 DWR_GOAL = "Transport(C1,P21); Transport(C2,P22)"
 
-LOOP_DOMAIN = """
-factdatabase { define entityAttributes Agent { dynamic atom int n; } X = new Agent; }
-HTN {
-  action step(Agent X) { preconditions {}; effects { X.n = X.n + 1; }; }
-  method Forever(Agent X) { goal { false; };
-    { preconditions {}; subtasks { 1: step(X); 2: Forever(X) > 1; }; }
-    { preconditions {}; subtasks { 1: step(X); 2: step(X) > 1; 3: Forever(X) > 2; }; } }
-}
-"""
 
+class Server(Hatpd):
+    """hatpd (hatpd_process.Hatpd) with HTTP requests."""
 
-class Server:
     def __init__(self, *extra, data_dir=None):
-        self.data_dir = data_dir or tempfile.mkdtemp(prefix="hatpd-test-")
-        self.extra = list(extra)
-        self.proc = None
-        self.port = None
-
-    def start(self):
-        port_file = os.path.join(self.data_dir, "port")
-        if os.path.exists(port_file):
-            os.unlink(port_file)
-        self.log = open(os.path.join(self.data_dir, "log.txt"), "a")
-        self.proc = subprocess.Popen(
-            [HATPD, "--listen", "127.0.0.1:0", "--data-dir", self.data_dir, "--port-file", port_file] + self.extra,
-            stdout=self.log, stderr=subprocess.STDOUT)
-        deadline = time.time() + 20
-        while time.time() < deadline:
-            if os.path.exists(port_file):
-                with open(port_file) as f:
-                    text = f.read().strip()
-                if text:
-                    self.port = int(text)
-                    return self
-            if self.proc.poll() is not None:
-                raise RuntimeError("hatpd exited: " + open(os.path.join(self.data_dir, "log.txt")).read())
-            time.sleep(0.02)
-        raise RuntimeError("hatpd did not start")
-
-    def stop(self, sig=signal.SIGTERM):
-        code = None
-        if self.proc and self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            code = self.proc.wait(timeout=20)
-        self.log.close()
-        return code
+        super().__init__(HATPD, *extra, data_dir=data_dir, prefix="hatpd-test-")
 
     def request(self, method, path, body=None, headers=None, raw=None, timeout=30):
         conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=timeout)
@@ -166,8 +133,7 @@ class ServerTest(unittest.TestCase):
 
     @classmethod
     def tearDownClass(cls):
-        cls.server.stop()
-        shutil.rmtree(cls.server.data_dir, ignore_errors=True)
+        cls.server.cleanup()
 
     def new_dwr_session(self):
         s = self.server
@@ -179,9 +145,7 @@ class ServerTest(unittest.TestCase):
 
     @staticmethod
     def dwr_state():
-        here = os.path.dirname(os.path.abspath(__file__))
-        with open(os.path.join(here, "..", "..", "examples", "dwr", "problem.hatp")) as f:
-            return f.read()
+        return example("dwr", "problem.hatp")
 
     def test_health_and_version(self):
         status, body, _ = self.server.request("GET", "/v1/health")
@@ -243,9 +207,7 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(status, 404)
 
     def test_stateless_plan_matches_cli_shape(self):
-        here = os.path.dirname(os.path.abspath(__file__))
-        with open(os.path.join(here, "..", "..", "examples", "dwr", "dwr.hatp")) as f:
-            domain = f.read()
+        domain = example("dwr", "dwr.hatp")
         status, body, _ = self.server.request("POST", "/v1/plan", {"domain": domain, "state": self.dwr_state(), "goal": DWR_GOAL})
         self.assertEqual(status, 200, body)
         for key in ("status", "cost", "actions", "tree", "stats"):
@@ -289,12 +251,8 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(body["error"]["details"]["path"], "/options/social_rules/add")
 
     def test_stateless_plan_with_added_rule(self):
-        here = os.path.dirname(os.path.abspath(__file__))
-        ex = os.path.join(here, "..", "..", "examples", "cleantable")
-        with open(os.path.join(ex, "cleantable.hatp")) as f:
-            domain = f.read()
-        with open(os.path.join(ex, "problem.hatp")) as f:
-            state = f.read()
+        domain = example("cleantable", "cleantable.hatp")
+        state = example("cleantable", "problem.hatp")
         req = {"domain": domain, "state": state, "goal": "CleanTable(TABLE1)", "options": {"social_rules": {"disable": "*"}}}
         status, body, _ = self.server.request("POST", "/v1/plan", req)
         self.assertEqual(status, 200, body)
@@ -520,8 +478,7 @@ class ServerTest(unittest.TestCase):
             st, _, _ = server.request("GET", "/v1/sessions/" + sess2["id"])
             self.assertEqual(st, 404)
         finally:
-            server.stop()
-            shutil.rmtree(server.data_dir, ignore_errors=True)
+            server.cleanup()
 
 
 class LimitsTest(unittest.TestCase):
@@ -536,8 +493,7 @@ class LimitsTest(unittest.TestCase):
         t0 = time.time()
         self.assertEqual(server.stop(signal.SIGTERM), 0)
         self.assertLess(time.time() - t0, 5)
-        with open(os.path.join(server.data_dir, "log.txt")) as f:
-            self.assertIn("stopped", f.read())
+        self.assertIn("stopped", server.log_text())
         # Both jobs are on record as cancelled after the restart.
         server.start()
         try:
@@ -545,7 +501,7 @@ class LimitsTest(unittest.TestCase):
                 st, plan, _ = server.request("GET", "/v1/plans/" + job["id"])
                 self.assertEqual(plan["status"], "cancelled", plan)
         finally:
-            server.stop()
+            server.cleanup()
 
     def test_bearer_token(self):
         env_token = "s3cret"
@@ -560,7 +516,7 @@ class LimitsTest(unittest.TestCase):
             self.assertEqual(st, 200)
         finally:
             del os.environ["HATPD_TOKEN"]
-            server.stop()
+            server.cleanup()
 
     def test_queue_full_and_per_session_limit(self):
         server = Server("--no-defaults", "--workers", "1", "--max-queue", "1", "--max-jobs-per-session", "2").start()
@@ -582,7 +538,7 @@ class LimitsTest(unittest.TestCase):
             self.assertEqual(st, 503)
             self.assertEqual(body["error"]["code"], "queue_full")
         finally:
-            server.stop()
+            server.cleanup()
 
 
 if __name__ == "__main__":

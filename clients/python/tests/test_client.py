@@ -2,19 +2,19 @@
 """Tests of the Python client against a real hatpd started on an ephemeral port.
 Usage: test_client.py PATH_TO_HATPD [unittest args] (or HATPD=... in the environment)."""
 import os
-import shutil
-import subprocess
 import sys
-import tempfile
 import time
 import unittest
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..")
+sys.path.insert(0, os.path.join(ROOT, "clients", "python"))
+sys.path.insert(0, os.path.join(ROOT, "server", "tests"))
 
 from hatp_client import Client, Event, HatpError, TransportError  # noqa: E402
+from hatpd_process import Hatpd as HatpdProcess  # noqa: E402
+from shared_domains import LOOP_DOMAIN as LOOP  # noqa: E402
 
 HATPD = os.environ.get("HATPD")
-ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..")
 with open(os.path.join(ROOT, "examples", "dwr", "problem.hatp")) as f:
     DWR_STATE = f.read()
 DWR_GOAL = "Transport(C1,P21); Transport(C2,P22)"
@@ -26,54 +26,23 @@ MOVE_R1 = [
 ]
 COUNTER = ("factdatabase { define entityAttributes Agent { dynamic atom int n; } X = new Agent; }\n"
            "HTN { action step(Agent X) { preconditions {}; effects { X.n = X.n + 1; }; } }")
-LOOP = """
-factdatabase { define entityAttributes Agent { dynamic atom int n; } X = new Agent; }
-HTN {
-  action step(Agent X) { preconditions {}; effects { X.n = X.n + 1; }; }
-  method Forever(Agent X) { goal { false; };
-    { preconditions {}; subtasks { 1: step(X); 2: Forever(X) > 1; }; }
-    { preconditions {}; subtasks { 1: step(X); 2: step(X) > 1; 3: Forever(X) > 2; }; } }
-}
-"""
 
 
-class Hatpd:
-    def __init__(self, *extra, env=None):
-        self.dir = tempfile.mkdtemp(prefix="hatp-pyclient-")
-        port_file = os.path.join(self.dir, "port")
-        self.log = open(os.path.join(self.dir, "log.txt"), "w")
-        self.proc = subprocess.Popen(
-            [HATPD, "--listen", "127.0.0.1:0", "--data-dir", self.dir, "--port-file", port_file,
-             "--heartbeat-ms", "500"] + list(extra),
-            stdout=self.log, stderr=subprocess.STDOUT, env=env)
-        deadline = time.time() + 20
-        while time.time() < deadline:
-            if os.path.exists(port_file):
-                with open(port_file) as f:
-                    self.url = "http://127.0.0.1:%s" % f.read().strip()
-                return
-            if self.proc.poll() is not None:
-                raise RuntimeError("hatpd exited: " + open(os.path.join(self.dir, "log.txt")).read())
-            time.sleep(0.02)
-        raise RuntimeError("hatpd did not start")
-
-    def stop(self):
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            self.proc.wait(timeout=20)
-        self.log.close()
-        shutil.rmtree(self.dir, ignore_errors=True)
+def start_hatpd(*extra, env=None):
+    """hatpd on an ephemeral port with a temporary data directory; cleanup() stops it."""
+    return HatpdProcess(HATPD, "--heartbeat-ms", "500", *extra, env=env,
+                        prefix="hatp-pyclient-").start()
 
 
 class ClientTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.server = Hatpd()
+        cls.server = start_hatpd()
         cls.c = Client(cls.server.url, timeout=20)
 
     @classmethod
     def tearDownClass(cls):
-        cls.server.stop()
+        cls.server.cleanup()
 
     def new_dwr_session(self, name):
         """A fresh DWR session (the default one is shared with other tests)."""
@@ -295,7 +264,7 @@ class ClientTest(unittest.TestCase):
 class AuthTest(unittest.TestCase):
     def test_bearer_token(self):
         env = dict(os.environ, HATPD_TOKEN="s3cret")
-        server = Hatpd("--no-defaults", env=env)
+        server = start_hatpd("--no-defaults", env=env)
         try:
             with self.assertRaises(HatpError) as cm:
                 Client(server.url).list_sessions()
@@ -312,7 +281,7 @@ class AuthTest(unittest.TestCase):
                 list(Client(server.url).events(s["id"]))
             self.assertEqual(cm.exception.status, 401)
         finally:
-            server.stop()
+            server.cleanup()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,138 @@
+"""A real hatpd for tests, as a process: started on an ephemeral port (--listen 127.0.0.1:0)
+with a data directory (a fresh temporary one unless given), ready once it has written its port
+file, stopped by its PID with SIGTERM (SIGKILL when it has not exited after `grace` seconds).
+Its output goes to <data_dir>/log.txt, appended across restarts.
+
+    from hatpd_process import Hatpd
+    server = Hatpd(path_to_hatpd, "--no-defaults").start()
+    server.port, server.url, server.log_text()
+    server.stop(signal.SIGKILL); server.start()   # a crash, then a restart on the same data
+    server.stop()                                 # the exit code (0: a clean SIGTERM exit)
+    server.cleanup()                              # stops it, removes a temporary data dir
+
+`with Hatpd(...) as server:` starts it and cleans up. A process left running when the test
+program ends is killed."""
+import atexit
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+import time
+
+_running = set()
+
+
+@atexit.register
+def _kill_leftovers():
+    for server in list(_running):
+        server._signal(signal.SIGKILL)
+
+
+class Hatpd:
+    def __init__(self, binary, *extra, data_dir=None, env=None, prefix="hatpd-test-",
+                 start_timeout=20):
+        if not binary:
+            raise ValueError("no hatpd binary given")
+        self.binary = binary
+        self.extra = [str(a) for a in extra]
+        self.env = env
+        self.temporary = data_dir is None
+        self.data_dir = data_dir if data_dir is not None else tempfile.mkdtemp(prefix=prefix)
+        self.port_file = os.path.join(self.data_dir, "port")
+        self.log_path = os.path.join(self.data_dir, "log.txt")
+        self.start_timeout = start_timeout
+        self.proc = None
+        self.port = None
+        self.url = None
+        self._log = None
+
+    def start(self):
+        """Starts it and waits for its port; raises RuntimeError (with the log) if it exits
+        first or does not answer within start_timeout seconds."""
+        if self.running():
+            raise RuntimeError("hatpd is already running (pid %d)" % self.proc.pid)
+        if os.path.exists(self.port_file):
+            os.unlink(self.port_file)
+        self.port = self.url = None
+        self._log = open(self.log_path, "a")
+        self.proc = subprocess.Popen(
+            [self.binary, "--listen", "127.0.0.1:0", "--data-dir", self.data_dir,
+             "--port-file", self.port_file] + self.extra,
+            stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT, env=self.env)
+        _running.add(self)
+        deadline = time.time() + self.start_timeout
+        while time.time() < deadline:
+            port = self._read_port()
+            if port:
+                self.port = port
+                self.url = "http://127.0.0.1:%d" % port
+                return self
+            if self.proc.poll() is not None:
+                self._closed()
+                raise RuntimeError("hatpd exited with %s before listening: %s"
+                                   % (self.proc.returncode, self.log_text()))
+            time.sleep(0.02)
+        self.stop(signal.SIGKILL)
+        raise RuntimeError("hatpd did not write its port within %g s: %s"
+                           % (self.start_timeout, self.log_text()))
+
+    def _read_port(self):
+        try:
+            with open(self.port_file) as f:
+                text = f.read().strip()
+        except FileNotFoundError:
+            return None
+        return int(text) if text.isdigit() else None  # not yet written in full
+
+    def running(self):
+        return self.proc is not None and self.proc.poll() is None
+
+    def _signal(self, sig):
+        if self.running():
+            try:
+                os.kill(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def stop(self, sig=signal.SIGTERM, grace=20):
+        """Sends `sig` to the process and waits for it; SIGKILL after `grace` seconds. Returns
+        the exit code (negative: the signal that ended it), None if it was not running."""
+        if self.proc is None:
+            return None
+        code = self.proc.returncode
+        if self.running():
+            self._signal(sig)
+            try:
+                code = self.proc.wait(timeout=grace)
+            except subprocess.TimeoutExpired:
+                self._signal(signal.SIGKILL)
+                code = self.proc.wait()
+        self._closed()
+        return code
+
+    def _closed(self):
+        _running.discard(self)
+        if self._log:
+            self._log.close()
+            self._log = None
+
+    def log_text(self):
+        try:
+            with open(self.log_path) as f:
+                return f.read()
+        except FileNotFoundError:
+            return ""
+
+    def cleanup(self):
+        """Stops it (SIGTERM) and removes the data directory if it made it."""
+        self.stop()
+        if self.temporary:
+            shutil.rmtree(self.data_dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.cleanup()
+        return False
