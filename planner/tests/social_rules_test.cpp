@@ -756,50 +756,13 @@ HTN {
 )";
 
 std::string randomProblem(int agents, int locs, int objs) {
-  std::string s = "K1 = new Clock;\nK1.t = 0;\n";
-  for (int i = 1; i <= agents; ++i) s += "A" + std::to_string(i) + " = new Agent;\n";
-  for (int i = 1; i <= locs; ++i) s += "L" + std::to_string(i) + " = new Loc;\n";
-  for (int i = 1; i <= objs; ++i) s += "O" + std::to_string(i) + " = new Obj;\n";
-  for (int i = 1; i <= agents; ++i)
-    s += "A" + std::to_string(i) + ".at = L" + std::to_string((i - 1) % locs + 1) + ";\nA" +
-         std::to_string(i) + ".speed = " + std::to_string(i % 3 + 1) + ";\n";
-  for (int i = 1; i <= objs; ++i) {
-    std::string l = "L" + std::to_string((i * 7) % locs + 1);
-    s += "O" + std::to_string(i) + ".loc = " + l + ";\n" + l + ".items <<= O" + std::to_string(i) +
-         ";\n";
-  }
-  return s;
+  return "K1 = new Clock;\nK1.t = 0;\n" + randomEntities(agents, locs, objs) +
+         randomFacts(agents, locs, objs);
 }
 
+// The clock always ticks: kept rare.
 Plan randomPlan(const Model& m, size_t length, std::mt19937& rng) {
-  Plan p;
-  State s(m);
-  Evaluator ev(m, s);
-  std::vector<Value> frame;
-  for (size_t step = 0; step < length; ++step) {
-    for (int attempt = 0; attempt < 2000; ++attempt) {
-      uint32_t id = std::uniform_int_distribution<uint32_t>(0, m.actions.size() - 1)(rng);
-      const ActionSchema& a = m.actions[id];
-      if (a.name == "Tick" && std::uniform_int_distribution<int>(0, 5)(rng) != 0) continue;
-      PlanAction pa;
-      pa.action = id;
-      for (const ParamInfo& param : a.params) {
-        const auto& members = m.types[param.type.entityType].members;
-        pa.args.push_back(
-            members[std::uniform_int_distribution<size_t>(0, members.size() - 1)(rng)]);
-      }
-      frame.assign(std::max<size_t>(a.frameSize, pa.args.size()), kNull);
-      std::copy(pa.args.begin(), pa.args.end(), frame.begin());
-      if (!ev.test(a.precondition, frame.data())) continue;
-      pa.cost = ev.number(a.cost, frame.data(), 1);
-      pa.duration = ev.number(a.duration, frame.data(), 1);
-      ev.applyEffects(a.effectsBegin, a.effectsEnd, frame.data());
-      p.cost += pa.cost;
-      p.actions.push_back(std::move(pa));
-      break;
-    }
-  }
-  return p;
+  return test::randomPlan(m, length, rng, {"Tick"}, 6);
 }
 
 TEST(SocialRules, PrefixMeasuresOnRandomPlans) {
