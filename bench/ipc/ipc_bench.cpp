@@ -17,6 +17,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -44,6 +45,7 @@ struct Outcome {
   long peakKb = -1;      // the child's peak resident memory
   long actions = -1;
   unsigned long long nodes = 0;
+  std::string counters;  // the search's prune counters, "loop/ancestor/cache/restarts"
   std::string message;
 };
 
@@ -54,7 +56,10 @@ struct Config {
   bool ancestors = true;
   uint32_t failureCache = 1u << 20;
   bool indexedBindings = true;
+  bool deferBindings = true;
   uint32_t depthLimit = 100000;
+  int64_t restartNodes = -1;  // -1: the HDDL default
+  uint64_t nodeLimit = 0;     // 0: none
 };
 
 std::string readFile(const fs::path& p) {
@@ -99,7 +104,7 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
 // ------------------------------------------------------------------ the child
 
 // Runs one problem and writes one line to `fd`:
-// "status\tms\tsearch_ms\tverify_ms\tactions\tnodes\tmessage".
+// "status\tms\tsearch_ms\tverify_ms\tactions\tnodes\tcounters\tmessage".
 [[noreturn]] void child(const Problem& p, const Config& c, int fd) {
   rlimit mem{static_cast<rlim_t>(c.memoryMb) << 20, static_cast<rlim_t>(c.memoryMb) << 20};
   setrlimit(RLIMIT_AS, &mem);
@@ -113,6 +118,7 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
   double searchMs = -1, plannerMs = -1, verifyMs = -1;
   long actions = -1;
   unsigned long long nodes = 0;
+  std::string counters = "-";
   auto since = [](std::chrono::steady_clock::time_point t) {
     return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
   };
@@ -138,9 +144,14 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
     o.pruneRepeatedAncestors = c.ancestors;
     o.failureCacheEntries = c.failureCache;
     o.indexedBindings = c.indexedBindings;
+    o.deferBindings = c.deferBindings;
+    if (c.restartNodes >= 0) o.restartNodes = static_cast<uint32_t>(c.restartNodes);
+    if (c.nodeLimit > 0) o.nodeLimit = c.nodeLimit;
     hatp::SearchResult r = hatp::search(*problem.model, state, problem.goal, o);
     searchMs = r.stats.milliseconds;
     nodes = r.stats.nodes;
+    counters = std::to_string(r.stats.loopPrunes) + "/" + std::to_string(r.stats.ancestorPrunes) +
+               "/" + std::to_string(r.stats.cacheHits) + "/" + std::to_string(r.stats.restarts);
     if (r.plan) {
       // The plan as the community reads it, checked by the project's verifier.
       std::string ipc = hatp::planToIpc(*problem.model, *r.plan);
@@ -153,7 +164,7 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
       message = v.valid ? std::string(hatp::statusName(r.status)) : v.violation;
     } else if (r.status == hatp::PlanStatus::LimitNoPlan) {
       status = "timeout";
-      message = r.stats.depthBoundHit ? "depth bound" : "time limit";
+      message = r.stats.depthBoundHit ? "depth bound" : "search limit";
     } else if (r.status == hatp::PlanStatus::Error) {
       status = "error";
       message = r.error;
@@ -181,7 +192,7 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
   (void)start;
   std::string line = status + "\t" + std::to_string(plannerMs) + "\t" + std::to_string(searchMs) +
                      "\t" + std::to_string(verifyMs) + "\t" + std::to_string(actions) + "\t" +
-                     std::to_string(nodes) + "\t" + message + "\n";
+                     std::to_string(nodes) + "\t" + counters + "\t" + message + "\n";
   ssize_t ignored = write(fd, line.data(), line.size());
   (void)ignored;
   _exit(0);
@@ -202,10 +213,11 @@ Outcome finish(Running& r, int waitStatus, bool killed, double wallMs, long peak
   o.wallMs = wallMs;
   o.peakKb = peakKb;
   std::istringstream in(r.output);
-  std::string status, ms, searchMs, verifyMs, actions, nodes, message;
+  std::string status, ms, searchMs, verifyMs, actions, nodes, counters, message;
   if (std::getline(in, status, '\t') && std::getline(in, ms, '\t') &&
       std::getline(in, searchMs, '\t') && std::getline(in, verifyMs, '\t') &&
-      std::getline(in, actions, '\t') && std::getline(in, nodes, '\t')) {
+      std::getline(in, actions, '\t') && std::getline(in, nodes, '\t') &&
+      std::getline(in, counters, '\t')) {
     std::getline(in, message);
     o.status = status;
     o.ms = std::stod(ms);
@@ -213,6 +225,7 @@ Outcome finish(Running& r, int waitStatus, bool killed, double wallMs, long peak
     o.verifyMs = std::stod(verifyMs);
     o.actions = std::stol(actions);
     o.nodes = std::stoull(nodes);
+    o.counters = counters;
     o.message = message;
   } else if (killed) {
     o.status = "timeout";
@@ -233,12 +246,26 @@ Outcome finish(Running& r, int waitStatus, bool killed, double wallMs, long peak
 // The child runs as a fresh process (this program again), so that nothing of the parent's
 // memory is copied on write into its measured time.
 std::vector<std::string> childArgs(const Problem& p, const Config& c) {
-  return {"--child-domain", p.domainFile.string(), "--child-problem", p.problemFile.string(),
-          "--limit-ms", std::to_string(c.limitMs), "--memory-mb", std::to_string(c.memoryMb),
-          "--failure-cache", std::to_string(c.failureCache), "--depth-limit",
-          std::to_string(c.depthLimit), c.loopCheck ? "--loop-check=1" : "--loop-check=0",
+  return {"--child-domain",
+          p.domainFile.string(),
+          "--child-problem",
+          p.problemFile.string(),
+          "--limit-ms",
+          std::to_string(c.limitMs),
+          "--memory-mb",
+          std::to_string(c.memoryMb),
+          "--failure-cache",
+          std::to_string(c.failureCache),
+          "--depth-limit",
+          std::to_string(c.depthLimit),
+          c.loopCheck ? "--loop-check=1" : "--loop-check=0",
           c.ancestors ? "--ancestor-pruning=1" : "--ancestor-pruning=0",
-          c.indexedBindings ? "--indexed-bindings=1" : "--indexed-bindings=0"};
+          c.indexedBindings ? "--indexed-bindings=1" : "--indexed-bindings=0",
+          c.deferBindings ? "--defer-bindings=1" : "--defer-bindings=0",
+          "--restart-nodes",
+          std::to_string(c.restartNodes),
+          "--node-limit",
+          std::to_string(c.nodeLimit)};
 }
 
 std::vector<Outcome> runAll(const std::vector<Problem>& problems, const Config& c, int jobs,
@@ -350,6 +377,7 @@ int main(int argc, char** argv) {
   app.add_option("--loop-check", c.loopCheck)->group("");
   app.add_option("--ancestor-pruning", c.ancestors)->group("");
   app.add_option("--indexed-bindings", c.indexedBindings)->group("");
+  app.add_option("--defer-bindings", c.deferBindings)->group("");
   app.add_option("--root", root, "folder of the domains (default: HATP_IPC2020_DIR or ../shared)");
   app.add_option("--domain", domains, "only these domains (folder names); repeatable");
   app.add_option("--problems-per-domain", perDomain, "only the first N problems of each domain");
@@ -359,9 +387,17 @@ int main(int argc, char** argv) {
   app.add_option("--csv", csv, "write one line per problem to this file");
   app.add_option("--failure-cache", c.failureCache, "failure cache entries (0: off)");
   app.add_option("--depth-limit", c.depthLimit, "nesting bound of decompositions");
+  app.add_option("--restart-nodes", c.restartNodes,
+                 "first restart round's node budget (0: no restarts; default: the HDDL default)");
+  app.add_option("--node-limit", c.nodeLimit, "stop each search after this many nodes (profiling)");
+  std::string onlyUnsolved;
+  app.add_option("--only-unsolved", onlyUnsolved,
+                 "only the problems this earlier CSV (--csv) does not mark solved");
   app.add_flag("--no-loop-check", noLoop, "turn the loop check off");
   app.add_flag("--no-ancestor-pruning", noAncestors, "turn the repeated-ancestor pruning off");
   app.add_flag("--no-indexed-bindings", noIndex, "enumerate SELECT candidates by type");
+  bool noDefer = false;
+  app.add_flag("--no-defer-bindings", noDefer, "bind every SELECT at its decomposition");
   app.add_flag("--progress", progress, "one line per problem on stderr");
   bool requireSolved = false;
   app.add_flag("--require-solved", requireSolved, "exit 1 unless every problem is solved (tests)");
@@ -370,11 +406,32 @@ int main(int argc, char** argv) {
   if (noLoop) c.loopCheck = false;
   if (noAncestors) c.ancestors = false;
   if (noIndex) c.indexedBindings = false;
+  if (noDefer) c.deferBindings = false;
   if (!fs::is_directory(root)) {
     std::cerr << "hatp_ipc_bench: no benchmark folder '" << root << "' (use --root)\n";
     return 77;  // CTest's skip code: the benchmark problems are not part of the project
   }
   std::vector<Problem> problems = listProblems(root, domains);
+  if (!onlyUnsolved.empty()) {
+    // Lines "domain,problem,status,...": the names have no commas in the IPC set.
+    std::ifstream in(onlyUnsolved);
+    if (!in) {
+      std::cerr << "hatp_ipc_bench: cannot read '" << onlyUnsolved << "'\n";
+      return 2;
+    }
+    std::set<std::pair<std::string, std::string>> solved;
+    std::string line;
+    std::getline(in, line);  // header
+    while (std::getline(in, line)) {
+      std::vector<std::string> f;
+      std::stringstream ls(line);
+      for (std::string x; f.size() < 3 && std::getline(ls, x, ',');) f.push_back(x);
+      if (f.size() == 3 && f[2] == "solved") solved.insert({f[0], f[1]});
+    }
+    std::erase_if(problems, [&](const Problem& p) {
+      return solved.count({p.domainName, p.problemFile.filename().string()}) > 0;
+    });
+  }
   if (perDomain > 0) {
     std::vector<Problem> kept;
     std::map<std::string, int> count;
@@ -391,13 +448,14 @@ int main(int argc, char** argv) {
 
   if (!csv.empty()) {
     std::ofstream f(csv);
-    f << "domain,problem,status,ms,search_ms,verify_ms,wall_ms,peak_kb,actions,nodes,message\n";
+    f << "domain,problem,status,ms,search_ms,verify_ms,wall_ms,peak_kb,actions,nodes,"
+         "loop/ancestor/cache/restarts,message\n";
     for (size_t i = 0; i < problems.size(); ++i) {
       const Outcome& o = outcomes[i];
       f << csvField(problems[i].domainName) << "," << csvField(problems[i].problemFile.filename())
         << "," << o.status << "," << o.ms << "," << o.searchMs << "," << o.verifyMs << ","
-        << o.wallMs << "," << o.peakKb << "," << o.actions << "," << o.nodes << ","
-        << csvField(o.message) << "\n";
+        << o.wallMs << "," << o.peakKb << "," << o.actions << "," << o.nodes << "," << o.counters
+        << "," << csvField(o.message) << "\n";
     }
   }
 
@@ -432,11 +490,13 @@ int main(int argc, char** argv) {
     std::snprintf(buf, sizeof buf, m < 10 ? "%.2f" : "%.0f", m);
     return std::string(buf);
   };
-  std::printf("limit %lld ms, memory %lld MB, %d jobs; loop check %s, ancestor pruning %s, "
-              "failure cache %u, indexed bindings %s\n\n",
-              static_cast<long long>(c.limitMs), static_cast<long long>(c.memoryMb), jobs,
-              c.loopCheck ? "on" : "off", c.ancestors ? "on" : "off", c.failureCache,
-              c.indexedBindings ? "on" : "off");
+  std::printf(
+      "limit %lld ms, memory %lld MB, %d jobs; loop check %s, ancestor pruning %s, "
+      "failure cache %u, indexed bindings %s, deferred bindings %s, restart nodes %s\n\n",
+      static_cast<long long>(c.limitMs), static_cast<long long>(c.memoryMb), jobs,
+      c.loopCheck ? "on" : "off", c.ancestors ? "on" : "off", c.failureCache,
+      c.indexedBindings ? "on" : "off", c.deferBindings ? "on" : "off",
+      c.restartNodes < 0 ? "default" : std::to_string(c.restartNodes).c_str());
   std::printf("| domain | problems | solved | failed | timed out | median ms (solved) | agile score |\n");
   std::printf("|:--|--:|--:|--:|--:|--:|--:|\n");
   auto print = [&](const std::string& name, const Row& r) {

@@ -1052,7 +1052,7 @@ class ModelBuilder {
       ds.bindings.push_back(std::move(spec));
     }
     if (d.tasks.size() > 64) {
-      sink_.error(d.loc, "a decomposition may hold at most 64 subtasks");
+      sequentialTasks(d, scope, ds);
       return ds;
     }
     std::unordered_map<std::string, uint32_t> labels;
@@ -1081,6 +1081,57 @@ class ModelBuilder {
     }
     checkOrdering(ds);
     return ds;
+  }
+
+  // A body of more than 64 subtasks (the masks' width) must be totally ordered: its subtasks
+  // are stored in their execution order and run one after the other.
+  void sequentialTasks(const ast::Decomposition& d, Scope& scope, DecompositionSchema& ds) {
+    const size_t n = d.tasks.size();
+    std::unordered_map<std::string, uint32_t> labels;
+    for (uint32_t i = 0; i < n; ++i)
+      if (!d.tasks[i].label.empty() && !labels.emplace(d.tasks[i].label, i).second)
+        sink_.error(d.tasks[i].loc, "label '" + d.tasks[i].label + "' is used twice");
+    std::vector<std::vector<uint32_t>> successors(n);
+    std::vector<uint32_t> waiting(n, 0);
+    for (uint32_t i = 0; i < n; ++i)
+      for (const auto& [label, loc] : d.tasks[i].after) {
+        auto it = labels.find(label);
+        if (it == labels.end()) {
+          sink_.error(loc, "no task is labelled '" + label + "' in this decomposition");
+        } else if (it->second == i) {
+          sink_.error(loc, "task '" + label + "' cannot come after itself");
+        } else {
+          successors[it->second].push_back(i);
+          ++waiting[i];
+        }
+      }
+    // The order is total when exactly one subtask is ready at each step.
+    std::vector<uint32_t> order, ready;
+    for (uint32_t i = 0; i < n; ++i)
+      if (waiting[i] == 0) ready.push_back(i);
+    while (ready.size() == 1) {
+      uint32_t i = ready.back();
+      ready.pop_back();
+      order.push_back(i);
+      for (uint32_t j : successors[i])
+        if (--waiting[j] == 0) ready.push_back(j);
+    }
+    if (order.size() != n) {
+      // append, not literal + temporary: GCC 12 warns wrongly (-Wrestrict) on the latter.
+      sink_.error(d.loc,
+                  std::string("a decomposition of more than 64 subtasks must be totally ordered (")
+                      .append(std::to_string(n))
+                      .append(" subtasks)"));
+      return;
+    }
+    for (uint32_t i : order) {
+      const auto& t = d.tasks[i];
+      TaskRef ref = taskRef(t.name, t.args, t.loc, scope);
+      ref.label = t.label.empty() ? std::string("#").append(std::to_string(i + 1)) : t.label;
+      ds.tasks.push_back(std::move(ref));
+    }
+    ds.allTasks = n;
+    ds.sequential = true;
   }
 
   void checkOrdering(DecompositionSchema& ds) {

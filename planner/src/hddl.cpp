@@ -17,7 +17,6 @@ namespace {
 
 constexpr uint32_t kMaxParenDepth = 10000;  // s-expression nesting
 constexpr uint32_t kMaxNesting = 150;       // formula nesting (the compiler recurses over it)
-constexpr size_t kMaxSubtasks = 64;         // the HATP limit per decomposition
 
 // ------------------------------------------------------------------ s-expressions
 
@@ -1114,10 +1113,10 @@ class Translator {
   // ---------------------------------------------------------------- task networks
   // Subtasks and their order, as HATP task calls. Returns false when they are not totally
   // ordered (only possible when partial order is allowed).
-  // `anySize`: the initial task network as a goal list, which has no limit on its length.
+  // Any length: the compiler runs a body of more than 64 subtasks in sequence.
   bool taskNetwork(const SExprs& s, uint32_t subs, uint32_t ordering, bool ordered,
                    const Scope& scope, std::vector<ast::TaskCall>& out, const std::string& where,
-                   SourceLoc whereLoc, bool anySize = false) {
+                   SourceLoc whereLoc) {
     struct Sub {
       std::string label;
       uint32_t call;
@@ -1145,11 +1144,6 @@ class Translator {
         else
           list.push_back({"", item});
       }
-    }
-    if (list.size() > kMaxSubtasks && !anySize) {
-      sink_.error(whereLoc, where + " has " + std::to_string(list.size()) + " subtasks; at most " +
-                                std::to_string(kMaxSubtasks) + " are supported");
-      return true;
     }
     std::unordered_map<std::string, size_t> labels;
     for (size_t i = 0; i < list.size(); ++i) {
@@ -1484,8 +1478,7 @@ class Translator {
     if (params.empty() && conds.empty()) {
       std::vector<ast::TaskCall> calls;
       Scope none;
-      if (taskNetwork(s, subs, ordering, ordered, none, calls, "the initial task network", loc,
-                      true)) {
+      if (taskNetwork(s, subs, ordering, ordered, none, calls, "the initial task network", loc)) {
         for (const auto& c : calls) {
           HddlGoalTask g;
           g.name = c.name;
@@ -1759,6 +1752,8 @@ void applyHddlSearchDefaults(SearchOptions& options) {
   options.pruneRepeatedAncestors = true;
   options.failureCacheEntries = 1u << 22;
   options.indexedBindings = true;
+  // Restarts stay off (restartNodes 0): measured on the IPC set, they cost more than they gain.
+  options.deferBindings = true;
 }
 
 // ------------------------------------------------------------------ IPC plan output

@@ -47,6 +47,10 @@ json statsToJson(const SearchStats& s) {
           {"rejected_by_rules", s.rejectedByJudge},
           {"max_depth", s.maxDepth},
           {"depth_bound_hit", s.depthBoundHit},
+          {"loop_prunes", s.loopPrunes},
+          {"ancestor_prunes", s.ancestorPrunes},
+          {"cache_hits", s.cacheHits},
+          {"restarts", s.restarts},
           {"time_ms", s.milliseconds},
           {"first_plan_ms", s.firstPlanMilliseconds < 0 ? json() : json(s.firstPlanMilliseconds)}};
 }

@@ -62,7 +62,7 @@ struct StepRec {
   bool inserted;
 };
 
-enum class ChoiceKind : uint8_t { Order, Method, Bind, ActionAlt, Repair };
+enum class ChoiceKind : uint8_t { Order, Method, Bind, LateBind, ActionAlt, Repair };
 
 // applyAction's `repair` argument: a fresh action, proposal k of a hook (resumed), the action
 // again after a proposal ran, or an action of a proposal.
@@ -71,10 +71,10 @@ constexpr uint32_t kFresh = kNone, kRepaired = kNone - 1, kInserted = kNone - 2;
 struct Choice {
   ChoiceKind kind;
   size_t trail;
-  uint32_t agendaTop, valuesTop, stepsTop, treeTop, attachTop, viewTop;
+  uint32_t agendaTop, valuesTop, stepsTop, treeTop, attachTop, viewTop, frameTrailTop;
   double cost;
-  uint32_t agenda;        // Order: the body whose next task is chosen
-  uint64_t remaining;     // Order: ready tasks not yet tried
+  uint32_t agenda;        // Order: the body whose next task is chosen; LateBind: the body
+  uint64_t remaining;     // Order: ready tasks not yet tried; LateBind: the subtask
   uint32_t task;          // Method: compound id; ActionAlt: action id
   uint32_t args, argc;    // Method/ActionAlt: the task's arguments
   uint32_t cont;          // continuation agenda
@@ -82,15 +82,26 @@ struct Choice {
   uint32_t methodPos;     // Method: position in the compound's method list
   int32_t decomp;         // Method: next decomposition (-1: check the goal first)
   uint32_t method;        // Bind
-  uint32_t binding;       // Bind: index of the binding
-  uint32_t env;           // Bind
-  uint32_t candidates, count, pos;  // Bind: candidate list in values
+  uint32_t binding;       // Bind: index of the binding; LateBind: index in the subtask's list
+  uint32_t env;           // Bind, LateBind
+  uint32_t candidates, count, pos;  // Bind, LateBind: candidate list in values
   uint32_t treeNode;      // Bind: the decomposition's tree node
   uint32_t alternative;   // ActionAlt: next alternative; Repair: the action's alternative
   uint32_t depth;         // Method/Bind: nesting depth of the body to push
   uint32_t pathTop;       // height of Engine::path_
   uint32_t pathIndex;     // Method: the expansion's entry in Engine::path_, or kNone
   uint32_t repair;        // Repair: the next proposal to try
+
+  // ActionAlt and Repair: the action evaluated again when the choice is resumed.
+  void setAction(uint32_t actionId, uint32_t actionArgs, uint32_t actionArgc, uint32_t continuation,
+                 uint32_t parent, uint32_t alt) {
+    task = actionId;
+    args = actionArgs;
+    argc = actionArgc;
+    cont = continuation;
+    parentTree = parent;
+    alternative = alt;
+  }
 };
 
 // Where a SELECT takes its candidates from: every entity of the type, or the set or the atom
@@ -99,6 +110,13 @@ struct BindGen {
   enum Kind : uint8_t { All, Set, Atom } kind = All;
   AttrId attr = kNone;
   uint32_t object = kNone;  // expression
+};
+
+// SearchOptions::deferBindings, per decomposition: the bindings bound just before a subtask
+// instead of at the decomposition.
+struct LateBindings {
+  std::vector<char> deferred;                 // per binding
+  std::vector<std::vector<uint32_t>> before;  // per subtask: bindings to bind first
 };
 
 class Engine {
@@ -126,7 +144,10 @@ class Engine {
       failures_.assign(std::min<size_t>(failuresMax_, 4096), 0);
     }
     if (loopCheck_) pathTable_.assign(256, kNone);
+    restarts_ = options.restartNodes > 0 && options.mode == SearchMode::First;
+    depthLimit_ = options.depthLimit;
     if (options.indexedBindings) prepareBindings();
+    if (options.deferBindings) prepareLateBindings();
     for (ActionHook* hook : options.hooks) wantsWrites_ = wantsWrites_ || hook->wantsWrites();
   }
 
@@ -134,7 +155,10 @@ class Engine {
     start_ = Clock::now();
     size_t baseTrail = state_.mark();
     try {
-      loop();
+      if (restarts_)
+        restartLoop(baseTrail);
+      else
+        loop();
     } catch (const EvalError& e) {
       result_.status = PlanStatus::Error;
       result_.error = formatLoc(e.loc) + ": " + e.what();
@@ -164,7 +188,43 @@ class Engine {
     }
   }
 
+  // SearchOptions::restartNodes: round r has a budget of restartNodes * 2^r nodes; odd rounds
+  // also cap the nesting at 8 * 2^(r / 2). A round that ends without a cut (plan, exhausted
+  // space) or on a real limit ends the search; the failure cache is kept between rounds.
+  void restartLoop(size_t baseTrail) {
+    for (uint32_t round = 0;; ++round) {
+      depthLimit_ = opt_.depthLimit;
+      if (round % 2 == 1 && round / 2 < 28)
+        depthLimit_ = std::min(opt_.depthLimit, 8u << (round / 2));
+      uint64_t budget = uint64_t(opt_.restartNodes) << std::min(round, 40u);
+      roundEnd_ = result_.stats.nodes + budget;
+      roundCut_ = budgetHit_ = false;
+      loop();
+      if (!budgetHit_ && !roundCut_) return;  // a plan, a limit, or nothing left to explore
+      if (stopped_ && !budgetHit_) return;
+      ++result_.stats.restarts;
+      // The branch in progress did not fail: its path entries are dropped, not recorded.
+      state_.undoTo(baseTrail);
+      agenda_.clear();
+      choices_.clear();
+      steps_.clear();
+      tree_.clear();
+      view_.clear();
+      attachments_.clear();
+      frameTrail_.clear();
+      path_.clear();
+      if (loopCheck_) std::fill(pathTable_.begin(), pathTable_.end(), kNone);
+      cost_ = 0;
+      stopped_ = false;
+    }
+  }
+
   bool limitReached() {
+    if (result_.stats.nodes >= roundEnd_) {
+      budgetHit_ = true;
+      stopped_ = true;
+      return true;
+    }
     if (opt_.cancel && opt_.cancel->load(std::memory_order_relaxed)) {
       cancelled_ = true;
       stopped_ = true;
@@ -209,6 +269,7 @@ class Engine {
       cur_ = a.next;
       return true;
     }
+    if (a.body->sequential) return startSubtask(cur_, static_cast<uint32_t>(a.done));
     uint64_t ready = 0;
     for (uint64_t open = a.body->allTasks & ~a.done; open; open &= open - 1) {
       uint32_t i = static_cast<uint32_t>(std::countr_zero(open));
@@ -225,13 +286,57 @@ class Engine {
   }
 
   bool startSubtask(uint32_t agendaIndex, uint32_t i) {
+    if (!late_.empty()) {
+      const Agenda& a = agenda_[agendaIndex];
+      const LateBindings& l = lateOf(a);
+      if (!l.before.empty() && !l.before[i].empty()) return bindLate(agendaIndex, i, 0);
+    }
+    return runSubtask(agendaIndex, i);
+  }
+
+  const LateBindings& lateOf(const Agenda& a) const {
+    if (a.method == kNone) return noLate_;
+    auto di = static_cast<size_t>(a.body - m_.methods[a.method].decompositions.data());
+    return late_[a.method][di];
+  }
+
+  // Binds subtask i's deferred bindings from position j of its list, then starts it.
+  bool bindLate(uint32_t agendaIndex, uint32_t i, uint32_t j) {
+    const Agenda a = agenda_[agendaIndex];
+    const auto& list = lateOf(a).before[i];
+    auto di = static_cast<int32_t>(a.body - m_.methods[a.method].decompositions.data());
+    for (; j < list.size(); ++j) {
+      const BindingSpec& b = a.body->bindings[list[j]];
+      uint32_t cands = static_cast<uint32_t>(values_.size());
+      uint32_t count = collectCandidates(b, bindGen(a.method, di, list[j]), a.env);
+      if (count == 0) return false;
+      // Trailed: an unbound deferred variable is null (the network hashes see it so).
+      frameTrail_.push_back({a.env + b.slot, kNull});
+      values_[a.env + b.slot] = values_[cands];
+      if (count == 1) {
+        values_.resize(cands);
+        continue;
+      }
+      Choice& c = pushChoice(ChoiceKind::LateBind);
+      c.agenda = agendaIndex;
+      c.remaining = i;
+      c.binding = j;
+      c.env = a.env;
+      c.candidates = cands;
+      c.count = count;
+      c.pos = 1;
+    }
+    return runSubtask(agendaIndex, i);
+  }
+
+  bool runSubtask(uint32_t agendaIndex, uint32_t i) {
     const Agenda a = agenda_[agendaIndex];
     const TaskRef& t = a.body->tasks[i];
     uint32_t args = static_cast<uint32_t>(values_.size());
     values_.resize(values_.size() + t.argsCount);
     for (uint32_t k = 0; k < t.argsCount; ++k)
       values_[args + k] = eval_.eval(m_.lists[t.argsBegin + k], &values_[a.env]);
-    uint64_t done = a.done | (uint64_t(1) << i);
+    uint64_t done = a.body->sequential ? a.done + 1 : a.done | (uint64_t(1) << i);
     // The body's last subtask continues with the body's continuation (tail call): the agenda
     // stays short and a tail-recursive task meets the same continuation again.
     uint32_t cont = done == a.body->allTasks
@@ -256,6 +361,7 @@ class Engine {
     c.treeTop = static_cast<uint32_t>(tree_.size());
     c.attachTop = static_cast<uint32_t>(attachments_.size());
     c.viewTop = static_cast<uint32_t>(view_.size());
+    c.frameTrailTop = static_cast<uint32_t>(frameTrail_.size());
     c.pathTop = static_cast<uint32_t>(path_.size());
     c.pathIndex = kNone;
     c.cost = cost_;
@@ -265,6 +371,11 @@ class Engine {
 
   void restore(const Choice& c) {
     state_.undoTo(c.trail);
+    // Deferred bindings first: they may be in frames above the choice's values.
+    while (frameTrail_.size() > c.frameTrailTop) {
+      values_[frameTrail_.back().first] = frameTrail_.back().second;
+      frameTrail_.pop_back();
+    }
     agenda_.resize(c.agendaTop);
     values_.resize(c.valuesTop);
     steps_.resize(c.stepsTop);
@@ -311,6 +422,17 @@ class Engine {
         values_[env + d.bindings[binding].slot] = v;
         return bindFrom(method, decomp, env, binding + 1, cont, tree, depth);
       }
+      case ChoiceKind::LateBind: {
+        Value v = values_[c.candidates + c.pos];
+        ++c.pos;
+        uint32_t agenda = c.agenda, j = c.binding, env = c.env;
+        auto i = static_cast<uint32_t>(c.remaining);
+        if (c.pos >= c.count) choices_.pop_back();
+        const Agenda& a = agenda_[agenda];
+        values_[env + a.body->bindings[lateOf(a).before[i][j]].slot] = v;
+        cur_ = agenda;
+        return bindLate(agenda, i, j + 1);
+      }
       case ChoiceKind::ActionAlt: {
         Choice copy = c;
         choices_.pop_back();
@@ -330,8 +452,11 @@ class Engine {
   // ------------------------------------------------------------ compound tasks
   bool expandTask(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont,
                   uint32_t parentTree, uint32_t depth) {
-    if (depth > opt_.depthLimit) {
-      result_.stats.depthBoundHit = true;
+    if (depth > depthLimit_) {
+      if (depthLimit_ < opt_.depthLimit)
+        roundCut_ = true;  // a restart round's cap
+      else
+        result_.stats.depthBoundHit = true;
       taint(-1);
       return false;
     }
@@ -458,7 +583,9 @@ class Engine {
   bool bindFrom(uint32_t methodId, int32_t di, uint32_t env, uint32_t k, uint32_t cont,
                 uint32_t node, uint32_t depth) {
     const DecompositionSchema& d = m_.methods[methodId].decompositions[di];
+    const LateBindings* late = late_.empty() ? nullptr : &late_[methodId][static_cast<size_t>(di)];
     for (; k < d.bindings.size(); ++k) {
+      if (late && !late->deferred.empty() && late->deferred[k]) continue;
       const BindingSpec& b = d.bindings[k];
       uint32_t cands = static_cast<uint32_t>(values_.size());
       uint32_t count = collectCandidates(b, bindGen(methodId, di, k), env);
@@ -538,15 +665,9 @@ class Engine {
     // An action whose predicates may offer another geometric instance is a choice point:
     // if it fails now or later, the same action is retried with the next alternative.
     bool canRetry = repair == kFresh && a.callsPredicates && alternative + 1 < opt_.maxAlternatives;
-    if (canRetry) {
-      Choice& c = pushChoice(ChoiceKind::ActionAlt);
-      c.task = actionId;
-      c.args = args;
-      c.argc = argc;
-      c.cont = cont;
-      c.parentTree = parentTree;
-      c.alternative = alternative + 1;
-    }
+    if (canRetry)
+      pushChoice(ChoiceKind::ActionAlt)
+          .setAction(actionId, args, argc, cont, parentTree, alternative + 1);
     uint32_t frame = newFrame(a.frameSize, args, argc);
     uint32_t attachBegin = static_cast<uint32_t>(attachments_.size());
     eval_.alternative = alternative;
@@ -632,12 +753,7 @@ class Engine {
       // As at the start of applyAction: resuming evaluates the action from scratch.
       c.valuesTop = valuesAtStart;
       c.attachTop = attachAtStart;
-      c.task = actionId;
-      c.args = args;
-      c.argc = argc;
-      c.cont = cont;
-      c.parentTree = parentTree;
-      c.alternative = alternative;
+      c.setAction(actionId, args, argc, cont, parentTree, alternative);
       c.repair = k + 1;
     }
     values_.resize(valuesAtStart);
@@ -792,6 +908,10 @@ class Engine {
   uint64_t bodyHash(const Agenda& a, uint64_t h) {
     if (!a.body) return combine(combine(h, 0x726f6f74ull), a.done);
     const DecompositionSchema& d = *a.body;
+    if (d.sequential) {
+      for (size_t i = a.done; i < d.tasks.size(); ++i) h = taskHash(a, d.tasks[i], h);
+      return h;
+    }
     uint64_t open = d.allTasks & ~a.done;
     if (!open) return h;
     // A partial order's remaining tasks are identified by the body and what is done.
@@ -804,20 +924,25 @@ class Engine {
         i = static_cast<uint32_t>(std::countr_zero(o));
         if ((d.tasks[i].predecessors & ~done) == 0) break;
       }
-      const TaskRef& t = d.tasks[i];
-      h = combine(h, (uint64_t(t.primitive) << 32) | t.id);
-      for (uint32_t k = 0; k < t.argsCount; ++k) {
-        uint32_t e = m_.lists[t.argsBegin + k];
-        const ExprNode& n = m_.exprs[e];
-        if (n.op == Op::Var)
-          h = combine(h, static_cast<uint64_t>(values_[a.env + n.a]));
-        else if (n.op == Op::Const)
-          h = combine(h, static_cast<uint64_t>(n.imm));
-        else  // evaluated when the task starts: the expression and its frame
-          h = combine(combine(h, e), frameHash(a));
-      }
+      h = taskHash(a, d.tasks[i], h);
       done |= uint64_t(1) << i;
       open &= ~(uint64_t(1) << i);
+    }
+    return h;
+  }
+
+  // One ground subtask of a body: the task and its arguments.
+  uint64_t taskHash(const Agenda& a, const TaskRef& t, uint64_t h) const {
+    h = combine(h, (uint64_t(t.primitive) << 32) | t.id);
+    for (uint32_t k = 0; k < t.argsCount; ++k) {
+      uint32_t e = m_.lists[t.argsBegin + k];
+      const ExprNode& n = m_.exprs[e];
+      if (n.op == Op::Var)
+        h = combine(h, static_cast<uint64_t>(values_[a.env + n.a]));
+      else if (n.op == Op::Const)
+        h = combine(h, static_cast<uint64_t>(n.imm));
+      else  // evaluated when the task starts: the expression and its frame
+        h = combine(combine(h, e), frameHash(a));
     }
     return h;
   }
@@ -916,6 +1041,122 @@ class Engine {
     return false;
   }
 
+  // ------------------------------------------------------------ deferred bindings
+  // A SELECT without condition (any entity of its type) in a totally ordered body whose
+  // subtasks take plain variables and constants is bound just before the first subtask that
+  // uses its variable, when no other binding's condition or key mentions it: the candidates are
+  // the same wherever it is bound, and the subtasks before it are not redone for each one.
+  void prepareLateBindings() {
+    late_.resize(m_.methods.size());
+    for (size_t mi = 0; mi < m_.methods.size(); ++mi)
+      for (const auto& d : m_.methods[mi].decompositions) {
+        late_[mi].emplace_back();
+        analyzeLate(d, late_[mi].back());
+      }
+  }
+
+  void analyzeLate(const DecompositionSchema& d, LateBindings& out) const {
+    if (!d.totallyOrdered || d.bindings.empty()) return;
+    for (const TaskRef& t : d.tasks)
+      for (uint32_t k = 0; k < t.argsCount; ++k) {
+        Op op = m_.exprs[m_.lists[t.argsBegin + k]].op;
+        if (op != Op::Var && op != Op::Const) return;
+      }
+    // Slots another binding's condition or key reads (conservatively: any variable in them).
+    std::vector<uint32_t> readSlots;
+    for (const auto& b : d.bindings)
+      for (uint32_t e : {b.condition, b.relation})
+        if (e != kNone) collectVars(e, readSlots, 0);
+    // The subtasks in execution order.
+    std::vector<uint32_t> order;
+    if (d.sequential) {
+      for (uint32_t i = 0; i < d.tasks.size(); ++i) order.push_back(i);
+    } else {
+      uint64_t done = 0;
+      while (order.size() < d.tasks.size()) {
+        uint32_t next = kNone;
+        for (uint32_t i = 0; i < d.tasks.size() && next == kNone; ++i)
+          if (!(done >> i & 1) && (d.tasks[i].predecessors & ~done) == 0) next = i;
+        if (next == kNone) return;
+        order.push_back(next);
+        done |= uint64_t(1) << next;
+      }
+    }
+    out.deferred.assign(d.bindings.size(), 0);
+    out.before.assign(d.tasks.size(), {});
+    bool any = false;
+    for (uint32_t k = 0; k < d.bindings.size(); ++k) {
+      const BindingSpec& b = d.bindings[k];
+      if (b.kind != BindKind::Select || b.condition != kNone || b.relation != kNone) continue;
+      if (std::find(readSlots.begin(), readSlots.end(), b.slot) != readSlots.end()) continue;
+      uint32_t first = kNone;
+      for (uint32_t i : order) {
+        const TaskRef& t = d.tasks[i];
+        for (uint32_t a = 0; a < t.argsCount && first == kNone; ++a) {
+          const ExprNode& n = m_.exprs[m_.lists[t.argsBegin + a]];
+          if (n.op == Op::Var && n.a == b.slot) first = i;
+        }
+        if (first != kNone) break;
+      }
+      if (first == kNone) continue;
+      out.deferred[k] = 1;
+      out.before[first].push_back(k);
+      any = true;
+    }
+    if (!any) out = {};
+  }
+
+  // The slots of every Var node under expression e (Exist and Forall slots included).
+  void collectVars(uint32_t e, std::vector<uint32_t>& out, int depth) const {
+    if (e == kNone || depth > 1000) return;
+    const ExprNode& n = m_.exprs[e];
+    auto list = [&] {
+      for (uint32_t i = 0; i < n.b; ++i) collectVars(m_.lists[n.a + i], out, depth + 1);
+    };
+    switch (n.op) {
+      case Op::Const:
+        return;
+      case Op::Var:
+        out.push_back(n.a);
+        return;
+      case Op::AtomGet:
+      case Op::SetSize:
+      case Op::Neg:
+      case Op::Not:
+        collectVars(n.a, out, depth + 1);
+        return;
+      case Op::SetHas:
+      case Op::Eq:
+      case Op::Ne:
+      case Op::Lt:
+      case Op::Le:
+      case Op::Gt:
+      case Op::Ge:
+      case Op::Add:
+      case Op::Sub:
+      case Op::Mul:
+      case Op::Div:
+      case Op::Mod:
+        collectVars(n.a, out, depth + 1);
+        collectVars(n.b, out, depth + 1);
+        return;
+      case Op::And:
+      case Op::Or:
+      case Op::Call:
+        list();
+        return;
+      case Op::Exist:
+        out.push_back(n.a);
+        collectVars(n.b, out, depth + 1);
+        return;
+      case Op::Forall:
+        out.push_back(n.a);
+        collectVars(n.b, out, depth + 1);
+        collectVars(n.c, out, depth + 1);
+        return;
+    }
+  }
+
   // ------------------------------------------------------------ indexed bindings
   const BindGen& bindGen(uint32_t method, int32_t decomp, uint32_t k) const {
     if (gens_.empty()) return allGen_;
@@ -976,12 +1217,19 @@ class Engine {
   std::vector<std::shared_ptr<const Attachment>> attachments_;
   std::vector<std::pair<double, Value>> keys_;
   bool loopCheck_ = false, cache_ = false;
+  // Restarts: this round's nesting cap and node budget end, and whether either cut it.
+  bool restarts_ = false, roundCut_ = false, budgetHit_ = false;
+  uint32_t depthLimit_ = 0;
+  uint64_t roundEnd_ = std::numeric_limits<uint64_t>::max();
   std::vector<PathEntry> path_;
   std::vector<uint32_t> pathTable_;  // open addressing over path_ indices, kNone: empty
   std::vector<uint64_t> failures_;   // keys of failed (state, network) pairs, 2-way buckets
   size_t failuresMax_ = 0, failureCount_ = 0;
   std::vector<uint32_t> hashChain_;
   std::vector<std::vector<std::vector<BindGen>>> gens_;  // method, decomposition, binding
+  std::vector<std::vector<LateBindings>> late_;          // method, decomposition
+  LateBindings noLate_;
+  std::vector<std::pair<uint32_t, Value>> frameTrail_;  // (value index, old value) of late binds
   BindGen allGen_;
   ActionInsertions insertions_;
   AccessLog effectLog_;

@@ -270,14 +270,14 @@ class Verifier {
       bool matched = false;
       for (uint32_t i = 0; i < d.tasks.size() && !matched; ++i) {
         const TaskRef& t = d.tasks[i];
-        if ((done >> i & 1) || (t.predecessors & ~done)) continue;
+        if (d.sequential ? i != done : (done >> i & 1) || (t.predecessors & ~done)) continue;
         if (taskName(t.primitive, t.id) != childTask) continue;
         std::vector<Value> expected;
         for (uint32_t a = 0; a < t.argsCount; ++a) expected.push_back(eval_.eval(m_.lists[t.argsBegin + a], frame.data()));
         const std::vector<ParamInfo>& params = t.primitive ? m_.actions[t.id].params : paramsOf(t.id);
         std::vector<Value> given = parseArgs(field(child, "args", here), params, here + " child " + std::to_string(k));
         if (given != expected) continue;
-        done |= uint64_t(1) << i;
+        done = d.sequential ? done + 1 : done | uint64_t(1) << i;
         matched = true;
         visit(child, t.primitive, t.id, expected, here + " > " + childTask, depth + 1);
       }
@@ -295,9 +295,10 @@ class Verifier {
       for (size_t k = 0; k < children.size(); ++k) {
         uint32_t next = kNone;  // the subtasks in their order (total orders only)
         for (uint32_t i = 0; i < d.tasks.size() && next == kNone; ++i)
-          if (!(done >> i & 1) && (d.tasks[i].predecessors & ~done) == 0) next = i;
+          if (d.sequential ? i == done : !(done >> i & 1) && (d.tasks[i].predecessors & ~done) == 0)
+            next = i;
         if (next == kNone || !children[k].is_number_unsigned()) break;
-        done |= uint64_t(1) << next;
+        done = d.sequential ? done + 1 : done | uint64_t(1) << next;
         const json& child = node(children[k].get<uint64_t>());
         if (!child.contains("args") || !child["args"].is_array()) continue;
         const TaskRef& t = d.tasks[next];

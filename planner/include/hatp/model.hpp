@@ -123,8 +123,11 @@ struct DecompositionSchema {
   uint32_t precondition = kNone;
   std::vector<BindingSpec> bindings;
   std::vector<TaskRef> tasks;
-  uint64_t allTasks = 0;  // mask of all subtasks
+  uint64_t allTasks = 0;  // mask of all subtasks (sequential: their number)
   bool totallyOrdered = true;
+  // More than 64 subtasks (a total order): they are stored in execution order, predecessors
+  // are 0 and a body's progress is the count of subtasks started, not a mask.
+  bool sequential = false;
   SourceLoc loc;
 };
 

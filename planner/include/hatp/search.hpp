@@ -73,6 +73,7 @@ struct SearchStats {
   uint64_t loopPrunes = 0;      // SearchOptions::loopCheck
   uint64_t ancestorPrunes = 0;  // SearchOptions::pruneRepeatedAncestors
   uint64_t cacheHits = 0;       // SearchOptions::failureCacheEntries
+  uint64_t restarts = 0;        // SearchOptions::restartNodes: rounds ended by their cut
   double milliseconds = 0;
   double firstPlanMilliseconds = -1;
 };
@@ -177,6 +178,13 @@ struct SearchOptions {
   // Mode First: remember up to this many (state, network) pairs whose search failed, and prune
   // them when met again (0: off). A lossy table of 8 bytes per entry.
   uint32_t failureCacheEntries = 0;
+  // Mode First: restarts. Round r runs depth first with a budget of restartNodes * 2^r nodes;
+  // odd rounds also cap the nesting at 8 * 2^(r / 2) (iterative deepening: short recursions
+  // first). The failure cache is kept between rounds. 0: one unbounded run.
+  uint32_t restartNodes = 0;
+  // Bind a SELECT without condition in a totally ordered body just before the first subtask
+  // that uses its variable (same candidates; the subtasks before it are not redone per value).
+  bool deferBindings = false;
   // SELECT candidates from the set or atom a condition conjunct ties the variable to
   // (`x >> o.s`, `o.a == x`) instead of every entity of the type (same order).
   bool indexedBindings = true;
