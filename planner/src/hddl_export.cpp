@@ -499,6 +499,17 @@ class Exporter {
           return "(or)";
         }
         Paths p;
+        // `o.a == x`: the atom's one fact `(a o x)` (null included), no variable needed.
+        for (int side = 0; side < 2; ++side) {
+          const ExprNode& path = side == 0 ? l : r;
+          const ExprNode& other = side == 0 ? r : l;
+          if (path.op == Op::AtomGet && (other.op == Op::Var || other.op == Op::Const)) {
+            std::string obj = term(path.a, c, p);
+            std::string x = term(side == 0 ? n.b : n.a, c, p);
+            std::string atom = "(" + pred_[path.imm] + " " + obj + " " + x + ")";
+            return wrap(p, eq ? atom : "(not " + atom + ")");
+          }
+        }
         std::string a = term(n.a, c, p), b = term(n.b, c, p);
         std::string atom = "(= " + a + " " + b + ")";
         return wrap(p, eq ? atom : "(not " + atom + ")");
