@@ -1275,10 +1275,17 @@ std::unique_ptr<Service::Invalidation> Service::planCheck(Session& s, const std:
   if (s.invalid) {
     why = reason;
   } else {
-    State world = *s.world;
-    std::map<EntityId, State> beliefs;
+    // Replayed on the session's own states and undone through their trails (no copies: the
+    // check runs after every update, thousands per second in a burst).
+    State& world = *s.world;
     std::map<EntityId, State*> all, tracked;
-    for (auto& [a, b] : s.beliefs) all[a] = &beliefs.emplace(a, *b).first->second;
+    size_t worldMark = world.mark();
+    std::vector<size_t> beliefMarks;
+    for (auto& [a, b] : s.beliefs) {
+      all[a] = b.get();
+      beliefMarks.push_back(b->mark());
+    }
+    std::map<EntityId, State*>& beliefs = all;
     // Agents tracked by the domain's observability block follow its rules (beliefs/);
     // the others see every effect.
     const beliefs::BeliefModel* bm = s.observed();
@@ -1312,7 +1319,7 @@ std::unique_ptr<Service::Invalidation> Service::planCheck(Session& s, const std:
           auto it = beliefs.find(static_cast<EntityId>(frame[schema.agentParams[0]]));
           if (it != beliefs.end() && !tracked.count(it->first)) {
             std::vector<Value> f2 = frame;
-            Evaluator bev(m, it->second);
+            Evaluator bev(m, *it->second);
             if (!bev.test(schema.precondition, f2.data())) {
               why = "action " + std::to_string(i) + " (" + schema.name +
                     ") not applicable in the beliefs of " +
@@ -1335,13 +1342,16 @@ std::unique_ptr<Service::Invalidation> Service::planCheck(Session& s, const std:
         for (auto& [agent, belief] : beliefs) {
           if (tracked.count(agent)) continue;
           std::vector<Value> f2 = frame;
-          Evaluator bev(m, belief);
+          Evaluator bev(m, *belief);
           bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
         }
       } catch (const EvalError& e) {
         why = std::string("replay error: ") + e.what();
       }
     }
+    world.undoTo(worldMark);
+    size_t k = 0;
+    for (auto& [a, b] : s.beliefs) b->undoTo(beliefMarks[k++]);
   }
   if (why.empty()) return nullptr;
   s.invalid = true;

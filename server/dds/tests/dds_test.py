@@ -18,6 +18,9 @@ import time
 import unittest
 import uuid
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests"))
+from hatpd_process import Hatpd  # noqa: E402
+
 HATPD = None
 HATP_DDS = None
 DWR_GOAL = "Transport(C1,P21); Transport(C2,P22)"
@@ -47,44 +50,23 @@ C2_BY_HAND = {"changes": [
 
 
 class Server:
+    """hatpd (server/tests/hatpd_process.py) on the test's data directory, with DDS."""
+
     def __init__(self, data_dir, domain, partition, dds=True):
-        self.data_dir = data_dir
-        self.domain = domain
-        self.partition = partition
-        self.dds = dds
-        self.proc = None
+        extra = ["--dds", "--dds-domain", str(domain), "--dds-partition", partition] if dds else []
+        self.hatpd = Hatpd(HATPD, *extra, data_dir=data_dir)
 
     def start(self):
-        port_file = os.path.join(self.data_dir, "port")
-        if os.path.exists(port_file):
-            os.unlink(port_file)
-        self.log = open(os.path.join(self.data_dir, "log.txt"), "a")
-        args = [HATPD, "--listen", "127.0.0.1:0", "--data-dir", self.data_dir, "--port-file", port_file]
-        if self.dds:
-            args += ["--dds", "--dds-domain", str(self.domain), "--dds-partition", self.partition]
-        self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT)
-        deadline = time.time() + 20
-        while time.time() < deadline:
-            if os.path.exists(port_file):
-                with open(port_file) as f:
-                    text = f.read().strip()
-                if text:
-                    self.port = int(text)
-                    return self
-            if self.proc.poll() is not None:
-                raise RuntimeError("hatpd exited: " + self.logtext())
-            time.sleep(0.02)
-        raise RuntimeError("hatpd did not start")
+        self.hatpd.start()
+        self.port = self.hatpd.port
+        return self
 
     def logtext(self):
-        with open(os.path.join(self.data_dir, "log.txt")) as f:
-            return f.read()
+        return self.hatpd.log_text()
 
     def stop(self, sig=signal.SIGTERM):
-        if self.proc and self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            self.proc.wait(timeout=20)
-        self.log.close()
+        if self.hatpd.running():
+            self.hatpd.stop(sig)
 
     def request(self, method, path, body=None):
         conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
