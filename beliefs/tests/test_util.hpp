@@ -30,6 +30,15 @@ struct Loaded {
   std::shared_ptr<const BeliefModel> beliefs;
 };
 
+// The model and its belief model.
+inline Loaded compiled(const ModelInput& input) {
+  FunctionRegistry registry;
+  Loaded l;
+  l.model = compileModel(input, registry);
+  l.beliefs = compileBeliefModel(*l.model);
+  return l;
+}
+
 // The domain file, then state files, then `name=value` function bindings.
 inline Loaded load(const std::string& domainPath, const std::vector<std::string>& states = {},
                    const std::vector<std::string>& functions = {}) {
@@ -38,22 +47,14 @@ inline Loaded load(const std::string& domainPath, const std::vector<std::string>
   input.domainText = readFile(domainPath);
   for (const auto& s : states) input.states.push_back({s, readFile(s)});
   input.functionBindings = functions;
-  FunctionRegistry registry;
-  Loaded l;
-  l.model = compileModel(input, registry);
-  l.beliefs = compileBeliefModel(*l.model);
-  return l;
+  return compiled(input);
 }
 
 inline Loaded loadText(const std::string& text) {
   ModelInput input;
   input.domainName = "test.hatp";
   input.domainText = text;
-  FunctionRegistry registry;
-  Loaded l;
-  l.model = compileModel(input, registry);
-  l.beliefs = compileBeliefModel(*l.model);
-  return l;
+  return compiled(input);
 }
 
 struct PlanRun {

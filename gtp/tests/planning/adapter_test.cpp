@@ -1,5 +1,6 @@
 // The planner wiring: predicates in preconditions, attachments, the geometric state on the
 // planner's trail, both backtracking strategies and the query cache, through the real search.
+#include "gtp_test_util.hpp"
 #include "planning/planning_util.hpp"
 
 namespace hatp::gtp {
@@ -44,21 +45,10 @@ R.at = start;  table.front = start;  book.on = table;
 )";
 
 nlohmann::json scene(double regionMinX = 1.2, double regionMaxX = 3.9) {
-  nlohmann::json pr2 = {{"name", "R"},
-                        {"urdf", "pr2_like.urdf"},
-                        {"base", {{"x", 2.4}, {"y", -0.75}, {"theta", -1.5708}}},
-                        {"joints", {{"torso_lift_joint", 0.1}}},
-                        {"navigation_joints",
-                         {{"torso_lift_joint", 0.1},
-                          {"r_shoulder_lift_joint", 1.3963},
-                          {"r_upper_arm_roll_joint", -1.5708},
-                          {"r_elbow_flex_joint", -2.0},
-                          {"r_wrist_flex_joint", -0.1}}},
-                        {"end_effectors",
-                         {{{"name", "hand"},
-                           {"link", "r_gripper_tool_frame"},
-                           {"base_link", "torso_lift_link"},
-                           {"max_opening", 0.16}}}}};
+  nlohmann::json pr2 = test::pr2("R", 2.4, -0.75, -1.5708);
+  pr2.erase("eye");
+  pr2["end_effectors"][0]["name"] = "hand";
+  pr2["end_effectors"][0]["max_opening"] = 0.16;
   nlohmann::json human = {
       {"name", "H"},
       {"kind", "human"},
