@@ -35,6 +35,11 @@ add_library(hatp_server
   src/session_geometry.cpp
 )
 add_dependencies(hatp_server hatp_schemas hatp_web)
+# GCC 12's -Wrestrict false positive (std::string inlined at -O2) fires inside valijson's
+# json_pointer.hpp; the code is valijson's, so the warning is silenced for that file only.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(src/validation.cpp PROPERTIES COMPILE_OPTIONS -Wno-restrict)
+endif()
 target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(hatp_server PUBLIC hatp_planner hatp_beliefs Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
 # Sessions with a scene plan with the GTP (session_geometry.cpp); scene file names are looked up

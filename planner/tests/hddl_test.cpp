@@ -662,8 +662,8 @@ TEST(HddlDiagnostics, UnsupportedFeaturesAreNamed) {
   const std::vector<Case> cases = {
       {"(define (domain d) (:durative-action a :parameters ()))", problem,
        "domain.hddl:1:20: error: durative actions (:durative-action) is not supported"},
-      {"(define (domain d) (:functions (total-cost)))", problem,
-       "domain.hddl:1:20: error: numeric fluents (:functions) is not supported"},
+      {"(define (domain d) (:functions (fuel)))", problem,
+       "domain.hddl:1:32: error: numeric fluents other than (total-cost) is not supported"},
       {"(define (domain d) (:derived (p) (q)))", problem,
        "domain.hddl:1:20: error: derived predicates (:derived) is not supported"},
       {"(define (domain d) (:types a - (either b c)))", problem,
@@ -674,8 +674,9 @@ TEST(HddlDiagnostics, UnsupportedFeaturesAreNamed) {
        problem, "domain.hddl:1:78: error: numeric expressions (<) are not supported"},
       {"(define (domain d))", "(define (problem p) (:domain d) (:constraints (and)))",
        "problem.hddl:1:33: error: problem constraints (:constraints) is not supported"},
-      {"(define (domain d))", "(define (problem p) (:domain d) (:metric minimize (total-cost)))",
-       "problem.hddl:1:33: error: plan metrics (:metric) is not supported"},
+      {"(define (domain d))", "(define (problem p) (:domain d) (:metric maximize (total-cost)))",
+       "problem.hddl:1:33: error: a metric other than (:metric minimize (total-cost)) is not "
+       "supported"},
       {"(define (domain d) (:predicates (p)))",
        "(define (problem p) (:domain d) (:init (not (p))))",
        "problem.hddl:1:40: error: negative literals in :init are not needed (everything not listed "

@@ -11,6 +11,7 @@
 #include "hatp/beliefs/extension.hpp"
 #include "hatp/eval.hpp"
 #include "hatp/gtp/scene.hpp"
+#include "hatp/hddl.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/planning.hpp"
 #include "hatp/server/json_body.hpp"
@@ -124,30 +125,11 @@ json stateJson(const Model& m, const State& s) {
   return entities;
 }
 
-// Facts on which `belief` differs from `world`.
+// Where `belief` differs from `world`; unknown beliefs have "known": false.
 json divergences(const Model& m, const State& world, const State& belief) {
   json out = json::array();
-  for (EntityId e = 0; e < m.entities.size(); ++e)
-    for (AttrId a = 0; a < m.attributes.size(); ++a) {
-      const AttributeInfo& info = m.attributes[a];
-      if (!m.isInstance(e, info.owner)) continue;
-      if (info.isSet) {
-        auto w = world.set(a, e), b = belief.set(a, e);
-        if (std::equal(w.begin(), w.end(), b.begin(), b.end())) continue;
-        json wj = json::array(), bj = json::array();
-        for (Value v : w) wj.push_back(valueToJson(m, info.valueType, v));
-        for (Value v : b) bj.push_back(valueToJson(m, info.valueType, v));
-        out.push_back({{"entity", m.entities[e].name},
-                       {"attribute", info.name},
-                       {"world", wj},
-                       {"belief", bj}});
-      } else if (world.atom(a, e) != belief.atom(a, e)) {
-        out.push_back({{"entity", m.entities[e].name},
-                       {"attribute", info.name},
-                       {"world", valueToJson(m, info.valueType, world.atom(a, e))},
-                       {"belief", valueToJson(m, info.valueType, belief.atom(a, e))}});
-      }
-    }
+  for (const beliefs::Divergence& d : beliefs::divergences(world, belief))
+    out.push_back(beliefs::divergenceJson(m, d, false));
   return out;
 }
 
@@ -310,6 +292,7 @@ struct Service::Job {
   // `result` serialized once when the job finishes: answers splice it in instead of copying
   // and dumping the tree again for every reader.
   std::shared_ptr<const std::string> resultText;
+  bool hddl = false;  // an HDDL problem: HDDL search settings, the IPC plan text in the result
   int version = 0;
   std::string replaces;  // the plan this one replaces (replanning)
   int64_t createdMs = 0, startedMs = 0, finishedMs = 0;
@@ -938,6 +921,31 @@ Response Service::getBeliefs(const std::string& id, const std::string& agent) {
              {"divergences", divergences(*s->model, *s->world, *it->second)}});
 }
 
+// The session's plan from its first action not done yet on (nullopt without a current plan);
+// `firstIndex` gets the plan index of its first action.
+static std::optional<Plan> remainingPlan(const Model& m, const json& actions,
+                                         const std::vector<bool>& done, size_t& firstIndex) {
+  Plan plan;
+  firstIndex = 0;
+  while (firstIndex < actions.size() && firstIndex < done.size() && done[firstIndex]) ++firstIndex;
+  for (size_t i = firstIndex; i < actions.size(); ++i) {
+    PlanAction pa;
+    pa.action = m.findAction(actions[i]["name"].get<std::string>());
+    if (pa.action == kNone) return std::nullopt;
+    const ActionSchema& schema = m.actions[pa.action];
+    pa.args.assign(schema.params.size(), kNull);
+    for (size_t k = 0; k < schema.params.size() && k < actions[i]["args"].size(); ++k) {
+      std::string ignored;
+      parseAttrValue(m, schema.params[k].type, actions[i]["args"][k], pa.args[k], ignored);
+    }
+    plan.actions.push_back(std::move(pa));
+  }
+  return plan;
+}
+
+// Each agent's divergences from the world. With a current plan and an observability block,
+// each says whether it matters: a remaining action of that agent's relies on the fact while
+// the belief is wrong (`needed_by`: that action's index in the plan).
 Response Service::getDivergences(const std::string& id) {
   std::shared_ptr<Session> s;
   {
@@ -945,13 +953,51 @@ Response Service::getDivergences(const std::string& id) {
     s = findIn(sessions_, id);
   }
   if (!s) return errorResponse(404, "not_found", "no session " + id);
+  std::shared_ptr<Job> current;
   std::lock_guard lock(s->mutex);
+  if (!s->currentPlan.empty()) {
+    std::lock_guard l2(mutex_);
+    if (auto it = jobs_.find(s->currentPlan); it != jobs_.end()) current = it->second;
+  }
+  const Model& m = *s->model;
+  std::shared_ptr<const beliefs::BeliefModel> bm;
+  try {
+    bm = beliefs::compileBeliefModel(m);
+  } catch (const DiagnosticError&) {
+  }
+  // Per tracked agent, the divergences of the plan's first remaining step.
+  std::map<EntityId, std::vector<beliefs::Divergence>> judged;
+  size_t first = 0;
+  if (bm && bm->declared && current && current->result.contains("actions")) {
+    if (auto plan = remainingPlan(m, current->result["actions"], s->done, first)) {
+      std::vector<State> given;
+      for (EntityId a : bm->agents)
+        given.push_back(s->beliefs.count(a) ? *s->beliefs.at(a) : *s->world);
+      try {
+        beliefs::BeliefReport report = beliefs::analysePlanBeliefs(*bm, *s->world, given, *plan);
+        for (size_t k = 0; k < bm->agents.size(); ++k) judged[bm->agents[k]] = report.steps[0][k];
+      } catch (const EvalError&) {
+        // The rest of the plan no longer runs in this world: the divergences alone.
+      }
+    }
+  }
   json out = json::object();
   for (auto& [agent, belief] : s->beliefs) {
-    json d = divergences(*s->model, *s->world, *belief);
-    if (!d.empty()) out[s->model->entities[agent].name] = d;
+    json list = json::array();
+    if (auto it = judged.find(agent); it != judged.end()) {
+      for (beliefs::Divergence d : it->second) {
+        if (d.neededBy >= 0) d.neededBy += static_cast<int64_t>(first);
+        if (d.syncedBy >= 0) d.syncedBy += static_cast<int64_t>(first);
+        list.push_back(beliefs::divergenceJson(m, d, true));
+      }
+    } else {
+      list = divergences(m, *s->world, *belief);
+    }
+    if (!list.empty()) out[m.entities[agent].name] = std::move(list);
   }
-  return ok({{"session", id}, {"divergences", out}});
+  json body = {{"session", id}, {"divergences", std::move(out)}};
+  if (current) body["plan"] = current->id;
+  return ok(std::move(body));
 }
 
 // ------------------------------------------------------------------ updates
@@ -1423,8 +1469,10 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
                                               std::shared_ptr<const Model> model,
                                               std::unique_ptr<State> state, Goal goal,
                                               std::string goalText, const json& options,
-                                              Response* error, const std::string& replaces) {
+                                              Response* error, const std::string& replaces,
+                                              bool hddl) {
   auto job = std::make_shared<Job>();
+  job->hddl = hddl;
   job->replaces = replaces;
   job->id = newId('p');
   job->sessionId = session ? session->id : "";
@@ -1434,6 +1482,7 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
   job->goalText = std::move(goalText);
   job->options = options;
   job->search = searchOptionsFrom(options, config_);
+  if (hddl && job->search.mode == SearchMode::First) applyHddlSearchDefaults(job->search);
   job->search.cancel = &job->cancel;
   if (options.contains("social_rules")) {
     const json& rules = options["social_rules"];
@@ -1597,6 +1646,7 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
     SearchResult& r = run.result;
     json result = std::move(run.json);
     result["goal"] = job->goalText;
+    if (job->hddl && r.plan) result["ipc"] = planToIpc(*job->model, *r.plan);
     auto text = std::make_shared<const std::string>(result.dump());
     std::lock_guard lock(mutex_);
     job->result = std::move(result);
@@ -1798,7 +1848,37 @@ void Service::cacheModel(const std::string& key, std::shared_ptr<const Model> mo
   while (modelCache_.size() > 16) modelCache_.pop_back();
 }
 
+// POST /v1/plan with {"hddl": {"domain", "problem"}}: the problem's own task network is the
+// goal; the first plan by default (as `hatp plan --hddl`), with the IPC plan text.
+void Service::postStatelessHddl(const json& body, std::function<void(Response)> done) {
+  HddlInput in;
+  in.domainText = body["hddl"]["domain"].get<std::string>();
+  in.problemText = body["hddl"]["problem"].get<std::string>();
+  HddlProblem problem;
+  try {
+    problem = compileHddl(in, registry_);
+  } catch (const DiagnosticError& e) {
+    return done(
+        errorResponse(400, "invalid_domain", "the HDDL domain or problem has errors",
+                      {{"path", "/hddl"}, {"diagnostics", diagnosticsJson(e.diagnostics())}}));
+  }
+  std::string goalText;
+  for (const auto& g : problem.goal) {
+    if (!goalText.empty()) goalText += "; ";
+    goalText += g.text;
+  }
+  json options = body.value("options", json::object());
+  if (!options.contains("mode")) options["mode"] = "first";
+  auto state = std::make_unique<State>(*problem.model);
+  Response err;
+  auto job = submit(nullptr, problem.model, std::move(state), std::move(problem.goal), goalText,
+                    options, &err, "", true);
+  if (!job) return done(err);
+  answerWhenFinished(job, std::move(done));
+}
+
 void Service::postStatelessPlan(const json& body, std::function<void(Response)> done) {
+  if (body.contains("hddl")) return postStatelessHddl(body, std::move(done));
   ModelInput in;
   in.domainName = "domain";
   in.domainText = body["domain"].get<std::string>();
@@ -1842,6 +1922,11 @@ void Service::postStatelessPlan(const json& body, std::function<void(Response)> 
   Response err;
   auto job = submit(nullptr, model, std::move(state), std::move(goal), goalText, options, &err);
   if (!job) return done(err);
+  answerWhenFinished(job, std::move(done));
+}
+
+void Service::answerWhenFinished(const std::shared_ptr<Job>& job,
+                                 std::function<void(Response)> done) {
   // Answer with the plan itself (its result, serialized once) when the job finishes; the job
   // is then forgotten.
   std::lock_guard lock(mutex_);

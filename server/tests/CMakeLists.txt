@@ -10,6 +10,10 @@ set_tests_properties(server_integration PROPERTIES TIMEOUT 300)
 add_test(NAME server_geometry
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/geometry_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_geometry PROPERTIES TIMEOUT 300)
+add_test(NAME server_hddl_route
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/hddl_route_test.py
+                 $<TARGET_FILE:hatpd> $<TARGET_FILE:hatp>)
+set_tests_properties(server_hddl_route PROPERTIES TIMEOUT 120)
 
 # Throughput of the update journal (a benchmark, not a test).
 add_executable(store_bench store_bench.cpp)

@@ -333,11 +333,46 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(status, 200, body)
         _, beliefs, _ = s.request("GET", "/v1/sessions/%s/beliefs/K2" % sid)
         self.assertEqual(beliefs["beliefs"]["C1"]["in"], "L2")
-        self.assertEqual(beliefs["divergences"], [{"entity": "C1", "attribute": "in", "world": "L1", "belief": "L2"}])
+        self.assertEqual(beliefs["divergences"],
+                         [{"entity": "C1", "attribute": "in", "world": "L1", "belief": "L2", "known": True}])
         _, div, _ = s.request("GET", "/v1/sessions/%s/divergences" % sid)
         self.assertEqual(list(div["divergences"].keys()), ["K2"])
         status, _, _ = s.request("GET", "/v1/sessions/%s/beliefs/NOPE" % sid)
         self.assertEqual(status, 404)
+
+    def test_divergences_say_which_matter_for_the_plan(self):
+        # Sally-Anne (examples/beliefs): Sally believes the marble is still in the basket; her
+        # Fetch in the current plan reads where it is, not where the robot is.
+        s = self.server
+        st, dom, _ = s.request("POST", "/v1/domains",
+                               {"name": "sally-div", "source": example("beliefs", "sally_anne.hatp")})
+        self.assertEqual(st, 201, dom)
+        st, sess, _ = s.request("POST", "/v1/sessions", {"domain": dom["id"]})
+        self.assertEqual(st, 201, sess)
+        sid = sess["id"]
+        st, body, _ = s.request("POST", "/v1/sessions/%s/updates" % sid, {
+            "changes": [{"entity": "MARBLE", "attribute": "on", "value": "BOX"}],
+            "observations": [{"agent": "SALLY", "entity": "MARBLE", "attribute": "on", "value": "BASKET"},
+                             {"agent": "SALLY", "entity": "ROBOT", "attribute": "at", "value": "OUTSIDE"}]})
+        self.assertEqual(st, 200, body)
+        _, div, _ = s.request("GET", "/v1/sessions/%s/divergences" % sid)
+        self.assertNotIn("matters", div["divergences"]["SALLY"][0])  # no plan yet
+        st, job, _ = s.request("POST", "/v1/sessions/%s/plans" % sid,
+                               {"goal": "GetObject(SALLY, ROBOT, MARBLE)", "options": {"belief_aware": True}})
+        plan = s.wait_plan(job["id"])
+        self.assertEqual([a["name"] for a in plan["result"]["actions"]], ["Tell", "Fetch"])
+        _, div, _ = s.request("GET", "/v1/sessions/%s/divergences" % sid)
+        self.assertEqual(div["plan"], job["id"])
+        facts = {(d["entity"], d["attribute"]): d for d in div["divergences"]["SALLY"]}
+        self.assertEqual(set(facts), {("MARBLE", "on"), ("ROBOT", "at")})
+        # Her Fetch (action 1) reads where the marble is, after the Tell (action 0) corrects it.
+        self.assertEqual(facts[("MARBLE", "on")]["matters"], True)
+        self.assertEqual(facts[("MARBLE", "on")]["needed_by"], 1)
+        self.assertEqual(facts[("MARBLE", "on")]["synced_by"], 0)
+        self.assertEqual(facts[("MARBLE", "on")]["belief"], "BASKET")
+        self.assertEqual(facts[("ROBOT", "at")]["matters"], False)
+        self.assertIsNone(facts[("ROBOT", "at")]["needed_by"])
+        s.request("DELETE", "/v1/sessions/%s" % sid)
 
     def test_error_codes(self):
         s = self.server

@@ -70,7 +70,7 @@ test('beliefs and divergences', async () => {
   });
   assert.equal((await c.getBeliefs(s.id, 'K2')).beliefs.C1.in, 'L2');
   assert.deepEqual(await c.getDivergences(s.id),
-    { K2: [{ attribute: 'in', belief: 'L2', entity: 'C1', world: 'L1' }] });
+    { K2: [{ attribute: 'in', belief: 'L2', entity: 'C1', known: true, world: 'L1' }] });
   await assert.rejects(c.getBeliefs(s.id, 'NOPE'), (e) => e.status === 404);
   await c.deleteSession(s.id);
 });

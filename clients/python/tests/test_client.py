@@ -109,7 +109,8 @@ class ClientTest(unittest.TestCase):
             b = self.c.get_beliefs(s["id"], "K2")
             self.assertEqual(b["beliefs"]["C1"]["in"], "L2")
             self.assertEqual(self.c.get_divergences(s["id"]),
-                             {"K2": [{"attribute": "in", "belief": "L2", "entity": "C1", "world": "L1"}]})
+                             {"K2": [{"attribute": "in", "belief": "L2", "entity": "C1", "known": True,
+                                      "world": "L1"}]})
             with self.assertRaises(HatpError) as cm:
                 self.c.get_beliefs(s["id"], "NOPE")
             self.assertEqual(cm.exception.status, 404)

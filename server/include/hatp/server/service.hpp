@@ -156,6 +156,9 @@ class Service {
   void getPlan(const std::string& id, int64_t waitMs, std::function<void(Response)> done);
   Response deletePlan(const std::string& id);
   void postStatelessPlan(const nlohmann::json& body, std::function<void(Response)> done);
+  void postStatelessHddl(const nlohmann::json& body, std::function<void(Response)> done);
+  // A stateless job's answer: its result, once finished; the job is then forgotten.
+  void answerWhenFinished(const std::shared_ptr<Job>& job, std::function<void(Response)> done);
 
   // Helpers.
   std::shared_ptr<Domain> compileDomain(const std::string& id, const std::string& name,
@@ -167,7 +170,7 @@ class Service {
   std::shared_ptr<Job> submit(std::shared_ptr<Session> session, std::shared_ptr<const Model> model,
                               std::unique_ptr<State> state, Goal goal, std::string goalText,
                               const nlohmann::json& options, Response* error,
-                              const std::string& replaces = "");
+                              const std::string& replaces = "", bool hddl = false);
   void workerLoop();
   void runJob(const std::shared_ptr<Job>& job);
   // The job's end (status succeeded, failed or cancelled): the session's current plan, the
