@@ -960,15 +960,11 @@ Response Service::getDivergences(const std::string& id) {
     if (auto it = jobs_.find(s->currentPlan); it != jobs_.end()) current = it->second;
   }
   const Model& m = *s->model;
-  std::shared_ptr<const beliefs::BeliefModel> bm;
-  try {
-    bm = beliefs::compileBeliefModel(m);
-  } catch (const DiagnosticError&) {
-  }
+  const beliefs::BeliefModel* bm = s->observed();  // null without an observability block
   // Per tracked agent, the divergences of the plan's first remaining step.
   std::map<EntityId, std::vector<beliefs::Divergence>> judged;
   size_t first = 0;
-  if (bm && bm->declared && current && current->result.contains("actions")) {
+  if (bm && current && current->result.contains("actions")) {
     if (auto plan = remainingPlan(m, current->result["actions"], s->done, first)) {
       std::vector<State> given;
       for (EntityId a : bm->agents)
