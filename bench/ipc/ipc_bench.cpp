@@ -38,14 +38,14 @@ struct Problem {
 
 struct Outcome {
   std::string status = "crashed";  // solved, no_plan, invalid, error, timeout, memory, crashed
-  double ms = -1;        // the planner's CPU time: reading, translating and searching
-  double searchMs = -1;  // the search alone
-  double wallMs = -1;    // the child process, start to exit (verification included)
+  double ms = -1;                  // the planner's CPU time: reading, translating and searching
+  double searchMs = -1;            // the search alone
+  double wallMs = -1;              // the child process, start to exit (verification included)
   double verifyMs = -1;
-  long peakKb = -1;      // the child's peak resident memory
+  long peakKb = -1;  // the child's peak resident memory
   long actions = -1;
   unsigned long long nodes = 0;
-  std::string counters;  // the search's prune counters, "loop/ancestor/cache/restarts"
+  std::string counters;  // the search's prune counters, "loop/ancestor/cache/restarts/goal"
   std::string message;
 };
 
@@ -57,6 +57,7 @@ struct Config {
   uint32_t failureCache = 1u << 20;
   bool indexedBindings = true;
   bool deferBindings = true;
+  bool goalPrune = true;
   uint32_t depthLimit = 100000;
   int64_t restartNodes = -1;  // -1: the HDDL default
   uint64_t nodeLimit = 0;     // 0: none
@@ -110,8 +111,11 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
   setrlimit(RLIMIT_AS, &mem);
   // The limit is on CPU time (SIGXCPU ends the child): the machine may be shared, and a wall
   // clock limit would measure the other jobs.
+  // The hard limit leaves room for the verification, which is not the planner's time: the soft
+  // limit is raised to it once the plan is written (the parent's wall-clock backstop stays).
   rlim_t cpu = static_cast<rlim_t>((c.limitMs + 999) / 1000);
-  rlimit cpuLimit{cpu, cpu + 1};
+  rlim_t verifyCpu = cpu * 60 + 60;
+  rlimit cpuLimit{cpu, verifyCpu};
   setrlimit(RLIMIT_CPU, &cpuLimit);
   auto start = std::chrono::steady_clock::now();
   std::string status, message;
@@ -145,22 +149,30 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
     o.failureCacheEntries = c.failureCache;
     o.indexedBindings = c.indexedBindings;
     o.deferBindings = c.deferBindings;
+    o.pruneUnreachableGoal = c.goalPrune;
     if (c.restartNodes >= 0) o.restartNodes = static_cast<uint32_t>(c.restartNodes);
     if (c.nodeLimit > 0) o.nodeLimit = c.nodeLimit;
     hatp::SearchResult r = hatp::search(*problem.model, state, problem.goal, o);
     searchMs = r.stats.milliseconds;
     nodes = r.stats.nodes;
     counters = std::to_string(r.stats.loopPrunes) + "/" + std::to_string(r.stats.ancestorPrunes) +
-               "/" + std::to_string(r.stats.cacheHits) + "/" + std::to_string(r.stats.restarts);
+               "/" + std::to_string(r.stats.cacheHits) + "/" + std::to_string(r.stats.restarts) +
+               "/" + std::to_string(r.stats.goalPrunes);
     if (r.plan) {
       // The plan as the community reads it, checked by the project's verifier.
       std::string ipc = hatp::planToIpc(*problem.model, *r.plan);
       plannerMs = cpuMs() - cpuStart;
+      // Verifying is not planning (the IPC verifies plans apart): the plan counts if it was
+      // written within the limit; the verifier gets the rest of the hard limit.
+      rlimit verifyLimit{verifyCpu, verifyCpu};
+      setrlimit(RLIMIT_CPU, &verifyLimit);
       auto verifyStart = std::chrono::steady_clock::now();
       hatp::VerifyResult v = hatp::verifyIpcPlan(*problem.model, problem.goal, ipc);
       verifyMs = since(verifyStart);
       actions = static_cast<long>(v.actions);
-      status = v.valid ? "solved" : "invalid";
+      status = !v.valid                                     ? "invalid"
+               : plannerMs > static_cast<double>(c.limitMs) ? "timeout"
+                                                            : "solved";
       message = v.valid ? std::string(hatp::statusName(r.status)) : v.violation;
     } else if (r.status == hatp::PlanStatus::LimitNoPlan) {
       status = "timeout";
@@ -262,6 +274,7 @@ std::vector<std::string> childArgs(const Problem& p, const Config& c) {
           c.ancestors ? "--ancestor-pruning=1" : "--ancestor-pruning=0",
           c.indexedBindings ? "--indexed-bindings=1" : "--indexed-bindings=0",
           c.deferBindings ? "--defer-bindings=1" : "--defer-bindings=0",
+          c.goalPrune ? "--goal-prune=1" : "--goal-prune=0",
           "--restart-nodes",
           std::to_string(c.restartNodes),
           "--node-limit",
@@ -363,7 +376,8 @@ int main(int argc, char** argv) {
   std::string root;
   if (const char* env = std::getenv("HATP_IPC2020_DIR")) root = env;
 #ifdef HATP_SOURCE_DIR
-  if (root.empty()) root = std::string(HATP_SOURCE_DIR) + "/../shared/benchmarks/ipc2020-total-order";
+  if (root.empty())
+    root = std::string(HATP_SOURCE_DIR) + "/../shared/benchmarks/ipc2020-total-order";
 #endif
   std::vector<std::string> domains;
   Config c;
@@ -378,6 +392,7 @@ int main(int argc, char** argv) {
   app.add_option("--ancestor-pruning", c.ancestors)->group("");
   app.add_option("--indexed-bindings", c.indexedBindings)->group("");
   app.add_option("--defer-bindings", c.deferBindings)->group("");
+  app.add_option("--goal-prune", c.goalPrune)->group("");
   app.add_option("--root", root, "folder of the domains (default: HATP_IPC2020_DIR or ../shared)");
   app.add_option("--domain", domains, "only these domains (folder names); repeatable");
   app.add_option("--problems-per-domain", perDomain, "only the first N problems of each domain");
@@ -398,6 +413,9 @@ int main(int argc, char** argv) {
   app.add_flag("--no-indexed-bindings", noIndex, "enumerate SELECT candidates by type");
   bool noDefer = false;
   app.add_flag("--no-defer-bindings", noDefer, "bind every SELECT at its decomposition");
+  bool noGoalPrune = false;
+  app.add_flag("--no-goal-prune", noGoalPrune,
+               "do not prune tasks after which the state goal cannot hold");
   app.add_flag("--progress", progress, "one line per problem on stderr");
   bool requireSolved = false;
   app.add_flag("--require-solved", requireSolved, "exit 1 unless every problem is solved (tests)");
@@ -407,6 +425,7 @@ int main(int argc, char** argv) {
   if (noAncestors) c.ancestors = false;
   if (noIndex) c.indexedBindings = false;
   if (noDefer) c.deferBindings = false;
+  if (noGoalPrune) c.goalPrune = false;
   if (!fs::is_directory(root)) {
     std::cerr << "hatp_ipc_bench: no benchmark folder '" << root << "' (use --root)\n";
     return 77;  // CTest's skip code: the benchmark problems are not part of the project
@@ -449,7 +468,7 @@ int main(int argc, char** argv) {
   if (!csv.empty()) {
     std::ofstream f(csv);
     f << "domain,problem,status,ms,search_ms,verify_ms,wall_ms,peak_kb,actions,nodes,"
-         "loop/ancestor/cache/restarts,message\n";
+         "loop/ancestor/cache/restarts/goal,message\n";
     for (size_t i = 0; i < problems.size(); ++i) {
       const Outcome& o = outcomes[i];
       f << csvField(problems[i].domainName) << "," << csvField(problems[i].problemFile.filename())
@@ -492,12 +511,14 @@ int main(int argc, char** argv) {
   };
   std::printf(
       "limit %lld ms, memory %lld MB, %d jobs; loop check %s, ancestor pruning %s, "
-      "failure cache %u, indexed bindings %s, deferred bindings %s, restart nodes %s\n\n",
+      "failure cache %u, indexed bindings %s, deferred bindings %s, goal prune %s, restart nodes "
+      "%s\n\n",
       static_cast<long long>(c.limitMs), static_cast<long long>(c.memoryMb), jobs,
       c.loopCheck ? "on" : "off", c.ancestors ? "on" : "off", c.failureCache,
-      c.indexedBindings ? "on" : "off", c.deferBindings ? "on" : "off",
+      c.indexedBindings ? "on" : "off", c.deferBindings ? "on" : "off", c.goalPrune ? "on" : "off",
       c.restartNodes < 0 ? "default" : std::to_string(c.restartNodes).c_str());
-  std::printf("| domain | problems | solved | failed | timed out | median ms (solved) | agile score |\n");
+  std::printf(
+      "| domain | problems | solved | failed | timed out | median ms (solved) | agile score |\n");
   std::printf("|:--|--:|--:|--:|--:|--:|--:|\n");
   auto print = [&](const std::string& name, const Row& r) {
     std::string failed = std::to_string(r.failed);

@@ -12,13 +12,20 @@ namespace hatp {
 
 const char* statusName(PlanStatus s) {
   switch (s) {
-    case PlanStatus::Optimal: return "optimal";
-    case PlanStatus::First: return "first";
-    case PlanStatus::BestBeforeLimit: return "best_before_limit";
-    case PlanStatus::NoPlan: return "no_plan";
-    case PlanStatus::LimitNoPlan: return "limit_no_plan";
-    case PlanStatus::Cancelled: return "cancelled";
-    case PlanStatus::Error: return "error";
+    case PlanStatus::Optimal:
+      return "optimal";
+    case PlanStatus::First:
+      return "first";
+    case PlanStatus::BestBeforeLimit:
+      return "best_before_limit";
+    case PlanStatus::NoPlan:
+      return "no_plan";
+    case PlanStatus::LimitNoPlan:
+      return "limit_no_plan";
+    case PlanStatus::Cancelled:
+      return "cancelled";
+    case PlanStatus::Error:
+      return "error";
   }
   return "?";
 }
@@ -34,9 +41,11 @@ struct Agenda {
   uint64_t done;                    // subtasks started (root: index of the next goal task)
   uint32_t tree;                    // tree node of the task this body decomposes
   uint32_t depth;
-  uint32_t next;                    // continuation, kNone at the root
-  uint32_t method = kNone;          // the body's method (network hashing)
-  uint64_t hash = 0;                // the remaining task network, computed on demand (0: not yet)
+  uint32_t next;            // continuation, kNone at the root
+  uint32_t method = kNone;  // the body's method (network hashing)
+  uint64_t hash = 0;        // the remaining task network, computed on demand (0: not yet)
+  uint64_t reach = 0;       // pruneUnreachableGoal: achievers the network may still run
+  bool reachKnown = false;
 };
 
 struct TreeRec {
@@ -73,24 +82,24 @@ struct Choice {
   size_t trail;
   uint32_t agendaTop, valuesTop, stepsTop, treeTop, attachTop, viewTop, frameTrailTop;
   double cost;
-  uint32_t agenda;        // Order: the body whose next task is chosen; LateBind: the body
-  uint64_t remaining;     // Order: ready tasks not yet tried; LateBind: the subtask
-  uint32_t task;          // Method: compound id; ActionAlt: action id
-  uint32_t args, argc;    // Method/ActionAlt: the task's arguments
-  uint32_t cont;          // continuation agenda
+  uint32_t agenda;      // Order: the body whose next task is chosen; LateBind: the body
+  uint64_t remaining;   // Order: ready tasks not yet tried; LateBind: the subtask
+  uint32_t task;        // Method: compound id; ActionAlt: action id
+  uint32_t args, argc;  // Method/ActionAlt: the task's arguments
+  uint32_t cont;        // continuation agenda
   uint32_t parentTree;
-  uint32_t methodPos;     // Method: position in the compound's method list
-  int32_t decomp;         // Method: next decomposition (-1: check the goal first)
-  uint32_t method;        // Bind
-  uint32_t binding;       // Bind: index of the binding; LateBind: index in the subtask's list
-  uint32_t env;           // Bind, LateBind
+  uint32_t methodPos;  // Method: position in the compound's method list
+  int32_t decomp;      // Method: next decomposition (-1: check the goal first)
+  uint32_t method;     // Bind
+  uint32_t binding;    // Bind: index of the binding; LateBind: index in the subtask's list
+  uint32_t env;        // Bind, LateBind
   uint32_t candidates, count, pos;  // Bind, LateBind: candidate list in values
-  uint32_t treeNode;      // Bind: the decomposition's tree node
-  uint32_t alternative;   // ActionAlt: next alternative; Repair: the action's alternative
-  uint32_t depth;         // Method/Bind: nesting depth of the body to push
-  uint32_t pathTop;       // height of Engine::path_
-  uint32_t pathIndex;     // Method: the expansion's entry in Engine::path_, or kNone
-  uint32_t repair;        // Repair: the next proposal to try
+  uint32_t treeNode;                // Bind: the decomposition's tree node
+  uint32_t alternative;             // ActionAlt: next alternative; Repair: the action's alternative
+  uint32_t depth;                   // Method/Bind: nesting depth of the body to push
+  uint32_t pathTop;                 // height of Engine::path_
+  uint32_t pathIndex;               // Method: the expansion's entry in Engine::path_, or kNone
+  uint32_t repair;                  // Repair: the next proposal to try
 
   // ActionAlt and Repair: the action evaluated again when the choice is resumed.
   void setAction(uint32_t actionId, uint32_t actionArgs, uint32_t actionArgc, uint32_t continuation,
@@ -148,6 +157,7 @@ class Engine {
     depthLimit_ = options.depthLimit;
     if (options.indexedBindings) prepareBindings();
     if (options.deferBindings) prepareLateBindings();
+    if (options.pruneUnreachableGoal && !options.judge && options.hooks.empty()) prepareGoalReach();
     for (ActionHook* hook : options.hooks) wantsWrites_ = wantsWrites_ || hook->wantsWrites();
   }
 
@@ -410,7 +420,8 @@ class Engine {
         cur_ = agenda;
         return startSubtask(agenda, i);
       }
-      case ChoiceKind::Method: return nextMethod(index);
+      case ChoiceKind::Method:
+        return nextMethod(index);
       case ChoiceKind::Bind: {
         Value v = values_[c.candidates + c.pos];
         ++c.pos;
@@ -462,6 +473,11 @@ class Engine {
     }
     if (opt_.pruneRepeatedAncestors && repeatsAncestor(compound, args, argc, parentTree))
       return false;
+    // Depends on the state and the remaining network only (the cache key): no taint.
+    if (goalReach_ && !goalReachable(taskReach_[compound] | agendaReach(cont))) {
+      ++result_.stats.goalPrunes;
+      return false;
+    }
     uint32_t pathIndex = kNone;
     if (loopCheck_ || cache_) {
       uint64_t key = networkKey(compound, args, argc, cont);
@@ -556,9 +572,9 @@ class Engine {
         continue;
       }
       uint32_t cont = c.cont, parentTree = c.parentTree, depth = c.depth;
-      uint32_t node = addTree({parentTree, false, c.task, c.args, c.argc, methodId, di, env,
-                               std::max(ms.frameSize, c.argc), kNone, c.pathIndex,
-                               state_.fingerprint()});
+      uint32_t node =
+          addTree({parentTree, false, c.task, c.args, c.argc, methodId, di, env,
+                   std::max(ms.frameSize, c.argc), kNone, c.pathIndex, state_.fingerprint()});
       if (lastAlternative(index, ct)) choices_.pop_back();
       return bindFrom(methodId, di, env, 0, cont, node, depth);
     }
@@ -645,10 +661,12 @@ class Engine {
         values_[env + b.slot] = values_[start + i];
         keys_.push_back({eval_.number(b.relation, &values_[env], 0), values_[start + i]});
       }
-      auto cmp = b.descending ? +[](const std::pair<double, Value>& x,
-                                     const std::pair<double, Value>& y) { return x.first > y.first; }
-                              : +[](const std::pair<double, Value>& x,
-                                     const std::pair<double, Value>& y) { return x.first < y.first; };
+      auto cmp = b.descending
+                     ? +[](const std::pair<double, Value>& x,
+                           const std::pair<double, Value>& y) { return x.first > y.first; }
+                     : +[](const std::pair<double, Value>& x, const std::pair<double, Value>& y) {
+                         return x.first < y.first;
+                       };
       std::stable_sort(keys_.begin(), keys_.end(), cmp);
       for (uint32_t i = 0; i < count; ++i) values_[start + i] = keys_[i].second;
     }
@@ -707,14 +725,14 @@ class Engine {
           break;
         }
       if (!admitted)
-        return mayRepair && runProposal(actionId, args, argc, cont, parentTree, alternative,
-                                        repair == kFresh ? 0 : repair, valuesAtStart,
-                                        attachAtStart);
+        return mayRepair &&
+               runProposal(actionId, args, argc, cont, parentTree, alternative,
+                           repair == kFresh ? 0 : repair, valuesAtStart, attachAtStart);
     }
     uint32_t stepIndex = static_cast<uint32_t>(steps_.size());
     uint32_t node = addTree({parentTree, true, actionId, args, argc, kNone, -1, 0, 0, stepIndex});
-    steps_.push_back(
-        {actionId, args, argc, cost, duration, node, alternative, attachBegin, repair == kInserted});
+    steps_.push_back({actionId, args, argc, cost, duration, node, alternative, attachBegin,
+                      repair == kInserted});
     cost_ += cost;
     if (wantsWrites_) {
       effectLog_.clear();
@@ -857,7 +875,8 @@ class Engine {
     d.line = loc.line;
     d.column = loc.column;
     std::string s = d.file.empty() ? "<input>" : d.file;
-    if (d.line) s.append(":").append(std::to_string(d.line)).append(":").append(std::to_string(d.column));
+    if (d.line)
+      s.append(":").append(std::to_string(d.line)).append(":").append(std::to_string(d.column));
     return s;
   }
 
@@ -876,7 +895,9 @@ class Engine {
     x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
     return x ^ (x >> 31);
   }
-  static uint64_t combine(uint64_t h, uint64_t v) { return mix(h ^ (v + 0x9e3779b97f4a7c15ull + (h << 6))); }
+  static uint64_t combine(uint64_t h, uint64_t v) {
+    return mix(h ^ (v + 0x9e3779b97f4a7c15ull + (h << 6)));
+  }
 
   // (state, task, arguments, continuation): never 0 (the empty cache slot).
   uint64_t networkKey(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont) {
@@ -889,7 +910,8 @@ class Engine {
   // continuation's. Memoised in the (immutable) entries.
   uint64_t agendaHash(uint32_t i) {
     hashChain_.clear();
-    for (uint32_t j = i; j != kNone && agenda_[j].hash == 0; j = agenda_[j].next) hashChain_.push_back(j);
+    for (uint32_t j = i; j != kNone && agenda_[j].hash == 0; j = agenda_[j].next)
+      hashChain_.push_back(j);
     uint64_t h = 0x51ed270b27d3a1f5ull;
     if (!hashChain_.empty()) {
       uint32_t after = agenda_[hashChain_.back()].next;
@@ -1037,6 +1059,194 @@ class Engine {
       ++result_.stats.ancestorPrunes;
       taint(r.path == kNone ? -1 : static_cast<int64_t>(r.path));
       return true;
+    }
+    return false;
+  }
+
+  // ------------------------------------------------------------ reachability of the goal
+  // SearchOptions::pruneUnreachableGoal. The literals are ground conjuncts (no variable,
+  // quantifier or call) of the last goal task's precondition, then, transitively, of the
+  // preconditions of their achievers: the actions that write an attribute a literal reads. At
+  // most 64 literals and 64 achievers (more achievers: off; more literals: the extra ones are
+  // left out, which only weakens the test).
+  struct Achiever {
+    uint64_t pre = 0, eff = 0;  // literals it needs (ground conjuncts), literals it may make true
+  };
+
+  // Ground: no Var, Exist, Forall or Call; `attrs` gets the attributes it reads.
+  bool groundAttrs(uint32_t e, std::vector<AttrId>& attrs, int depth = 0) const {
+    if (e == kNone || depth > 64) return false;
+    const ExprNode& n = m_.exprs[e];
+    switch (n.op) {
+      case Op::Const:
+        return true;
+      case Op::Var:
+      case Op::Exist:
+      case Op::Forall:
+      case Op::Call:
+        return false;
+      case Op::AtomGet:
+      case Op::SetSize:
+        attrs.push_back(static_cast<AttrId>(n.imm));
+        return groundAttrs(n.a, attrs, depth + 1);
+      case Op::SetHas:
+        attrs.push_back(static_cast<AttrId>(n.imm));
+        return groundAttrs(n.a, attrs, depth + 1) && groundAttrs(n.b, attrs, depth + 1);
+      case Op::Neg:
+      case Op::Not:
+        return groundAttrs(n.a, attrs, depth + 1);
+      case Op::And:
+      case Op::Or:
+        for (uint32_t i = 0; i < n.b; ++i)
+          if (!groundAttrs(m_.lists[n.a + i], attrs, depth + 1)) return false;
+        return true;
+      default:
+        return groundAttrs(n.a, attrs, depth + 1) && groundAttrs(n.b, attrs, depth + 1);
+    }
+  }
+
+  bool sameExpr(uint32_t x, uint32_t y, int depth = 0) const {
+    if (x == y) return true;
+    if (x == kNone || y == kNone || depth > 64) return false;
+    const ExprNode &a = m_.exprs[x], &b = m_.exprs[y];
+    if (a.op != b.op || a.imm != b.imm) return false;
+    switch (a.op) {
+      case Op::Const:
+        return true;
+      case Op::AtomGet:
+      case Op::SetSize:
+      case Op::Neg:
+      case Op::Not:
+        return sameExpr(a.a, b.a, depth + 1);
+      case Op::And:
+      case Op::Or:
+        if (a.b != b.b) return false;
+        for (uint32_t i = 0; i < a.b; ++i)
+          if (!sameExpr(m_.lists[a.a + i], m_.lists[b.a + i], depth + 1)) return false;
+        return true;
+      default:
+        return sameExpr(a.a, b.a, depth + 1) && sameExpr(a.b, b.b, depth + 1);
+    }
+  }
+
+  // The ground conjuncts of a precondition, as literal indices (added when new and room is left).
+  uint64_t groundConjuncts(uint32_t pre) {
+    uint64_t mask = 0;
+    if (pre == kNone) return 0;
+    const ExprNode& c = m_.exprs[pre];
+    uint32_t count = c.op == Op::And ? c.b : 1;
+    for (uint32_t i = 0; i < count; ++i) {
+      uint32_t e = c.op == Op::And ? m_.lists[c.a + i] : pre;
+      std::vector<AttrId> attrs;
+      if (!groundAttrs(e, attrs) || attrs.empty()) continue;
+      size_t k = 0;
+      while (k < litExpr_.size() && !sameExpr(litExpr_[k], e)) ++k;
+      if (k == litExpr_.size()) {
+        if (k == 64) continue;
+        litExpr_.push_back(e);
+        litAttrs_.push_back(std::move(attrs));
+      }
+      mask |= uint64_t(1) << k;
+    }
+    return mask;
+  }
+
+  void prepareGoalReach() {
+    if (goal_.empty() || !goal_.back().primitive) return;
+    const uint32_t goalAction = goal_.back().id;
+    goalLits_ = groundConjuncts(m_.actions[goalAction].precondition);
+    if (!goalLits_) return;
+    achieverOf_.assign(m_.actions.size(), -1);
+    std::vector<uint32_t> order;  // achiever index -> action
+    for (size_t done = 0; done < litExpr_.size(); ++done) {
+      for (uint32_t ai = 0; ai < m_.actions.size(); ++ai) {
+        if (ai == goalAction || achieverOf_[ai] >= 0) continue;
+        const auto& w = m_.actions[ai].writeAttrs;
+        bool writes = std::any_of(litAttrs_[done].begin(), litAttrs_[done].end(), [&](AttrId x) {
+          return std::find(w.begin(), w.end(), x) != w.end();
+        });
+        if (!writes) continue;
+        if (order.size() == 64) return;  // too many achievers: off
+        achieverOf_[ai] = static_cast<int>(order.size());
+        order.push_back(ai);
+        achievers_.push_back({groundConjuncts(m_.actions[ai].precondition), 0});
+      }
+    }
+    for (size_t k = 0; k < order.size(); ++k) {
+      const auto& w = m_.actions[order[k]].writeAttrs;
+      for (size_t l = 0; l < litExpr_.size(); ++l)
+        for (AttrId x : litAttrs_[l])
+          if (std::find(w.begin(), w.end(), x) != w.end()) achievers_[k].eff |= uint64_t(1) << l;
+    }
+    // What each compound task may run, to a fixpoint over its methods' subtasks.
+    taskReach_.assign(m_.compoundTasks.size(), 0);
+    for (bool changed = true; changed;) {
+      changed = false;
+      for (size_t t = 0; t < m_.compoundTasks.size(); ++t) {
+        uint64_t r = taskReach_[t];
+        for (uint32_t mi : m_.compoundTasks[t].methods)
+          for (const auto& d : m_.methods[mi].decompositions)
+            for (const TaskRef& ref : d.tasks) r |= refReach(ref.primitive, ref.id);
+        if (r != taskReach_[t]) taskReach_[t] = r, changed = true;
+      }
+    }
+    rootReach_.assign(goal_.size() + 1, 0);
+    for (size_t i = goal_.size(); i-- > 0;)
+      rootReach_[i] = rootReach_[i + 1] | refReach(goal_[i].primitive, goal_[i].id);
+    goalReach_ = true;
+  }
+
+  uint64_t refReach(bool primitive, uint32_t id) const {
+    if (!primitive) return taskReach_[id];
+    return achieverOf_[id] >= 0 ? uint64_t(1) << achieverOf_[id] : 0;
+  }
+
+  // The achievers the remaining network from agenda entry i may run. Memoised in the entries.
+  uint64_t agendaReach(uint32_t i) {
+    hashChain_.clear();
+    for (uint32_t j = i; j != kNone && !agenda_[j].reachKnown; j = agenda_[j].next)
+      hashChain_.push_back(j);
+    if (hashChain_.empty()) return i == kNone ? 0 : agenda_[i].reach;
+    uint32_t after = agenda_[hashChain_.back()].next;
+    uint64_t r = after == kNone ? 0 : agenda_[after].reach;
+    for (size_t k = hashChain_.size(); k-- > 0;) {
+      Agenda& a = agenda_[hashChain_[k]];
+      if (!a.body) {
+        r |= rootReach_[std::min<size_t>(a.done, goal_.size())];
+      } else if (a.body->sequential) {
+        for (size_t t = a.done; t < a.body->tasks.size(); ++t)
+          r |= refReach(a.body->tasks[t].primitive, a.body->tasks[t].id);
+      } else {
+        for (uint64_t open = a.body->allTasks & ~a.done; open; open &= open - 1) {
+          const TaskRef& t = a.body->tasks[std::countr_zero(open)];
+          r |= refReach(t.primitive, t.id);
+        }
+      }
+      a.reach = r;
+      a.reachKnown = true;
+    }
+    return r;
+  }
+
+  // Whether the goal literals can all hold once the achievers in `reach` have run, in any
+  // order, none of their deletes counted, from the literals that hold now.
+  bool goalReachable(uint64_t reach) {
+    Value none[1] = {kNull};
+    uint64_t holds = 0;
+    for (uint64_t g = goalLits_; g; g &= g - 1) {
+      auto l = static_cast<uint32_t>(std::countr_zero(g));
+      if (eval_.test(litExpr_[l], none)) holds |= uint64_t(1) << l;
+    }
+    if ((goalLits_ & ~holds) == 0) return true;
+    for (uint64_t l = 0; l < litExpr_.size(); ++l)
+      if (!(goalLits_ >> l & 1) && eval_.test(litExpr_[l], none)) holds |= uint64_t(1) << l;
+    for (bool changed = true; changed;) {
+      changed = false;
+      for (uint64_t r = reach; r; r &= r - 1) {
+        const Achiever& a = achievers_[std::countr_zero(r)];
+        if ((a.pre & ~holds) == 0 && (a.eff & ~holds) != 0) holds |= a.eff, changed = true;
+      }
+      if ((goalLits_ & ~holds) == 0) return true;
     }
     return false;
   }
@@ -1226,6 +1436,14 @@ class Engine {
   std::vector<uint64_t> failures_;   // keys of failed (state, network) pairs, 2-way buckets
   size_t failuresMax_ = 0, failureCount_ = 0;
   std::vector<uint32_t> hashChain_;
+  bool goalReach_ = false;         // pruneUnreachableGoal, prepared
+  uint64_t goalLits_ = 0;          // the literals the last goal task needs
+  std::vector<uint32_t> litExpr_;  // literal -> ground expression
+  std::vector<std::vector<AttrId>> litAttrs_;
+  std::vector<Achiever> achievers_;
+  std::vector<int> achieverOf_;                          // action -> achiever index, -1: none
+  std::vector<uint64_t> taskReach_;                      // compound -> achievers it may run
+  std::vector<uint64_t> rootReach_;                      // goal tasks from i on -> achievers
   std::vector<std::vector<std::vector<BindGen>>> gens_;  // method, decomposition, binding
   std::vector<std::vector<LateBindings>> late_;          // method, decomposition
   LateBindings noLate_;

@@ -45,12 +45,12 @@ struct PlanAction {
 struct PlanTreeNode {
   uint32_t parent = kNone;
   bool primitive = false;
-  uint32_t task = 0;             // action id or compound task id
+  uint32_t task = 0;  // action id or compound task id
   std::vector<Value> args;
-  uint32_t method = kNone;       // compound: the method used
-  int32_t decomposition = -1;    // compound: index, or -1 when the goal already held
-  std::vector<Value> frame;      // compound: the method's variables (params then bindings)
-  uint32_t action = kNone;       // primitive: index in Plan::actions
+  uint32_t method = kNone;     // compound: the method used
+  int32_t decomposition = -1;  // compound: index, or -1 when the goal already held
+  std::vector<Value> frame;    // compound: the method's variables (params then bindings)
+  uint32_t action = kNone;     // primitive: index in Plan::actions
   std::vector<uint32_t> children;
 };
 
@@ -63,9 +63,9 @@ struct Plan {
 };
 
 struct SearchStats {
-  uint64_t nodes = 0;         // task expansions and choice retries
+  uint64_t nodes = 0;  // task expansions and choice retries
   uint64_t backtracks = 0;
-  uint64_t plansFound = 0;    // complete plans accepted (each better than the previous)
+  uint64_t plansFound = 0;  // complete plans accepted (each better than the previous)
   uint64_t prunedByBound = 0;
   uint64_t rejectedByJudge = 0;
   uint32_t maxDepth = 0;
@@ -74,6 +74,7 @@ struct SearchStats {
   uint64_t ancestorPrunes = 0;  // SearchOptions::pruneRepeatedAncestors
   uint64_t cacheHits = 0;       // SearchOptions::failureCacheEntries
   uint64_t restarts = 0;        // SearchOptions::restartNodes: rounds ended by their cut
+  uint64_t goalPrunes = 0;      // SearchOptions::pruneUnreachableGoal
   double milliseconds = 0;
   double firstPlanMilliseconds = -1;
 };
@@ -185,6 +186,11 @@ struct SearchOptions {
   // Bind a SELECT without condition in a totally ordered body just before the first subtask
   // that uses its variable (same candidates; the subtasks before it are not redone per value).
   bool deferBindings = false;
+  // When the last goal task is an action (HDDL's state goal, `__goal`): prune a compound task
+  // when the ground conjuncts of that action's precondition cannot all hold at the end, by a
+  // relaxed test (deletes and order ignored) over the actions the remaining task network can
+  // still reach. Sound: it removes no plan. Off with a judge or hooks (they may insert actions).
+  bool pruneUnreachableGoal = false;
   // SELECT candidates from the set or atom a condition conjunct ties the variable to
   // (`x >> o.s`, `o.a == x`) instead of every entity of the type (same order).
   bool indexedBindings = true;
