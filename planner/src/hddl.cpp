@@ -6,7 +6,9 @@
 #include <cctype>
 #include <charconv>
 #include <cstdio>
+#include <cstdlib>
 #include <functional>
+#include <memory>
 #include <set>
 #include <unordered_map>
 #include <unordered_set>
@@ -264,6 +266,23 @@ struct Var {
 };
 using Scope = std::vector<Var>;
 
+// A condition of a method or of an initial task network: a formula of `s`, with the variables
+// renamed by `rename` (an action's parameters to the subtask's arguments) when it is pulled up
+// from a subtask's action; `vars` are its free variables after renaming.
+struct Cond {
+  const SExprs* s = nullptr;
+  uint32_t node = 0;
+  std::shared_ptr<const std::unordered_map<std::string, std::string>> rename;
+  std::set<std::string> vars;
+};
+
+// What a method body needs of an action: its parameters, precondition and written predicates.
+struct ActionInfo {
+  std::vector<std::string> params;
+  uint32_t precondition = kNone;
+  std::set<std::string> written;
+};
+
 // What one action's effects read in `when` conditions and write.
 struct EffectContext {
   std::set<std::string> conditionReads, written;
@@ -274,7 +293,16 @@ struct EffectContext {
 class Translator {
  public:
   Translator(HddlTranslation& out, DiagnosticSink& sink, const HddlOptions& options)
-      : out_(out), sink_(sink), opt_(options) {}
+      : out_(out), sink_(sink), opt_(options) {
+    pullup_ = options.pullup;
+    orderBindings_ = options.orderBindings;
+    if (const char* env = std::getenv("HATP_HDDL_TRANSFORMS")) {
+      std::string_view v(env);
+      if (v == "off") pullup_ = orderBindings_ = false;
+      if (v.find("no-pullup") != std::string_view::npos) pullup_ = false;
+      if (v.find("no-order-bindings") != std::string_view::npos) orderBindings_ = false;
+    }
+  }
 
   void readDomain(const SExprs& s) {
     uint32_t root;
@@ -353,6 +381,7 @@ class Translator {
   }
 
   void build(const SExprs& dom, const SExprs& prob) {
+    domain_ = &dom;
     finishTypes();
     entities_.push_back({kWorld, kWorldType, {}});
     entityIndex_[kWorld] = static_cast<uint32_t>(entities_.size() - 1);
@@ -410,8 +439,8 @@ class Translator {
 
   void requirements(const SExprs& s, uint32_t sec) {
     static const char* const kUnsupported[] = {
-        ":durative-actions",   ":duration-inequalities", ":numeric-fluents",        ":fluents",
-        ":object-fluents",     ":derived-predicates",    ":timed-initial-literals", ":preferences",
+        ":durative-actions",  ":duration-inequalities", ":numeric-fluents",        ":fluents",
+        ":object-fluents",    ":derived-predicates",    ":timed-initial-literals", ":preferences",
         ":continuous-effects"};
     for (uint32_t i = 1; i < s.size(sec); ++i) {
       uint32_t r = s.child(sec, i);
@@ -704,6 +733,13 @@ class Translator {
   }
 
   // ---------------------------------------------------------------- terms and formulas
+  // A variable's name under the renaming of a pulled-up condition (itself without one).
+  std::string_view renamed(std::string_view a) const {
+    if (!rename_ || !isVariable(a)) return a;
+    auto it = rename_->find(std::string(a));
+    return it == rename_->end() ? a : std::string_view(it->second);
+  }
+
   ast::ExprPtr term(const SExprs& s, uint32_t n, const Scope& scope) {
     if (s.isList(n)) {
       sink_.error(
@@ -711,7 +747,7 @@ class Translator {
           "expected a variable or a constant, found a list (function terms are not supported)");
       return nameExpr("?", s.loc(n));
     }
-    std::string_view a = s.atom(n);
+    std::string_view a = renamed(s.atom(n));
     if (isVariable(a)) {
       if (!findVar(scope, a)) sink_.error(s.loc(n), "unknown variable " + quoted(a));
     } else if (!entityIndex_.count(a)) {
@@ -723,7 +759,7 @@ class Translator {
   // The static type of a term (HDDL name), "" if unknown.
   std::string termType(const SExprs& s, uint32_t n, const Scope& scope) const {
     if (s.isList(n)) return "";
-    std::string_view a = s.atom(n);
+    std::string_view a = renamed(s.atom(n));
     if (isVariable(a)) {
       const Var* v = findVar(scope, a);
       return v ? v->type : "";
@@ -1049,8 +1085,9 @@ class Translator {
       auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), c);
       if (text.empty() || ec != std::errc() || end != text.data() + text.size() || c < 0 ||
           depth > 2)
-        sink_.error(s.loc(v), "expected a non-negative integer cost in (increase (total-cost) N)"
-                              " at the top of the effect");
+        sink_.error(s.loc(v),
+                    "expected a non-negative integer cost in (increase (total-cost) N)"
+                    " at the top of the effect");
       else
         ctx.cost += c;
       return;
@@ -1085,6 +1122,9 @@ class Translator {
         sink_.error(s.loc(value), "unknown or unsupported action field " + quoted(key));
       }
     }
+    ActionInfo& info = actionInfo_[a.name];
+    for (const auto& p : actionSigs_[a.name].params) info.params.push_back(p.name);
+    info.precondition = pre;
     if (pre != kNone) {
       std::vector<uint32_t> cs;
       conjuncts(s, pre, cs);
@@ -1102,6 +1142,7 @@ class Translator {
           break;
         }
       for (const auto& p : ctx.written) preds_[predIndex_[p]].written = true;
+      info.written = ctx.written;
       for (auto& e : dels) a.effects.push_back(std::move(e));
       for (auto& e : adds) a.effects.push_back(std::move(e));
       if (totalCost_) a.cost = intExpr(ctx.cost, a.loc);
@@ -1213,7 +1254,8 @@ class Translator {
         auto name = [&](size_t i) {
           return list[i].label.empty() ? "#" + std::to_string(i + 1) : list[i].label;
         };
-        unordered = quoted(name(*ready.begin())) + " and " + quoted(name(*std::next(ready.begin())));
+        unordered =
+            quoted(name(*ready.begin())) + " and " + quoted(name(*std::next(ready.begin())));
       }
       size_t next = *ready.begin();
       ready.erase(ready.begin());
@@ -1271,27 +1313,160 @@ class Translator {
     return total;
   }
 
-  // Binds `vars` (in order) with SELECTs whose conditions hold the conjuncts bound at that
-  // point; conjuncts over the already bound variables go to `pre`.
-  void bindings(const SExprs& s, const std::vector<uint32_t>& conds, const std::vector<Var>& vars,
+  // ---------------------------------------------------------------- conditions and bindings
+  // A variable's name under a condition's renaming.
+  static std::string_view renamedBy(const Cond& c, std::string_view a) {
+    if (!c.rename || !isVariable(a)) return a;
+    auto it = c.rename->find(std::string(a));
+    return it == c.rename->end() ? a : std::string_view(it->second);
+  }
+
+  Cond ownCondition(const SExprs& s, uint32_t n) const { return {&s, n, nullptr, freeVars(s, n)}; }
+
+  ast::ExprPtr translate(const Cond& c, Scope& scope) {
+    rename_ = c.rename.get();
+    ast::ExprPtr e = formula(*c.s, c.node, scope, 1);
+    rename_ = nullptr;
+    return e;
+  }
+
+  // The condition's text after renaming, to leave out a conjunct already there.
+  void condText(const Cond& c, uint32_t n, std::string& out, uint32_t depth = 0) const {
+    const SExprs& s = *c.s;
+    if (!s.isList(n)) {
+      out += renamedBy(c, s.atom(n));
+      out += ' ';
+      return;
+    }
+    out += '(';
+    if (depth < kMaxNesting)
+      for (uint32_t i = 0; i < s.size(n); ++i) condText(c, s.child(n, i), out, depth + 1);
+    out += ')';
+  }
+
+  // A literal that can be pulled up: a predicate atom or an equality of terms, or its negation.
+  // `pred` is the predicate's name, "=" for an equality.
+  bool simpleLiteral(const SExprs& s, uint32_t n, std::string& pred) const {
+    if (ieq(s.head(n), "not") && s.size(n) == 2) n = s.child(n, 1);
+    std::string_view h = s.head(n);
+    if (h.empty()) return false;
+    if (h != "=" && !predIndex_.count(h)) return false;
+    if (h == "=" && s.size(n) != 3) return false;
+    for (uint32_t i = 1; i < s.size(n); ++i)
+      if (s.isList(s.child(n, i))) return false;
+    pred = std::string(h);
+    return true;
+  }
+
+  // Pullup (HddlOptions::pullup): the preconditions of a totally ordered body's actions that
+  // hold when the method is tried exactly when they hold when the action runs, as conditions of
+  // the method, with the action's parameters renamed to the subtask's arguments: a literal of a
+  // leading action (only actions before it) whose predicate no earlier action writes, and a
+  // literal over a static predicate or an equality of any action of the body. The action still
+  // checks them; what changes is that the method's free variables are bound against the state
+  // (and a failing method is cut) before anything is decomposed.
+  void pullupConditions(const std::vector<ast::TaskCall>& calls, std::vector<Cond>& conds) {
+    std::set<std::string> seen;
+    for (const Cond& c : conds) {
+      std::string text;
+      condText(c, c.node, text);
+      seen.insert(std::move(text));
+    }
+    std::set<std::string> writtenBefore;
+    bool leading = true;
+    for (const auto& call : calls) {
+      auto it = actionInfo_.find(call.name);
+      if (it == actionInfo_.end()) {
+        leading = false;
+        continue;
+      }
+      const ActionInfo& info = it->second;
+      if (info.precondition != kNone && info.params.size() == call.args.size()) {
+        auto rename = std::make_shared<std::unordered_map<std::string, std::string>>();
+        for (size_t i = 0; i < info.params.size(); ++i)
+          (*rename)[info.params[i]] = call.args[i]->text;
+        std::vector<uint32_t> cs;
+        conjuncts(*domain_, info.precondition, cs);
+        for (uint32_t c : cs) {
+          std::string pred;
+          if (!simpleLiteral(*domain_, c, pred)) continue;
+          bool fixed = pred == "=" || !preds_[predIndex_.find(pred)->second].written;
+          if (!fixed && (!leading || writtenBefore.count(pred))) continue;
+          Cond cond{domain_, c, rename, {}};
+          for (const auto& v : freeVars(*domain_, c)) {
+            std::string_view r = renamedBy(cond, v);
+            if (isVariable(r)) cond.vars.insert(std::string(r));
+          }
+          std::string text;
+          condText(cond, c, text);
+          if (seen.insert(std::move(text)).second) conds.push_back(std::move(cond));
+        }
+      }
+      writtenBefore.insert(info.written.begin(), info.written.end());
+    }
+  }
+
+  // True when a conjunct `(p A ?x)` (p binary, A a constant or a variable of `bound`) gives
+  // ?x's candidates: the search takes them from A's set (SearchOptions::indexedBindings).
+  bool generated(const std::vector<Cond>& conds, const std::string& x,
+                 const std::set<std::string>& bound) const {
+    for (const Cond& c : conds) {
+      const SExprs& s = *c.s;
+      uint32_t n = c.node;
+      if (!s.isList(n) || s.size(n) != 3 || s.isList(s.child(n, 1)) || s.isList(s.child(n, 2)))
+        continue;
+      auto p = predIndex_.find(s.head(n));
+      if (p == predIndex_.end() || preds_[p->second].argTypes.size() != 2) continue;
+      std::string_view a = renamedBy(c, s.atom(s.child(n, 1)));
+      if (renamedBy(c, s.atom(s.child(n, 2))) != x || a == x) continue;
+      if (!isVariable(a) || bound.count(std::string(a))) return true;
+    }
+    return false;
+  }
+
+  // The binding order (HddlOptions::orderBindings): declaration order, except that a variable
+  // generated by a set of a bound term is taken first.
+  std::vector<Var> bindingOrder(const std::vector<Cond>& conds, const std::vector<Var>& vars,
+                                const Scope& scope) const {
+    std::set<std::string> bound;
+    for (const auto& v : scope) bound.insert(v.name);
+    std::vector<char> done(vars.size(), 0);
+    std::vector<Var> order;
+    while (order.size() < vars.size()) {
+      size_t pick = vars.size();
+      for (size_t i = 0; i < vars.size() && pick == vars.size(); ++i)
+        if (!done[i] && generated(conds, vars[i].name, bound)) pick = i;
+      for (size_t i = 0; i < vars.size() && pick == vars.size(); ++i)
+        if (!done[i]) pick = i;
+      done[pick] = 1;
+      bound.insert(vars[pick].name);
+      order.push_back(vars[pick]);
+    }
+    return order;
+  }
+
+  // Binds `vars` with SELECTs whose conditions hold the conjuncts bound at that point;
+  // conjuncts over the already bound variables go to `pre`.
+  void bindings(const std::vector<Cond>& conds, const std::vector<Var>& declared,
                 const std::set<std::string>& used, Scope& scope, ast::Block& pre,
                 std::vector<ast::Binding>& out, SourceLoc loc) {
-    std::vector<std::vector<uint32_t>> at(vars.size() + 1);
-    for (uint32_t c : conds) {
+    std::vector<Var> vars = orderBindings_ ? bindingOrder(conds, declared, scope) : declared;
+    std::vector<std::vector<const Cond*>> at(vars.size() + 1);
+    for (const Cond& c : conds) {
       size_t pos = 0;
-      for (const auto& v : freeVars(s, c))
+      for (const auto& v : c.vars)
         for (size_t i = 0; i < vars.size(); ++i)
           if (vars[i].name == v) pos = std::max(pos, i + 1);
-      at[pos].push_back(c);
+      at[pos].push_back(&c);
     }
-    for (uint32_t c : at[0]) pre.push_back(formula(s, c, scope, 1));
+    for (const Cond* c : at[0]) pre.push_back(translate(*c, scope));
     for (size_t i = 0; i < vars.size(); ++i) {
       ast::Binding b;
       b.loc = loc;
       b.var = vars[i].name;
       b.typeName = typeRef(vars[i].type, loc);
       scope.push_back(vars[i]);
-      for (uint32_t c : at[i + 1]) b.condition.push_back(formula(s, c, scope, 1));
+      for (const Cond* c : at[i + 1]) b.condition.push_back(translate(*c, scope));
       // A parameter nothing mentions only needs to exist: its first candidate will do.
       b.kind = used.count(b.var) || !b.condition.empty() ? ast::Binding::Kind::Select
                                                          : ast::Binding::Kind::SelectOnce;
@@ -1398,8 +1573,14 @@ class Translator {
                       "unknown variable " + quoted(v) + " in method " + quoted(methodName));
         used.insert(v);
       }
-    bindings(s, conds, extra, used, scope, dd.preconditions, dd.bindings, loc);
-    taskNetwork(s, subs, ordering, ordered, scope, dd.tasks, "method " + quoted(methodName), loc);
+    Scope body = scope;
+    body.insert(body.end(), extra.begin(), extra.end());
+    bool total = taskNetwork(s, subs, ordering, ordered, body, dd.tasks,
+                             "method " + quoted(methodName), loc);
+    std::vector<Cond> condList;
+    for (uint32_t c : conds) condList.push_back(ownCondition(s, c));
+    if (pullup_ && total) pullupConditions(dd.tasks, condList);
+    bindings(condList, extra, used, scope, dd.preconditions, dd.bindings, loc);
     md.decompositions.push_back(std::move(dd));
     methodTasks_.insert(taskName);
     out_.program.methods.push_back(std::move(md));
@@ -1500,9 +1681,13 @@ class Translator {
     subtaskVars(s, subs, used);
     for (uint32_t c : conds)
       for (const auto& v : freeVars(s, c)) used.insert(v);
+    bool total =
+        taskNetwork(s, subs, ordering, ordered, all, dd.tasks, "the initial task network", loc);
+    std::vector<Cond> condList;
+    for (uint32_t c : conds) condList.push_back(ownCondition(s, c));
+    if (pullup_ && total) pullupConditions(dd.tasks, condList);
     Scope scope;
-    bindings(s, conds, all, used, scope, dd.preconditions, dd.bindings, loc);
-    taskNetwork(s, subs, ordering, ordered, scope, dd.tasks, "the initial task network", loc);
+    bindings(condList, all, used, scope, dd.preconditions, dd.bindings, loc);
     md.decompositions.push_back(std::move(dd));
     out_.program.methods.push_back(std::move(md));
     out_.goal.push_back({kTopTask, {}, loc});
@@ -1530,9 +1715,9 @@ class Translator {
       }
       if (h == "=") {
         // (= (total-cost) 0): the initial cost.
-        if (totalCost_ && s.size(f) == 3 && s.isList(s.child(f, 1)) &&
-            s.size(s.child(f, 1)) == 1 && s.head(s.child(f, 1)) == "total-cost" &&
-            !s.isList(s.child(f, 2)) && s.atom(s.child(f, 2)) == "0")
+        if (totalCost_ && s.size(f) == 3 && s.isList(s.child(f, 1)) && s.size(s.child(f, 1)) == 1 &&
+            s.head(s.child(f, 1)) == "total-cost" && !s.isList(s.child(f, 2)) &&
+            s.atom(s.child(f, 2)) == "0")
           continue;
         sink_.error(loc, "numeric fluents in :init are not supported");
         continue;
@@ -1644,6 +1829,11 @@ class Translator {
   HddlTranslation& out_;
   DiagnosticSink& sink_;
   const HddlOptions& opt_;
+  bool pullup_ = true, orderBindings_ = true;
+  const SExprs* domain_ = nullptr;
+  // The renaming of the pulled-up condition being translated (null: none).
+  const std::unordered_map<std::string, std::string>* rename_ = nullptr;
+  std::unordered_map<std::string, ActionInfo> actionInfo_;
 
   std::vector<TypeRec> types_;
   NameMap<uint32_t> typeIndex_;
@@ -1657,7 +1847,7 @@ class Translator {
   std::vector<uint32_t> actions_, methods_;
   std::set<std::string> methodTasks_;
   std::set<std::string> unknownTypes_;  // reported once each
-  bool totalCost_ = false;               // (:functions (total-cost)): action costs
+  bool totalCost_ = false;              // (:functions (total-cost)): action costs
   uint32_t htn_ = kNone, init_ = kNone, goal_ = kNone;
 };
 

@@ -42,6 +42,17 @@ struct HddlOptions {
   // The total-order fragment (the default) rejects methods and initial task networks whose
   // subtasks are not totally ordered; when true, they are kept as HATP partial orders.
   bool allowPartialOrder = false;
+  // Compile-time method transformations (docs/planner.md, "Search techniques"); each keeps the
+  // plans valid and can be turned off to measure it. The environment variable
+  // HATP_HDDL_TRANSFORMS=off (or a comma list of no-pullup, no-order-bindings) turns them off
+  // in every caller, for measurements with programs that use the defaults.
+  // - pullup: a method also checks the preconditions of its leading actions (those no earlier
+  //   subtask can change; conjuncts over static predicates and equalities of any action of the
+  //   body), so that its free variables are bound against the state when the method is tried;
+  bool pullup = true;
+  // - orderBindings: a free variable that a conjunct `(p ?bound ?x)` generates (candidates from
+  //   a set) is bound before the variables declared ahead of it that it does not depend on.
+  bool orderBindings = true;
 };
 
 // A goal task as names: the task (or action) and its arguments' entity names.
