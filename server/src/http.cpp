@@ -79,6 +79,9 @@ class Connection : public std::enable_shared_from_this<Connection> {
 
  private:
   void read() {
+    // Beast reads at most the buffer's free capacity (at least 512 bytes) per system call: a
+    // plan request of 11 KB took some 25 reads, each with its timer and epoll round.
+    if (buffer_.capacity() < kReadChunk) buffer_.reserve(kReadChunk);
     parser_.emplace();
     parser_->body_limit(config_.maxBodyBytes);
     parser_->header_limit(64 * 1024);
@@ -289,6 +292,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
     stream_.socket().close(ec);
   }
 
+  static constexpr size_t kReadChunk = 64 * 1024;
   beast::tcp_stream stream_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
