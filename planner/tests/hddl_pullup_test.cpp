@@ -1,0 +1,237 @@
+// Compile-time transformations of HDDL methods (HddlOptions::pullup, orderBindings): the
+// conditions they add, the literals they must leave alone, the node counts they save, and
+// plans that stay valid under the untransformed domain.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <string>
+
+#include "hatp/hddl.hpp"
+#include "hatp/hddl_verify.hpp"
+#include "hatp/state.hpp"
+
+namespace hatp {
+namespace {
+
+HddlOptions transforms(bool on) {
+  HddlOptions o;
+  o.pullup = on;
+  o.orderBindings = on;
+  return o;
+}
+
+HddlInput input(const std::string& domain, const std::string& problem) {
+  HddlInput in;
+  in.domainText = domain;
+  in.problemText = problem;
+  return in;
+}
+
+SearchResult plan(const HddlProblem& p) {
+  State state(*p.model);
+  SearchOptions o;
+  applyHddlSearchDefaults(o);
+  o.depthLimit = 1000;
+  o.nodeLimit = 5'000'000;
+  o.timeLimit = std::chrono::milliseconds(20'000);
+  return search(*p.model, state, p.goal, o);
+}
+
+// A condition as text: `(on ?r ?o)` for `?o >> ?r.on`, `!(...)`, `a == b`.
+std::string text(const ast::Expr& e) {
+  switch (e.kind) {
+    case ast::Expr::Kind::Name:
+      return e.text;
+    case ast::Expr::Kind::Attr:
+      return "(" + e.text + " " + text(*e.args[0]) + ")";
+    case ast::Expr::Kind::Unary:
+      return e.op + text(*e.args[0]);
+    case ast::Expr::Kind::Binary:
+      if (e.op == ">>" && e.args[1]->kind == ast::Expr::Kind::Attr)
+        return "(" + e.args[1]->text + " " + text(*e.args[1]->args[0]) + " " + text(*e.args[0]) +
+               ")";
+      return text(*e.args[0]) + " " + e.op + " " + text(*e.args[1]);
+    default:
+      return "?";
+  }
+}
+
+std::string texts(const ast::Block& block) {
+  std::string s;
+  for (const auto& e : block) s += (s.empty() ? "" : ", ") + text(*e);
+  return s;
+}
+
+const ast::Decomposition& decomposition(const HddlTranslation& t, const std::string& name) {
+  for (const auto& md : t.program.methods)
+    for (const auto& d : md.decompositions)
+      if (d.name == name) return d;
+  throw std::runtime_error("no method " + name);
+}
+
+// Towers of Hanoi as in the IPC domain: `move_abstract`'s method names the ring and the objects
+// it leaves and lands on, which only the action's precondition constrains.
+const char* kHanoi =
+    R"((define (domain hanoi) (:requirements :typing :hierarchy :negative-preconditions)
+  (:types ring tower - obj)
+  (:predicates (on ?r - ring ?o - obj) (top ?o - obj ?t - tower) (smaller ?r - ring ?o - obj))
+  (:task shift :parameters (?n - ring ?a ?b ?c - tower))
+  (:task move_abstract :parameters (?a ?b - tower))
+  (:method m-shift-one :parameters (?n - ring ?a ?b ?c - tower) :task (shift ?n ?a ?b ?c)
+    :precondition (not (on ?n ?n))
+    :ordered-subtasks (and (move_abstract ?a ?c)))
+  (:method m-mv :parameters (?r - ring ?o1 - obj ?a - tower ?o2 - obj ?b - tower)
+    :task (move_abstract ?a ?b)
+    :ordered-subtasks (move ?r ?o1 ?a ?o2 ?b))
+  (:action move :parameters (?r - ring ?o1 - obj ?a - tower ?o2 - obj ?b - tower)
+    :precondition (and (top ?r ?a) (top ?o2 ?b) (on ?r ?o1) (smaller ?r ?o2))
+    :effect (and (not (on ?r ?o1)) (on ?r ?o2) (not (top ?r ?a)) (top ?o1 ?a)
+                 (not (top ?o2 ?b)) (top ?r ?b))))
+)";
+
+// Moves the top ring of t1 to t3, then back and forth: 6 moves, each binding 3 variables.
+const char* kHanoiProblem = R"((define (problem h) (:domain hanoi)
+  (:objects r1 r2 r3 r4 r5 r6 - ring t1 t2 t3 - tower)
+  (:htn :ordered-subtasks (and (move_abstract t1 t3) (move_abstract t3 t2) (move_abstract t2 t3)
+                               (move_abstract t3 t1) (move_abstract t1 t2) (move_abstract t2 t1)))
+  (:init (on r1 r2) (on r2 r3) (on r3 r4) (on r4 r5) (on r5 r6) (on r6 t1) (top r1 t1) (top t2 t2)
+         (top t3 t3)
+         (smaller r1 r2) (smaller r1 r3) (smaller r1 r4) (smaller r1 r5) (smaller r1 r6)
+         (smaller r1 t1) (smaller r1 t2) (smaller r1 t3)))
+)";
+
+TEST(HddlPullup, LeadingActionPreconditionsBindTheFreeVariables) {
+  auto t = translateHddl(input(kHanoi, kHanoiProblem));
+  const ast::Decomposition& d = decomposition(t, "m-mv");
+  EXPECT_TRUE(d.preconditions.empty());
+  ASSERT_EQ(d.bindings.size(), 3u);
+  // Declaration order ?r ?o1 ?o2: ?r is scanned (top ?r ?a), then ?o1 comes from ?r's set.
+  EXPECT_EQ(d.bindings[0].var, "?r");
+  EXPECT_EQ(texts(d.bindings[0].condition), "(top ?r ?a)");
+  EXPECT_EQ(d.bindings[1].var, "?o1");
+  EXPECT_EQ(texts(d.bindings[1].condition), "(on ?r ?o1)");
+  EXPECT_EQ(d.bindings[2].var, "?o2");
+  EXPECT_EQ(texts(d.bindings[2].condition), "(top ?o2 ?b), (smaller ?r ?o2)");
+  for (const auto& b : d.bindings) EXPECT_EQ(b.kind, ast::Binding::Kind::Select);
+
+  auto off = translateHddl(input(kHanoi, kHanoiProblem), transforms(false));
+  const ast::Decomposition& o = decomposition(off, "m-mv");
+  ASSERT_EQ(o.bindings.size(), 3u);
+  for (const auto& b : o.bindings) EXPECT_TRUE(b.condition.empty()) << b.var;
+}
+
+TEST(HddlPullup, SamePlanInFewerNodesAndValidWithoutTheTransformations) {
+  HddlProblem on = compileHddl(input(kHanoi, kHanoiProblem));
+  HddlProblem off =
+      compileHddl(input(kHanoi, kHanoiProblem), FunctionRegistry(), transforms(false));
+  SearchResult a = plan(on), b = plan(off);
+  ASSERT_TRUE(a.plan) << statusName(a.status);
+  ASSERT_TRUE(b.plan) << statusName(b.status);
+  std::string ipcOn = planToIpc(*on.model, *a.plan), ipcOff = planToIpc(*off.model, *b.plan);
+  EXPECT_EQ(ipcOn, ipcOff);  // the same first plan: only failing candidates are cut
+  EXPECT_NE(ipcOn.find("0 move r1 r2 t1 t3 t3"), std::string::npos) << ipcOn;
+  // Checked against the domain as written (no pulled-up conditions) and as compiled.
+  VerifyResult plain = verifyIpcPlan(*off.model, off.goal, ipcOn);
+  EXPECT_TRUE(plain.valid) << plain.violation;
+  VerifyResult own = verifyIpcPlan(*on.model, on.goal, ipcOn);
+  EXPECT_TRUE(own.valid) << own.violation;
+  // Without pullup every (ring, object, object) triple is tried at each move.
+  EXPECT_LE(a.stats.nodes * 10, b.stats.nodes) << a.stats.nodes << " vs " << b.stats.nodes;
+}
+
+// `prep ?x` makes (ready ?x) true, which `use ?x ?y` needs: that literal must not be pulled up
+// (the method would never apply); (ok ?y), which nothing before `use` writes, is. In m-later,
+// the static (pair ?x ?y) of `use2` after the compound `wait` is pulled up, but not (ok ?y),
+// which `wait` makes true (pulled up, it would cut the only plan), nor the written (mark ?y).
+const char* kOrder =
+    R"((define (domain order) (:requirements :typing :hierarchy :negative-preconditions)
+  (:types thing)
+  (:predicates (ready ?x - thing) (ok ?y - thing) (pair ?x ?y - thing) (mark ?y - thing)
+               (done))
+  (:task go :parameters (?x - thing))
+  (:task later :parameters (?x - thing))
+  (:task wait)
+  (:method m-go :parameters (?x ?y - thing) :task (go ?x)
+    :ordered-subtasks (and (prep ?x) (use ?x ?y)))
+  (:method m-later :parameters (?x ?y - thing) :task (later ?x)
+    :ordered-subtasks (and (wait) (use2 ?x ?y) (fin ?y)))
+  (:method m-wait :parameters () :task (wait) :ordered-subtasks (and (tick)))
+  (:action prep :parameters (?x - thing) :precondition (not (ready ?x)) :effect (ready ?x))
+  (:action use :parameters (?x ?y - thing) :precondition (and (ready ?x) (ok ?y) (not (= ?x ?y)))
+    :effect (done))
+  (:action use2 :parameters (?x ?y - thing) :precondition (and (pair ?x ?y) (ok ?y))
+    :effect (mark ?y))
+  (:action fin :parameters (?y - thing) :precondition (mark ?y) :effect (not (mark ?y)))
+  (:action tick :parameters () :effect (ok b)))
+)";
+
+const char* kOrderProblem = R"((define (problem o) (:domain order)
+  (:objects a b c - thing)
+  (:htn :ordered-subtasks (and (go a) (later b)))
+  (:init (ok a) (ok c) (pair b b)))
+)";
+
+TEST(HddlPullup, LiteralsAnEarlierSubtaskMayChangeStayWithTheirAction) {
+  auto t = translateHddl(input(kOrder, kOrderProblem));
+  const ast::Decomposition& go = decomposition(t, "m-go");
+  ASSERT_EQ(go.bindings.size(), 1u);
+  EXPECT_EQ(texts(go.preconditions), "!(ready ?x)");  // prep's, which comes first
+  EXPECT_EQ(texts(go.bindings[0].condition), "(ok ?y), !?x == ?y");
+  const ast::Decomposition& later = decomposition(t, "m-later");
+  ASSERT_EQ(later.bindings.size(), 1u);
+  // (pair ?x ?y) is static; (ok ?y) follows the compound `wait`, which changes it: not pulled.
+  EXPECT_EQ(texts(later.bindings[0].condition), "(pair ?x ?y)");
+
+  HddlProblem p = compileHddl(input(kOrder, kOrderProblem));
+  SearchResult r = plan(p);
+  ASSERT_TRUE(r.plan) << statusName(r.status);
+  std::string ipc = planToIpc(*p.model, *r.plan);
+  // use a c (a itself is excluded by the pulled equality, b is not ok), then tick makes b ok.
+  EXPECT_NE(ipc.find("use a c"), std::string::npos) << ipc;
+  EXPECT_NE(ipc.find("use2 b b"), std::string::npos) << ipc;
+  HddlProblem plain =
+      compileHddl(input(kOrder, kOrderProblem), FunctionRegistry(), transforms(false));
+  VerifyResult v = verifyIpcPlan(*plain.model, plain.goal, ipc);
+  EXPECT_TRUE(v.valid) << v.violation;
+}
+
+// ?late, generated by the set (at ?i _) of the bound ?i, is bound before ?free, declared first,
+// which nothing generates (it is then scanned with (near ?free ?late)).
+const char* kGen = R"((define (domain gen) (:requirements :typing :hierarchy)
+  (:types item place)
+  (:predicates (at ?i - item ?l - place) (near ?a ?b - place))
+  (:task fetch :parameters (?i - item))
+  (:method m-fetch :parameters (?i - item ?free - place ?late - place) :task (fetch ?i)
+    :precondition (and (near ?free ?late) (at ?i ?late))
+    :ordered-subtasks (and (take ?i ?late ?free)))
+  (:action take :parameters (?i - item ?l ?m - place) :precondition (at ?i ?l)
+    :effect (and (not (at ?i ?l)) (at ?i ?m))))
+)";
+
+const char* kGenProblem = R"((define (problem g) (:domain gen)
+  (:objects i1 - item p1 p2 p3 - place)
+  (:htn :ordered-subtasks (and (fetch i1)))
+  (:init (at i1 p3) (near p2 p3)))
+)";
+
+TEST(HddlPullup, GeneratedVariablesAreBoundFirst) {
+  auto t = translateHddl(input(kGen, kGenProblem));
+  const ast::Decomposition& d = decomposition(t, "m-fetch");
+  ASSERT_EQ(d.bindings.size(), 2u);
+  EXPECT_EQ(d.bindings[0].var, "?late");
+  EXPECT_EQ(texts(d.bindings[0].condition), "(at ?i ?late)");
+  EXPECT_EQ(d.bindings[1].var, "?free");
+  EXPECT_EQ(texts(d.bindings[1].condition), "(near ?free ?late)");
+  auto off = translateHddl(input(kGen, kGenProblem), transforms(false));
+  const ast::Decomposition& o = decomposition(off, "m-fetch");
+  ASSERT_EQ(o.bindings.size(), 2u);
+  EXPECT_EQ(o.bindings[0].var, "?free");
+
+  HddlProblem p = compileHddl(input(kGen, kGenProblem));
+  SearchResult r = plan(p);
+  ASSERT_TRUE(r.plan) << statusName(r.status);
+  EXPECT_NE(planToIpc(*p.model, *r.plan).find("take i1 p3 p2"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace hatp
