@@ -219,6 +219,7 @@ class Engine {
       choices_.clear();
       steps_.clear();
       tree_.clear();
+      anc_.clear();
       view_.clear();
       attachments_.clear();
       frameTrail_.clear();
@@ -390,6 +391,7 @@ class Engine {
     values_.resize(c.valuesTop);
     steps_.resize(c.stepsTop);
     tree_.resize(c.treeTop);
+    if (opt_.pruneRepeatedAncestors) anc_.resize(c.treeTop);
     attachments_.resize(c.attachTop);
     view_.resize(c.viewTop);
     cost_ = c.cost;
@@ -474,7 +476,7 @@ class Engine {
     if (opt_.pruneRepeatedAncestors && repeatsAncestor(compound, args, argc, parentTree))
       return false;
     // Depends on the state and the remaining network only (the cache key): no taint.
-    if (goalReach_ && !goalReachable(taskReach_[compound] | agendaReach(cont))) {
+    if (goalReach_ && !goalReachable(compound, cont)) {
       ++result_.stats.goalPrunes;
       return false;
     }
@@ -592,6 +594,8 @@ class Engine {
 
   uint32_t addTree(TreeRec r) {
     tree_.push_back(r);
+    if (opt_.pruneRepeatedAncestors)
+      anc_.push_back({r.parent, r.primitive ? 0u : ancestorKey(r.task, r.args, r.argc, r.state)});
     return static_cast<uint32_t>(tree_.size() - 1);
   }
 
@@ -1047,10 +1051,14 @@ class Engine {
 
   // An ancestor (among the nearest kAncestorWalk) decomposed the same task with the same
   // arguments in the same state.
+  // The walk reads anc_ (8 bytes per node, the tree's records are 56) and compares a 32-bit key
+  // of (task, arguments, state) before the records themselves.
   bool repeatsAncestor(uint32_t compound, uint32_t args, uint32_t argc, uint32_t node) {
     constexpr int kAncestorWalk = 256;
     const uint64_t now = state_.fingerprint();
-    for (int n = 0; node != kNone && n < kAncestorWalk; node = tree_[node].parent, ++n) {
+    const uint32_t key = ancestorKey(compound, args, argc, now);
+    for (int n = 0; node != kNone && n < kAncestorWalk; node = anc_[node].parent, ++n) {
+      if (anc_[node].key != key) continue;
       const TreeRec& r = tree_[node];
       if (r.state != now || r.primitive || r.task != compound || r.argc != argc) continue;
       if (!std::equal(values_.begin() + r.args, values_.begin() + r.args + argc,
@@ -1061,6 +1069,13 @@ class Engine {
       return true;
     }
     return false;
+  }
+
+  // Never 0 (the key of primitive nodes, which are never ancestors).
+  uint32_t ancestorKey(uint32_t compound, uint32_t args, uint32_t argc, uint64_t state) const {
+    uint64_t h = combine(state, compound);
+    for (uint32_t k = 0; k < argc; ++k) h = combine(h, static_cast<uint64_t>(values_[args + k]));
+    return static_cast<uint32_t>(h >> 32) | 1;
   }
 
   // ------------------------------------------------------------ reachability of the goal
@@ -1228,27 +1243,82 @@ class Engine {
     return r;
   }
 
-  // Whether the goal literals can all hold once the achievers in `reach` have run, in any
-  // order, none of their deletes counted, from the literals that hold now.
-  bool goalReachable(uint64_t reach) {
+  // Whether the goal literals can all hold after the compound task (achievers `first`) and the
+  // network from agenda entry `cont`: first with the achievers of both in any order (deletes
+  // not counted), then, when that passes, in the network's order: the literals the next
+  // subtask's achievers may add from those that hold after the previous ones (the first 64
+  // subtasks one by one, the rest together). Both relax the real runs: a failure is a proof.
+  bool goalReachable(uint32_t compound, uint32_t cont) {
     Value none[1] = {kNull};
-    uint64_t holds = 0;
+    uint64_t now = 0;
     for (uint64_t g = goalLits_; g; g &= g - 1) {
       auto l = static_cast<uint32_t>(std::countr_zero(g));
-      if (eval_.test(litExpr_[l], none)) holds |= uint64_t(1) << l;
+      if (eval_.test(litExpr_[l], none)) now |= uint64_t(1) << l;
     }
-    if ((goalLits_ & ~holds) == 0) return true;
+    if ((goalLits_ & ~now) == 0) return true;
     for (uint64_t l = 0; l < litExpr_.size(); ++l)
-      if (!(goalLits_ >> l & 1) && eval_.test(litExpr_[l], none)) holds |= uint64_t(1) << l;
+      if (!(goalLits_ >> l & 1) && eval_.test(litExpr_[l], none)) now |= uint64_t(1) << l;
+    const uint64_t first = taskReach_[compound];
+    if ((goalLits_ & ~closure(now, first | agendaReach(cont))) != 0) return false;
+    uint64_t holds = closure(now, first);
+    int steps = 0;
+    auto add = [&](uint64_t reach) {
+      holds = closure(holds, reach);
+      return (goalLits_ & ~holds) == 0;
+    };
+    for (uint32_t j = cont; j != kNone; j = agenda_[j].next) {
+      const Agenda& a = agenda_[j];
+      if (steps >= 64) return add(agendaReach(j));
+      if (!a.body) {
+        for (size_t t = a.done; t < goal_.size(); ++t, ++steps) {
+          if (steps >= 64) return add(rootReach_[t]);
+          if (add(refReach(goal_[t].primitive, goal_[t].id))) return true;
+        }
+        continue;
+      }
+      const DecompositionSchema& d = *a.body;
+      if (d.sequential) {
+        for (size_t t = a.done; t < d.tasks.size() && steps < 64; ++t, ++steps)
+          if (add(refReach(d.tasks[t].primitive, d.tasks[t].id))) return true;
+        if (steps >= 64) return add(agendaReach(j));
+        continue;
+      }
+      uint64_t open = d.allTasks & ~a.done;
+      if (!d.totallyOrdered) {
+        uint64_t r = 0;
+        for (uint64_t o = open; o; o &= o - 1) {
+          const TaskRef& t = d.tasks[std::countr_zero(o)];
+          r |= refReach(t.primitive, t.id);
+        }
+        ++steps;
+        if (add(r)) return true;
+        continue;
+      }
+      for (uint64_t done = a.done; open; ++steps) {
+        uint32_t i = 0;
+        for (uint64_t o = open; o; o &= o - 1) {
+          i = static_cast<uint32_t>(std::countr_zero(o));
+          if ((d.tasks[i].predecessors & ~done) == 0) break;
+        }
+        if (add(refReach(d.tasks[i].primitive, d.tasks[i].id))) return true;
+        done |= uint64_t(1) << i;
+        open &= ~(uint64_t(1) << i);
+      }
+    }
+    return (goalLits_ & ~holds) == 0;
+  }
+
+  // The literals that may hold once the achievers in `reach` have run, in any order, from
+  // `holds` (deletes not counted).
+  uint64_t closure(uint64_t holds, uint64_t reach) const {
     for (bool changed = true; changed;) {
       changed = false;
       for (uint64_t r = reach; r; r &= r - 1) {
         const Achiever& a = achievers_[std::countr_zero(r)];
         if ((a.pre & ~holds) == 0 && (a.eff & ~holds) != 0) holds |= a.eff, changed = true;
       }
-      if ((goalLits_ & ~holds) == 0) return true;
     }
-    return false;
+    return holds;
   }
 
   // ------------------------------------------------------------ deferred bindings
@@ -1423,6 +1493,10 @@ class Engine {
   std::vector<Choice> choices_;
   std::vector<StepRec> steps_;
   std::vector<TreeRec> tree_;
+  struct AncRec {
+    uint32_t parent, key;  // pruneRepeatedAncestors: tree_[i].parent, ancestorKey of node i
+  };
+  std::vector<AncRec> anc_;
   std::vector<StepView> view_;
   std::vector<std::shared_ptr<const Attachment>> attachments_;
   std::vector<std::pair<double, Value>> keys_;

@@ -279,7 +279,11 @@ class Verifier {
         if (given != expected) continue;
         done = d.sequential ? done + 1 : done | uint64_t(1) << i;
         matched = true;
-        visit(child, t.primitive, t.id, expected, here + " > " + childTask, depth + 1);
+        // Deep trees (Towers: thousands of levels): the path keeps its start and its last
+        // steps, so that building it stays linear in the plan.
+        visit(child, t.primitive, t.id, expected,
+              (here.size() > 400 ? here.substr(0, 200) + " > ..." : here) + " > " + childTask,
+              depth + 1);
       }
       if (!matched)
         fail(here + ": child " + std::to_string(k) + " (" + childTask +

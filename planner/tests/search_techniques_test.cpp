@@ -44,7 +44,12 @@ HddlProblem compile(const std::string& body, const std::string& htn, int objectC
   in.domainText = domain;
   in.problemName = "marks.hddl";
   in.problemText = problem(htn, objectCount);
-  return compileHddl(in);
+  // The search techniques alone: the compile-time transformations (pullup of the actions'
+  // preconditions) would bind these variables against the state before the search sees them.
+  HddlOptions options;
+  options.pullup = false;
+  options.orderBindings = false;
+  return compileHddl(in, FunctionRegistry(), options);
 }
 
 SearchResult plan(const HddlProblem& p, SearchOptions o) {
@@ -130,6 +135,93 @@ TEST(SearchTechniques, RestartsKeepPlansValidAndAreCounted) {
   for (const char* key : {"loop_prunes", "ancestor_prunes", "cache_hits", "restarts"})
     EXPECT_TRUE(j.contains(key)) << key;
   EXPECT_EQ(j["restarts"].get<uint64_t>(), r.stats.restarts);
+}
+
+// A state goal (g) that only the second method of the first task achieves; each of the 12
+// steps after it has two methods with different effects (no failure-cache hit). Without the
+// goal prune, the first method of `choose` is refuted after all 4096 combinations of the steps.
+HddlProblem compileGoalChoice() {
+  HddlInput in;
+  in.domainName = "goal-domain.hddl";
+  in.domainText = R"((define (domain goalchoice)
+  (:requirements :typing :hierarchy)
+  (:types obj)
+  (:predicates (g) (a ?o - obj) (b ?o - obj))
+  (:task choose :parameters ())
+  (:task step :parameters (?o - obj))
+  (:action noop :parameters () :precondition () :effect ())
+  (:action achieve :parameters () :precondition () :effect (g))
+  (:action work-a :parameters (?o - obj) :precondition () :effect (a ?o))
+  (:action work-b :parameters (?o - obj) :precondition () :effect (b ?o))
+  (:method c-1 :parameters () :task (choose) :ordered-subtasks (noop))
+  (:method c-2 :parameters () :task (choose) :ordered-subtasks (achieve))
+  (:method s-a :parameters (?o - obj) :task (step ?o) :ordered-subtasks (work-a ?o))
+  (:method s-b :parameters (?o - obj) :task (step ?o) :ordered-subtasks (work-b ?o))))";
+  std::string htn = "(choose)";
+  for (int i = 0; i < 12; ++i) htn += " (step o" + std::to_string(i) + ")";
+  in.problemName = "goal.hddl";
+  in.problemText = "(define (problem p) (:domain goalchoice) (:objects" + objects(12) +
+                   " - obj) (:htn :ordered-subtasks (and " + htn + ")) (:init) (:goal (and (g))))";
+  return compileHddl(in);
+}
+
+TEST(SearchTechniques, UnreachableStateGoalIsPrunedEarly) {
+  HddlProblem p = compileGoalChoice();
+  SearchOptions on = defaults(), off = defaults();
+  on.pruneUnreachableGoal = true;
+  off.pruneUnreachableGoal = false;
+  SearchResult a = plan(p, on), b = plan(p, off);
+  expectValid(p, a, 14);  // with the hidden __goal action
+  expectValid(p, b, 14);
+  EXPECT_GT(a.stats.goalPrunes, 0u);
+  EXPECT_EQ(b.stats.goalPrunes, 0u);
+  EXPECT_LT(a.stats.nodes, 100u);
+  EXPECT_GT(b.stats.nodes, 4096u);
+  // The same first plan: the prune only removes subtrees without a plan.
+  for (size_t i = 0; i < a.plan->actions.size(); ++i) {
+    EXPECT_EQ(a.plan->actions[i].action, b.plan->actions[i].action) << i;
+    EXPECT_EQ(a.plan->actions[i].args, b.plan->actions[i].args) << i;
+  }
+}
+
+TEST(SearchTechniques, GoalPruneNeedsAchieversInOrderOfTheirPreconditions) {
+  // l3 needs a then b (b requires l2, which only a gives): the plan must be found through the
+  // chain of achievers. In the other order, (tb) before (ta), no plan exists: the test in any
+  // order passes (a and b are both ahead), the test in the network's order refutes (tb) at once.
+  HddlInput in;
+  in.domainName = "chain-domain.hddl";
+  in.domainText = R"((define (domain chain)
+  (:requirements :typing :hierarchy)
+  (:predicates (l1) (l2) (l3))
+  (:task ta :parameters ())
+  (:task tb :parameters ())
+  (:action a :parameters () :precondition (l1) :effect (and (l2) (not (l1))))
+  (:action b :parameters () :precondition (l2) :effect (and (l3) (not (l2))))
+  (:action skip :parameters () :precondition () :effect ())
+  (:method ta-skip :parameters () :task (ta) :ordered-subtasks (skip))
+  (:method ta-a :parameters () :task (ta) :ordered-subtasks (a))
+  (:method tb-skip :parameters () :task (tb) :ordered-subtasks (skip))
+  (:method tb-b :parameters () :task (tb) :ordered-subtasks (b))))";
+  in.problemName = "chain.hddl";
+  in.problemText =
+      "(define (problem p) (:domain chain) (:htn :ordered-subtasks (and (ta) (tb)))"
+      " (:init (l1)) (:goal (and (l3))))";
+  HddlProblem p = compileHddl(in);
+  SearchOptions on = defaults();
+  on.pruneUnreachableGoal = true;
+  SearchResult r = plan(p, on);
+  expectValid(p, r, 3);  // a, b, __goal
+  EXPECT_EQ(r.plan->actions[0].action, p.model->findAction("a"));
+  // ta-skip leaves only b, whose precondition l2 nothing left can give: pruned at (tb).
+  EXPECT_GT(r.stats.goalPrunes, 0u);
+  in.problemText =
+      "(define (problem p) (:domain chain) (:htn :ordered-subtasks (and (tb) (ta)))"
+      " (:init (l1)) (:goal (and (l3))))";
+  HddlProblem q = compileHddl(in);
+  SearchResult none = plan(q, on);
+  EXPECT_EQ(none.status, PlanStatus::NoPlan);
+  EXPECT_EQ(none.stats.goalPrunes, 1u);
+  EXPECT_LE(none.stats.nodes, 2u);
 }
 
 }  // namespace
