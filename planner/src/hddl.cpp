@@ -1944,6 +1944,7 @@ void applyHddlSearchDefaults(SearchOptions& options) {
   options.indexedBindings = true;
   // Restarts stay off (restartNodes 0): measured on the IPC set, they cost more than they gain.
   options.deferBindings = true;
+  options.pruneUnreachableGoal = true;
 }
 
 // ------------------------------------------------------------------ IPC plan output
