@@ -3,12 +3,31 @@
 // Durability. The database runs in WAL mode with synchronous=NORMAL. A commit has been written
 // to the WAL file (so it is in the OS page cache) before the call returns, so a process crash
 // (kill -9, abort, an OOM kill) loses nothing that was acknowledged: that is the guarantee the
-// interface promises. A power loss or a kernel crash may lose the last transactions committed
-// since the last WAL sync (checkpoint), without corrupting the database. Setting the
-// environment variable HATP_SQLITE_SYNC=FULL makes every commit fsync the WAL and so survive
-// power loss too, at the cost measured by server/tests/store_bench.cpp.
+// interface promises. A power loss or a kernel crash may lose the transactions committed since
+// the last checkpoint (which fsyncs the WAL, then the database), without corrupting the
+// database; the background checkpointer (below) runs at most kCheckpointDelay after a commit,
+// so that window is about half a second of writes. Setting the environment variable
+// HATP_SQLITE_SYNC=FULL makes every commit fsync the WAL and so survive power loss too, at the
+// cost measured by server/tests/store_bench.cpp.
 //
-// Concurrency. One connection, used under a mutex; every statement is prepared once and reused.
+// Checkpoints. SQLite's automatic checkpoint runs inside the commit that takes the WAL past 1000
+// pages and fsyncs twice: 10 to 15 ms on the request path of whichever write crossed the line
+// (bench/server/README.md). The writer connection therefore has it off (wal_autocheckpoint=0)
+// and a thread with its own connection runs PASSIVE checkpoints, which never block the writer:
+// when a commit leaves kCheckpointPages or more in the WAL, and kCheckpointDelay after the first
+// commit since the last checkpoint. A passive checkpoint cannot let the WAL start over while the
+// writer keeps appending; if the WAL still holds kWalHardPages or more after one, the
+// checkpointer runs a RESTART checkpoint, which makes writers wait (busy handler) until the WAL
+// is copied back and can start over. Should the checkpointer still fall behind (starved, or a
+// reader holding an old snapshot), a commit that leaves kWalLimitPages or more checkpoints
+// itself, as SQLite would, so the WAL stays bounded at any write rate. At close the writer runs
+// a TRUNCATE checkpoint. HATP_SQLITE_CHECKPOINT=commit restores SQLite's automatic checkpoint in
+// the commit (for comparisons). HATP_STORE_TRACE=FILE appends one line per write (time spent
+// waiting for the store, in the statement and commit, in a checkpoint run by that commit, WAL
+// pages after it) and per background checkpoint to FILE.
+//
+// Concurrency. One writer connection, used under a mutex; every statement is prepared once and
+// reused. The checkpointer's connection is only used by its thread.
 //
 // Order. Domains, sessions and plans carry an `ord INTEGER PRIMARY KEY` assigned on first
 // insertion; listings sort by it. Replacing a record (upsert) keeps its place. An explicit
@@ -18,16 +37,21 @@
 // Schema. `PRAGMA user_version` holds the schema version and `PRAGMA application_id` marks the
 // file as a hatp store. kMigrations[v] upgrades version v to v + 1, inside the transaction that
 // opens the store; a file with a newer version than this build knows is refused.
+#include <spdlog/spdlog.h>
 #include <sqlite3.h>
 
 #include <algorithm>
 #include <array>
 #include <cctype>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <iterator>
 #include <mutex>
 #include <system_error>
+#include <thread>
 
 #include "hatp/server/store.hpp"
 
@@ -40,6 +64,19 @@ using nlohmann::json;
 constexpr int kApplicationId = 0x48415450;  // "HATP"
 constexpr int kBusyTimeoutMs = 5000;
 constexpr const char* kJournalSizeLimit = "67108864";  // WAL truncated to 64 MiB after checkpoints
+// Background checkpoints (see the top of the file).
+constexpr int kCheckpointPages = 1000;  // SQLite's own auto-checkpoint threshold
+constexpr int kWalHardPages = 4 * kCheckpointPages;
+// Past this the writer checkpoints in its own commit: the checkpointer did not keep up (a
+// starved thread, a reader holding an old snapshot). It bounds the WAL to about 32 MiB.
+constexpr int kWalLimitPages = 2 * kWalHardPages;
+constexpr auto kCheckpointDelay = std::chrono::milliseconds(500);
+
+using Clock = std::chrono::steady_clock;
+
+int64_t microsSince(Clock::time_point t0) {
+  return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count();
+}
 
 // kMigrations[v] takes the schema from version v to v + 1.
 constexpr const char* kMigrations[] = {
@@ -158,6 +195,8 @@ json fromText(const std::string& text, const char* op) {
   }
 }
 
+enum class CheckpointMode { Background, Commit };
+
 class SqliteStore final : public Store {
  public:
   explicit SqliteStore(const std::string& path);
@@ -189,7 +228,15 @@ class SqliteStore final : public Store {
   sqlite3_stmt* stmt(Stmt s) const { return stmts_[s]; }
 
  private:
+  friend class Writing;
   void close() noexcept;
+  // After each commit of the writer connection (under mu_): pages = frames now in the WAL.
+  static int walHook(void* self, sqlite3* db, const char* name, int pages);
+  void startCheckpointer(const std::string& sync);
+  void stopCheckpointer() noexcept;
+  void checkpointLoop();
+  void checkpointOnce();
+  void traceLine(const char* text);
   void exec(const char* sql, const char* op);
   int64_t pragmaInt(const char* name, const char* op);
   std::string pragmaText(const char* sql, const char* op);
@@ -200,6 +247,59 @@ class SqliteStore final : public Store {
   sqlite3* db_ = nullptr;
   std::array<sqlite3_stmt*, kStmtCount> stmts_{};
   std::mutex mu_;
+  CheckpointMode checkpointMode_ = CheckpointMode::Background;
+  // Set by walHook during the current write, for the trace (under mu_).
+  int64_t commitCheckpointUs_ = 0;
+  int walPages_ = -1;
+
+  // The background checkpointer: its connection, thread and what the writer tells it.
+  sqlite3* ckDb_ = nullptr;
+  std::thread ckThread_;
+  std::mutex ckMu_;
+  std::condition_variable ckCv_;
+  bool ckStop_ = false;
+  bool ckDirty_ = false;  // commits since the last checkpoint started
+  int ckPages_ = 0;       // WAL frames after the last commit
+  Clock::time_point ckDirtySince_;
+
+  std::FILE* trace_ = nullptr;  // HATP_STORE_TRACE
+  std::mutex traceMu_;
+};
+
+// Holds the store's lock for one write; with HATP_STORE_TRACE, writes its trace line.
+class Writing {
+ public:
+  Writing(SqliteStore& store, const char* op, std::string detail = {})
+      : store_(store), op_(op), detail_(std::move(detail)) {
+    if (store_.trace_) t0_ = Clock::now();
+    lock_ = std::unique_lock(store_.mu_);
+    if (store_.trace_) {
+      waitUs_ = microsSince(t0_);
+      t0_ = Clock::now();
+      store_.commitCheckpointUs_ = 0;
+      store_.walPages_ = -1;
+    }
+  }
+  ~Writing() {
+    if (!store_.trace_) return;
+    char line[256];
+    std::snprintf(line, sizeof line,
+                  "write %s %s wait_us=%lld run_us=%lld checkpoint_us=%lld wal_pages=%d", op_,
+                  detail_.empty() ? "-" : detail_.c_str(), static_cast<long long>(waitUs_),
+                  static_cast<long long>(microsSince(t0_)),
+                  static_cast<long long>(store_.commitCheckpointUs_), store_.walPages_);
+    store_.traceLine(line);
+  }
+  Writing(const Writing&) = delete;
+  Writing& operator=(const Writing&) = delete;
+
+ private:
+  SqliteStore& store_;
+  const char* op_;
+  std::string detail_;
+  std::unique_lock<std::mutex> lock_;  // released after the trace line
+  Clock::time_point t0_;
+  int64_t waitUs_ = 0;
 };
 
 // One use of a cached statement: binds, steps, reads columns, and always resets it on the way
@@ -288,6 +388,15 @@ std::string synchronousMode() {
   return mode;
 }
 
+CheckpointMode checkpointMode() {
+  const char* env = std::getenv("HATP_SQLITE_CHECKPOINT");
+  std::string mode = env ? env : "";
+  if (mode.empty() || mode == "background") return CheckpointMode::Background;
+  if (mode == "commit") return CheckpointMode::Commit;
+  throw StoreError("openSqliteStore: HATP_SQLITE_CHECKPOINT must be background or commit, not '" +
+                   mode + "'");
+}
+
 SqliteStore::SqliteStore(const std::string& path) : path_(path) {
   const char* op = "openSqliteStore";
   if (path.empty()) throw StoreError("openSqliteStore: empty database path");
@@ -299,6 +408,13 @@ SqliteStore::SqliteStore(const std::string& path) : path_(path) {
     throw StoreError("openSqliteStore: directory '" + dir.string() + "' of database '" + path +
                      "' does not exist");
   std::string sync = synchronousMode();
+  checkpointMode_ = checkpointMode();
+  if (const char* trace = std::getenv("HATP_STORE_TRACE"); trace && *trace) {
+    trace_ = std::fopen(trace, "a");
+    if (!trace_)
+      throw StoreError(std::string("openSqliteStore: cannot open HATP_STORE_TRACE file '") + trace +
+                       "'");
+  }
 
   // NOMUTEX: the connection is only used under mu_. EXRESCODE: extended result codes.
   int flags =
@@ -324,6 +440,10 @@ SqliteStore::SqliteStore(const std::string& path) : path_(path) {
       rc = sqlite3_prepare_v3(db_, kSql[i], -1, SQLITE_PREPARE_PERSISTENT, &stmts_[i], nullptr);
       if (rc != SQLITE_OK) fail(op, rc);
     }
+    // No checkpoint inside commits: walHook replaces SQLite's automatic one.
+    exec("PRAGMA wal_autocheckpoint=0", op);
+    sqlite3_wal_hook(db_, &SqliteStore::walHook, this);
+    if (checkpointMode_ == CheckpointMode::Background) startCheckpointer(sync);
   } catch (...) {
     close();
     throw;
@@ -331,16 +451,154 @@ SqliteStore::SqliteStore(const std::string& path) : path_(path) {
 }
 
 SqliteStore::~SqliteStore() {
+  stopCheckpointer();
+  // Clean shutdown: everything into the database file and an empty WAL. (The last connection to
+  // close checkpoints and deletes the WAL anyway; this also covers other connections staying
+  // open, and says so when it cannot.)
+  if (db_) {
+    auto t0 = Clock::now();
+    int rc = sqlite3_wal_checkpoint_v2(db_, "main", SQLITE_CHECKPOINT_TRUNCATE, nullptr, nullptr);
+    if (rc != SQLITE_OK && rc != SQLITE_BUSY)
+      spdlog::warn("sqlite store {}: checkpoint at close: {}", path_, sqlite3_errmsg(db_));
+    if (trace_) {
+      char line[128];
+      std::snprintf(line, sizeof line, "checkpoint truncate us=%lld rc=%d",
+                    static_cast<long long>(microsSince(t0)), rc);
+      traceLine(line);
+    }
+  }
   close();
 }
 
 void SqliteStore::close() noexcept {
+  stopCheckpointer();
   for (auto*& st : stmts_) {
     sqlite3_finalize(st);
     st = nullptr;
   }
   if (db_) sqlite3_close_v2(db_);
   db_ = nullptr;
+  if (trace_) std::fclose(trace_);
+  trace_ = nullptr;
+}
+
+void SqliteStore::traceLine(const char* text) {
+  auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(
+                std::chrono::system_clock::now().time_since_epoch())
+                .count();
+  std::lock_guard lock(traceMu_);
+  std::fprintf(trace_, "%lld %s\n", static_cast<long long>(ms), text);
+}
+
+int SqliteStore::walHook(void* arg, sqlite3* db, const char* name, int pages) {
+  auto* self = static_cast<SqliteStore*>(arg);
+  self->walPages_ = pages;
+  if (self->checkpointMode_ == CheckpointMode::Commit) {
+    // What SQLite's automatic checkpoint does (sqlite3WalDefaultHook), timed.
+    if (pages >= kCheckpointPages) {
+      auto t0 = Clock::now();
+      sqlite3_wal_checkpoint(db, name);
+      self->commitCheckpointUs_ += microsSince(t0);
+    }
+    return SQLITE_OK;
+  }
+  if (pages >= kWalLimitPages) {
+    auto t0 = Clock::now();
+    sqlite3_wal_checkpoint_v2(db, name, SQLITE_CHECKPOINT_PASSIVE, nullptr, nullptr);
+    self->commitCheckpointUs_ += microsSince(t0);
+  }
+  bool wake = false;
+  {
+    std::lock_guard lock(self->ckMu_);
+    self->ckPages_ = pages;
+    if (!self->ckDirty_) {
+      self->ckDirty_ = true;
+      self->ckDirtySince_ = Clock::now();
+      wake = true;
+    } else if (pages >= kCheckpointPages) {
+      wake = true;
+    }
+  }
+  if (wake) self->ckCv_.notify_one();
+  return SQLITE_OK;
+}
+
+void SqliteStore::startCheckpointer(const std::string& sync) {
+  const char* op = "openSqliteStore (checkpointer)";
+  int rc =
+      sqlite3_open_v2(path_.c_str(), &ckDb_,
+                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX | SQLITE_OPEN_EXRESCODE, nullptr);
+  if (rc != SQLITE_OK) {
+    std::string msg = ckDb_ ? sqlite3_errmsg(ckDb_) : sqlite3_errstr(rc);
+    sqlite3_close_v2(ckDb_);
+    ckDb_ = nullptr;
+    throw StoreError(std::string(op) + ": " + msg + " (sqlite code " + std::to_string(rc) +
+                     ", database " + path_ + ")");
+  }
+  sqlite3_busy_timeout(ckDb_, kBusyTimeoutMs);
+  // A checkpoint syncs the WAL and the database as this connection's setting says.
+  rc = sqlite3_exec(ckDb_, ("PRAGMA synchronous=" + sync).c_str(), nullptr, nullptr, nullptr);
+  if (rc != SQLITE_OK) {
+    std::string msg = sqlite3_errmsg(ckDb_);
+    sqlite3_close_v2(ckDb_);
+    ckDb_ = nullptr;
+    throw StoreError(std::string(op) + ": " + msg + " (database " + path_ + ")");
+  }
+  ckThread_ = std::thread([this] { checkpointLoop(); });
+}
+
+void SqliteStore::stopCheckpointer() noexcept {
+  if (ckThread_.joinable()) {
+    {
+      std::lock_guard lock(ckMu_);
+      ckStop_ = true;
+    }
+    ckCv_.notify_one();
+    ckThread_.join();
+  }
+  if (ckDb_) sqlite3_close_v2(ckDb_);
+  ckDb_ = nullptr;
+}
+
+// Checkpoints once the WAL holds kCheckpointPages, or kCheckpointDelay after the first commit
+// since the last checkpoint.
+void SqliteStore::checkpointLoop() {
+  std::unique_lock lock(ckMu_);
+  for (;;) {
+    ckCv_.wait(lock, [&] { return ckStop_ || ckDirty_; });
+    if (ckStop_) return;
+    ckCv_.wait_until(lock, ckDirtySince_ + kCheckpointDelay,
+                     [&] { return ckStop_ || ckPages_ >= kCheckpointPages; });
+    if (ckStop_) return;
+    ckDirty_ = false;
+    ckPages_ = 0;
+    lock.unlock();
+    checkpointOnce();
+    lock.lock();
+  }
+}
+
+void SqliteStore::checkpointOnce() {
+  auto run = [&](int mode, const char* name) {
+    int log = -1, copied = -1;
+    auto t0 = Clock::now();
+    int rc = sqlite3_wal_checkpoint_v2(ckDb_, "main", mode, &log, &copied);
+    if (trace_) {
+      char line[160];
+      std::snprintf(line, sizeof line, "checkpoint %s us=%lld wal_pages=%d copied=%d rc=%d", name,
+                    static_cast<long long>(microsSince(t0)), log, copied, rc);
+      traceLine(line);
+    }
+    // BUSY: another connection is checkpointing, or (RESTART) the writers did not pause in
+    // time; the next round tries again.
+    if (rc != SQLITE_OK && rc != SQLITE_BUSY)
+      spdlog::warn("sqlite store {}: {} checkpoint: {} (sqlite code {})", path_, name,
+                   sqlite3_errmsg(ckDb_), rc);
+    return rc == SQLITE_OK ? log : -1;
+  };
+  int log = run(SQLITE_CHECKPOINT_PASSIVE, "passive");
+  // The writer did not let the WAL start over: make it wait once so the WAL stays bounded.
+  if (log >= kWalHardPages) run(SQLITE_CHECKPOINT_RESTART, "restart");
 }
 
 void SqliteStore::exec(const char* sql, const char* op) {
@@ -407,7 +665,7 @@ void SqliteStore::migrate() {
 }
 
 void SqliteStore::putDomain(const StoredDomain& d) {
-  std::lock_guard lock(mu_);
+  Writing w(*this, "putDomain");
   Query(*this, kPutDomain, "putDomain")
       .bind(1, d.id)
       .bind(2, d.name)
@@ -417,7 +675,7 @@ void SqliteStore::putDomain(const StoredDomain& d) {
 }
 
 bool SqliteStore::deleteDomain(const std::string& id) {
-  std::lock_guard lock(mu_);
+  Writing w(*this, "deleteDomain");
   Query(*this, kDeleteDomain, "deleteDomain").bind(1, id).run();
   return sqlite3_changes(db_) > 0;
 }
@@ -432,7 +690,7 @@ std::vector<StoredDomain> SqliteStore::domains() {
 
 void SqliteStore::putSession(const StoredSession& s) {
   std::string spec = toText(s.spec, "putSession");
-  std::lock_guard lock(mu_);
+  Writing w(*this, "putSession");
   Query(*this, kPutSession, "putSession")
       .bind(1, s.id)
       .bind(2, s.domainId)
@@ -443,7 +701,7 @@ void SqliteStore::putSession(const StoredSession& s) {
 
 bool SqliteStore::deleteSession(const std::string& id) {
   const char* op = "deleteSession";
-  std::lock_guard lock(mu_);
+  Writing w(*this, op);
   Transaction tx(*this, op);
   Query(*this, kDeleteSessionUpdates, op).bind(1, id).run();
   Query(*this, kDeleteSessionPlans, op).bind(1, id).run();
@@ -463,7 +721,7 @@ std::vector<StoredSession> SqliteStore::sessions() {
 
 bool SqliteStore::appendUpdate(const StoredUpdate& u) {
   std::string body = toText(u.body, "appendUpdate");
-  std::lock_guard lock(mu_);
+  Writing w(*this, "appendUpdate");
   Query(*this, kAppendUpdate, "appendUpdate")
       .bind(1, u.sessionId)
       .bind(2, u.seq)
@@ -478,7 +736,7 @@ bool SqliteStore::appendUpdate(const StoredUpdate& u) {
 std::vector<bool> SqliteStore::appendUpdates(const std::vector<StoredUpdate>& us) {
   std::vector<std::string> bodies;
   for (const auto& u : us) bodies.push_back(toText(u.body, "appendUpdates"));
-  std::lock_guard lock(mu_);
+  Writing w(*this, "appendUpdates", std::to_string(us.size()));
   std::vector<bool> out;
   Transaction tx(*this, "appendUpdates");
   for (size_t i = 0; i < us.size(); ++i) {
@@ -519,14 +777,21 @@ uint64_t SqliteStore::idCeiling() {
 }
 
 void SqliteStore::raiseIdCeiling(uint64_t ceiling) {
-  std::lock_guard lock(mu_);
+  Writing w(*this, "raiseIdCeiling");
   static const std::string key = "id_ceiling";
-  Query(*this, kPutMeta, "raiseIdCeiling").bind(1, key).bind(2, static_cast<int64_t>(ceiling)).run();
+  Query(*this, kPutMeta, "raiseIdCeiling")
+      .bind(1, key)
+      .bind(2, static_cast<int64_t>(ceiling))
+      .run();
 }
 
 void SqliteStore::putPlan(const StoredPlan& p) {
   std::string record = toText(p.record, "putPlan");
-  std::lock_guard lock(mu_);
+  std::string status;  // for the trace
+  if (trace_ && p.record.is_object())
+    if (auto it = p.record.find("status"); it != p.record.end() && it->is_string())
+      status = it->get<std::string>();
+  Writing w(*this, "putPlan", std::move(status));
   Query(*this, kPutPlan, "putPlan")
       .bind(1, p.id)
       .bind(2, p.sessionId)

@@ -8,8 +8,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -652,11 +654,93 @@ TEST_F(SqliteStoreTest, ErrorsNameTheOperationAndTheSqliteMessage) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Crash safety: a child appends and acknowledges each update on a pipe; the parent kills it with
-// SIGKILL at a random moment and checks that every acknowledged update is there exactly once.
+// Checkpoints: the writer's commits do not checkpoint (a thread does), the WAL stays bounded and
+// is emptied at close.
 
+uintmax_t fileSize(const std::string& path) {
+  std::error_code ec;
+  uintmax_t n = std::filesystem::file_size(path, ec);
+  return ec ? 0 : n;
+}
+
+json paddedBody(int64_t seq, size_t bytes) {
+  return {{"seq", seq}, {"pad", std::string(bytes, static_cast<char>('a' + seq % 26))}};
+}
+
+// Below SQLite's automatic threshold (1000 pages) nothing would copy the WAL into the database
+// file; the background checkpointer does, within about half a second of the last commit.
+TEST_F(SqliteStoreTest, BackgroundCheckpointCopiesTheWalAfterCommits) {
+  auto store = openSqliteStore(dbPath());
+  const uintmax_t before = fileSize(dbPath());
+  for (int64_t seq = 1; seq <= 150; ++seq)  // about 450 WAL frames
+    ASSERT_TRUE(store->appendUpdate({"s", seq, paddedBody(seq, 4000), seq}));
+  ASSERT_GT(fileSize(dbPath() + "-wal"), 500'000u);
+  auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (fileSize(dbPath()) < before + 500'000 && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_GE(fileSize(dbPath()), before + 500'000)
+      << "the updates were not checkpointed into the database file";
+  EXPECT_EQ(store->updates("s", 0).size(), 150u);
+}
+
+// 48 MB of updates as fast as one thread writes them: without checkpoints the WAL would hold
+// all of it; the store keeps it under 8000 pages of 4 KiB (about 33 MB) however far the
+// checkpointer falls behind, usually far less. Everything is there after reopening.
+TEST_F(SqliteStoreTest, WalStaysBoundedUnderHeavyWritesAndDataSurvivesReopen) {
+  constexpr int64_t kUpdates = 4000;
+  constexpr size_t kBytes = 12000;
+  {
+    auto store = openSqliteStore(dbPath());
+    uintmax_t maxWal = 0;
+    for (int64_t seq = 1; seq <= kUpdates; ++seq) {
+      ASSERT_TRUE(store->appendUpdate({"s", seq, paddedBody(seq, kBytes), seq}));
+      if (seq % 100 == 0) maxWal = std::max(maxWal, fileSize(dbPath() + "-wal"));
+    }
+    maxWal = std::max(maxWal, fileSize(dbPath() + "-wal"));
+    EXPECT_LE(maxWal, 8064u * (4096 + 24) + 32) << "WAL of " << maxWal << " bytes";
+    EXPECT_EQ(store->lastSeq("s"), kUpdates);
+  }
+  auto store = openSqliteStore(dbPath());
+  auto us = store->updates("s", 0);
+  ASSERT_EQ(us.size(), static_cast<size_t>(kUpdates));
+  for (int64_t i = 0; i < kUpdates; ++i) {
+    ASSERT_EQ(us[i].seq, i + 1);
+    ASSERT_TRUE(us[i].body == paddedBody(i + 1, kBytes)) << "seq " << i + 1;
+  }
+}
+
+// Closing checkpoints everything and empties the WAL even while another connection keeps the
+// file open (then SQLite itself would leave the WAL as it is).
+TEST_F(SqliteStoreTest, CloseEmptiesTheWal) {
+  auto store = openSqliteStore(dbPath());
+  auto other = openSqliteStore(dbPath());  // the schema is there: it writes nothing
+  for (int64_t seq = 1; seq <= 200; ++seq)
+    ASSERT_TRUE(store->appendUpdate({"s", seq, paddedBody(seq, 4000), seq}));
+  ASSERT_GT(fileSize(dbPath() + "-wal"), 0u);
+  store.reset();
+  EXPECT_EQ(fileSize(dbPath() + "-wal"), 0u);
+  EXPECT_EQ(other->lastSeq("s"), 200);
+}
+
+TEST_F(SqliteStoreTest, UnknownCheckpointModeIsRefused) {
+  setenv("HATP_SQLITE_CHECKPOINT", "sometimes", 1);
+  try {
+    openSqliteStore(dbPath());
+    ADD_FAILURE() << "no error";
+  } catch (const StoreError& e) {
+    EXPECT_NE(std::string(e.what()).find("HATP_SQLITE_CHECKPOINT"), std::string::npos) << e.what();
+  }
+  unsetenv("HATP_SQLITE_CHECKPOINT");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Crash safety: a child appends and acknowledges each update on a pipe; the parent kills it with
+// SIGKILL at a random moment (during a commit, a background checkpoint, or between them) and
+// checks that every acknowledged update is there exactly once.
+
+// 1 to 19 KB: a round writes 2 to 6 MB, so the kill lands among background checkpoints.
 json crashBody(int64_t seq) {
-  return {{"seq", seq}, {"pad", std::string(1000, static_cast<char>('a' + seq % 26))}};
+  return paddedBody(seq, 1000 + static_cast<size_t>(seq % 7) * 3000);
 }
 
 [[noreturn]] void crashChild(const std::string& path, int fd) {
