@@ -176,7 +176,9 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
       message = v.valid ? std::string(hatp::statusName(r.status)) : v.violation;
     } else if (r.status == hatp::PlanStatus::LimitNoPlan) {
       status = "timeout";
-      message = r.stats.depthBoundHit ? "depth bound" : "search limit";
+      message = std::string(r.stats.depthBoundHit ? "depth bound" : "search limit") +
+                ", nesting reached " + std::to_string(r.stats.maxDepth) + ", " +
+                std::to_string(r.stats.backtracks) + " backtracks";
     } else if (r.status == hatp::PlanStatus::Error) {
       status = "error";
       message = r.error;
@@ -303,6 +305,10 @@ std::vector<Outcome> runAll(const std::vector<Problem>& problems, const Config& 
         argv.push_back(self.data());
         for (auto& a : args) argv.push_back(a.data());
         argv.push_back(nullptr);
+        // The verifier recurses along the plan's tree (Towers: one level per move of the
+        // largest rings); the child's main stack is sized at exec from RLIMIT_STACK.
+        rlimit stack{rlim_t(1) << 30, rlim_t(1) << 30};
+        setrlimit(RLIMIT_STACK, &stack);
         execv("/proc/self/exe", argv.data());
         _exit(127);
       }
