@@ -7,6 +7,7 @@ add_library(hatp_planner
   src/eval.cpp
   src/search.cpp
   src/plan_io.cpp
+  src/json_text.cpp
   src/verify.cpp
   src/hddl.cpp
   src/hddl_verify.cpp

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include "hatp/json_text.hpp"
+
 namespace hatp {
 
 using nlohmann::json;
@@ -12,15 +14,20 @@ using nlohmann::json;
 json valueToJson(const Model& model, ValueType type, Value v) {
   if (v == kNull) return nullptr;
   switch (type.kind) {
-    case BaseKind::Int: return v;
-    case BaseKind::Bool: return v != 0;
-    case BaseKind::Number: return std::bit_cast<double>(v);
+    case BaseKind::Int:
+      return v;
+    case BaseKind::Bool:
+      return v != 0;
+    case BaseKind::Number:
+      return std::bit_cast<double>(v);
     case BaseKind::String:
-      return v >= 0 && static_cast<size_t>(v) < model.symbols.size() ? json(model.symbols[v]) : json();
+      return v >= 0 && static_cast<size_t>(v) < model.symbols.size() ? json(model.symbols[v])
+                                                                     : json();
     case BaseKind::Entity:
       return v >= 0 && static_cast<size_t>(v) < model.entities.size() ? json(model.entities[v].name)
-                                                                    : json();
-    case BaseKind::Void: return nullptr;
+                                                                      : json();
+    case BaseKind::Void:
+      return nullptr;
   }
   return nullptr;
 }
@@ -34,115 +41,207 @@ std::vector<std::string> actionAgents(const Model& model, const PlanAction& acti
   return agents;
 }
 
-static json number(double d) {
-  if (std::floor(d) == d && std::fabs(d) < 9e15) return static_cast<int64_t>(d);
-  return d;
+namespace {
+
+void writeValue(JsonText& w, const Model& model, ValueType type, Value v) {
+  if (v == kNull) {
+    w.null();
+    return;
+  }
+  switch (type.kind) {
+    case BaseKind::Int:
+      w.integer(v);
+      return;
+    case BaseKind::Bool:
+      w.boolean(v != 0);
+      return;
+    case BaseKind::Number:
+      w.number(std::bit_cast<double>(v));
+      return;
+    case BaseKind::String:
+      if (v >= 0 && static_cast<size_t>(v) < model.symbols.size())
+        w.string(model.symbols[v]);
+      else
+        w.null();
+      return;
+    case BaseKind::Entity:
+      if (v >= 0 && static_cast<size_t>(v) < model.entities.size())
+        w.string(model.entities[v].name);
+      else
+        w.null();
+      return;
+    case BaseKind::Void:
+      w.null();
+      return;
+  }
+  w.null();
+}
+
+// Members in the order nlohmann writes them (sorted), so the text is what dump() gave.
+void writeActionMembers(JsonText& w, const Model& model, const PlanAction& a, size_t id) {
+  const ActionSchema& schema = model.actions[a.action];
+  w.key("agents").beginArray();
+  for (uint32_t p : schema.agentParams)
+    if (a.args[p] != kNull) w.string(model.entities[a.args[p]].name);
+  w.endArray();
+  if (a.alternative) w.key("alternative").integer(a.alternative);
+  w.key("args").beginArray();
+  for (size_t k = 0; k < a.args.size(); ++k) writeValue(w, model, schema.params[k].type, a.args[k]);
+  w.endArray();
+  if (!a.attachments.empty()) {
+    w.key("attachments").beginArray();
+    for (const auto& at : a.attachments) w.raw(at->toJson());
+    w.endArray();
+  }
+  w.key("cost").number(a.cost);
+  w.key("duration").number(a.duration);
+  w.key("id").integer(id);
+  w.key("name").string(schema.name);
+}
+
+void writeNode(JsonText& w, const Model& model, const PlanTreeNode& n, size_t id) {
+  w.beginObject();
+  if (n.primitive) {
+    const ActionSchema& schema = model.actions[n.task];
+    w.key("action").integer(n.action);
+    w.key("args").beginArray();
+    for (size_t k = 0; k < n.args.size(); ++k)
+      writeValue(w, model, schema.params[k].type, n.args[k]);
+    w.endArray();
+    w.key("id").integer(id);
+    if (n.parent != kNone) w.key("parent").integer(n.parent);
+    w.key("task").string(schema.name);
+  } else {
+    const MethodSchema& ms = model.methods[n.method];
+    w.key("args").beginArray();
+    for (size_t k = 0; k < n.args.size() && k < ms.params.size(); ++k)
+      writeValue(w, model, ms.params[k].type, n.args[k]);
+    w.endArray();
+    // Bindings by variable name, sorted like an nlohmann object (a repeated name keeps its
+    // last value there too).
+    std::vector<std::pair<std::string_view, size_t>> bound;
+    if (n.decomposition >= 0) {
+      const auto& bindings = ms.decompositions[n.decomposition].bindings;
+      for (size_t b = 0; b < bindings.size(); ++b)
+        if (bindings[b].slot < n.frame.size()) bound.emplace_back(bindings[b].var, b);
+      std::stable_sort(bound.begin(), bound.end(),
+                       [](const auto& x, const auto& y) { return x.first < y.first; });
+    }
+    w.key("bindings").beginObject();
+    for (size_t i = 0; i < bound.size(); ++i) {
+      if (i + 1 < bound.size() && bound[i + 1].first == bound[i].first) continue;
+      const auto& b = ms.decompositions[n.decomposition].bindings[bound[i].second];
+      w.key(b.var);
+      writeValue(w, model, ValueType::entity(b.type), n.frame[b.slot]);
+    }
+    w.endObject();
+    w.key("children").beginArray();
+    for (auto c : n.children) w.integer(c);
+    w.endArray();
+    w.key("decomposition").integer(n.decomposition);
+    w.key("id").integer(id);
+    const auto& methods = model.compoundTasks[n.task].methods;
+    w.key("method").string(ms.name);
+    w.key("method_index")
+        .integer(static_cast<uint64_t>(std::find(methods.begin(), methods.end(), n.method) -
+                                       methods.begin()));
+    if (n.decomposition >= 0 && !ms.decompositions[n.decomposition].name.empty())
+      w.key("method_name").string(ms.decompositions[n.decomposition].name);
+    if (n.parent != kNone) w.key("parent").integer(n.parent);
+    w.key("task").string(ms.name);
+  }
+  w.endObject();
+}
+
+json parsed(const std::string& text) {
+  return json::parse(text);
+}
+
+}  // namespace
+
+void writeStats(JsonText& w, const SearchStats& s) {
+  w.beginObject();
+  w.key("ancestor_prunes").integer(s.ancestorPrunes);
+  w.key("backtracks").integer(s.backtracks);
+  w.key("cache_hits").integer(s.cacheHits);
+  w.key("depth_bound_hit").boolean(s.depthBoundHit);
+  w.key("first_plan_ms");
+  if (s.firstPlanMilliseconds < 0)
+    w.null();
+  else
+    w.number(s.firstPlanMilliseconds);
+  w.key("loop_prunes").integer(s.loopPrunes);
+  w.key("max_depth").integer(s.maxDepth);
+  w.key("nodes").integer(s.nodes);
+  w.key("plans_found").integer(s.plansFound);
+  w.key("pruned_by_bound").integer(s.prunedByBound);
+  w.key("rejected_by_rules").integer(s.rejectedByJudge);
+  w.key("restarts").integer(s.restarts);
+  w.key("time_ms").number(s.milliseconds);
+  w.endObject();
+}
+
+void writePlanMembers(JsonText& w, const Model& model, const Plan& plan) {
+  w.key("action_cost").number(plan.cost);
+  w.key("actions").beginArray();
+  for (size_t i = 0; i < plan.actions.size(); ++i) {
+    w.beginObject();
+    writeActionMembers(w, model, plan.actions[i], i);
+    w.endObject();
+  }
+  w.endArray();
+  w.key("cost").number(plan.cost + plan.penalty);
+  w.key("penalty").number(plan.penalty);
+  w.key("tree").beginObject();
+  w.key("nodes").beginArray();
+  for (size_t i = 0; i < plan.tree.size(); ++i) writeNode(w, model, plan.tree[i], i);
+  w.endArray();
+  w.key("roots").beginArray();
+  for (auto r : plan.roots) w.integer(r);
+  w.endArray();
+  w.endObject();
+}
+
+void writeResultMembers(JsonText& w, const Model& model, const SearchResult& result) {
+  if (result.plan) {
+    writePlanMembers(w, model, *result.plan);
+  } else {
+    w.key("actions").beginArray().endArray();
+    w.key("cost").null();
+    w.key("tree").beginObject();
+    w.key("nodes").beginArray().endArray();
+    w.key("roots").beginArray().endArray();
+    w.endObject();
+  }
+  if (!result.error.empty()) w.key("error").string(result.error);
+  w.key("stats");
+  writeStats(w, result.stats);
+  w.key("status").string(statusName(result.status));
 }
 
 json statsToJson(const SearchStats& s) {
-  return {{"nodes", s.nodes},
-          {"backtracks", s.backtracks},
-          {"plans_found", s.plansFound},
-          {"pruned_by_bound", s.prunedByBound},
-          {"rejected_by_rules", s.rejectedByJudge},
-          {"max_depth", s.maxDepth},
-          {"depth_bound_hit", s.depthBoundHit},
-          {"loop_prunes", s.loopPrunes},
-          {"ancestor_prunes", s.ancestorPrunes},
-          {"cache_hits", s.cacheHits},
-          {"restarts", s.restarts},
-          {"time_ms", s.milliseconds},
-          {"first_plan_ms", s.firstPlanMilliseconds < 0 ? json() : json(s.firstPlanMilliseconds)}};
+  std::string text;
+  JsonText w(text);
+  writeStats(w, s);
+  return parsed(text);
 }
 
-// The trees below are built by moving each finished part into its parent: nlohmann's
-// initializer lists copy their elements, which made this the server's largest cost per plan.
 json planToJson(const Model& model, const Plan& plan) {
-  json actions = json::array();
-  actions.get_ref<json::array_t&>().reserve(plan.actions.size());
-  for (size_t i = 0; i < plan.actions.size(); ++i) {
-    const PlanAction& a = plan.actions[i];
-    const ActionSchema& schema = model.actions[a.action];
-    json args = json::array();
-    for (size_t k = 0; k < a.args.size(); ++k)
-      args.push_back(valueToJson(model, schema.params[k].type, a.args[k]));
-    json item = json::object();
-    item["id"] = i;
-    item["name"] = schema.name;
-    item["args"] = std::move(args);
-    item["agents"] = actionAgents(model, a);
-    item["cost"] = number(a.cost);
-    item["duration"] = number(a.duration);
-    if (!a.attachments.empty()) {
-      json att = json::array();
-      for (const auto& at : a.attachments) att.push_back(json::parse(at->toJson(), nullptr, false));
-      item["attachments"] = std::move(att);
-    }
-    if (a.alternative) item["alternative"] = a.alternative;
-    actions.push_back(std::move(item));
-  }
-  json nodes = json::array();
-  nodes.get_ref<json::array_t&>().reserve(plan.tree.size());
-  for (size_t i = 0; i < plan.tree.size(); ++i) {
-    const PlanTreeNode& n = plan.tree[i];
-    json node = json::object();
-    node["id"] = i;
-    json args = json::array();
-    if (n.primitive) {
-      const ActionSchema& schema = model.actions[n.task];
-      node["task"] = schema.name;
-      for (size_t k = 0; k < n.args.size(); ++k)
-        args.push_back(valueToJson(model, schema.params[k].type, n.args[k]));
-      node["args"] = std::move(args);
-      node["action"] = n.action;
-    } else {
-      const MethodSchema& ms = model.methods[n.method];
-      node["task"] = ms.name;
-      for (size_t k = 0; k < n.args.size() && k < ms.params.size(); ++k)
-        args.push_back(valueToJson(model, ms.params[k].type, n.args[k]));
-      node["args"] = std::move(args);
-      const auto& methods = model.compoundTasks[n.task].methods;
-      node["method"] = ms.name;
-      node["method_index"] = static_cast<uint64_t>(
-          std::find(methods.begin(), methods.end(), n.method) - methods.begin());
-      node["decomposition"] = n.decomposition;
-      if (n.decomposition >= 0 && !ms.decompositions[n.decomposition].name.empty())
-        node["method_name"] = ms.decompositions[n.decomposition].name;
-      json bindings = json::object();
-      if (n.decomposition >= 0) {
-        for (const auto& b : ms.decompositions[n.decomposition].bindings)
-          if (b.slot < n.frame.size())
-            bindings[b.var] = valueToJson(model, ValueType::entity(b.type), n.frame[b.slot]);
-      }
-      node["bindings"] = std::move(bindings);
-      node["children"] = n.children;
-    }
-    if (n.parent != kNone) node["parent"] = n.parent;
-    nodes.push_back(std::move(node));
-  }
-  json tree = json::object();
-  tree["roots"] = plan.roots;
-  tree["nodes"] = std::move(nodes);
-  json out = json::object();
-  out["cost"] = number(plan.cost + plan.penalty);
-  out["action_cost"] = number(plan.cost);
-  out["penalty"] = number(plan.penalty);
-  out["actions"] = std::move(actions);
-  out["tree"] = std::move(tree);
-  return out;
+  std::string text;
+  JsonText w(text);
+  w.beginObject();
+  writePlanMembers(w, model, plan);
+  w.endObject();
+  return parsed(text);
 }
 
 json resultToJson(const Model& model, const SearchResult& result) {
-  json out = result.plan ? planToJson(model, *result.plan) : json::object();
-  out["status"] = statusName(result.status);
-  if (!result.plan) {
-    out["cost"] = nullptr;
-    out["actions"] = json::array();
-    out["tree"] = {{"roots", json::array()}, {"nodes", json::array()}};
-  }
-  if (!result.error.empty()) out["error"] = result.error;
-  out["stats"] = statsToJson(result.stats);
-  return out;
+  std::string text;
+  JsonText w(text);
+  w.beginObject();
+  writeResultMembers(w, model, result);
+  w.endObject();
+  return parsed(text);
 }
 
 std::string actionText(const Model& model, const PlanAction& a) {
@@ -165,8 +264,8 @@ std::string resultToText(const Model& model, const SearchResult& result) {
       const PlanAction& a = p.actions[i];
       std::string agents;
       for (const auto& name : actionAgents(model, a)) agents += (agents.empty() ? "" : ",") + name;
-      std::snprintf(buf, sizeof buf, "%3zu  %-40s cost %-6g agents %s\n", i, actionText(model, a).c_str(),
-                    a.cost, agents.c_str());
+      std::snprintf(buf, sizeof buf, "%3zu  %-40s cost %-6g agents %s\n", i,
+                    actionText(model, a).c_str(), a.cost, agents.c_str());
       out += buf;
     }
     std::snprintf(buf, sizeof buf, "cost: %g", p.cost + p.penalty);
@@ -178,10 +277,11 @@ std::string resultToText(const Model& model, const SearchResult& result) {
     out += "\n";
   }
   char buf[200];
-  std::snprintf(buf, sizeof buf, "nodes: %llu  backtracks: %llu  plans found: %llu  time: %.3f ms\n",
-                static_cast<unsigned long long>(result.stats.nodes),
-                static_cast<unsigned long long>(result.stats.backtracks),
-                static_cast<unsigned long long>(result.stats.plansFound), result.stats.milliseconds);
+  std::snprintf(
+      buf, sizeof buf, "nodes: %llu  backtracks: %llu  plans found: %llu  time: %.3f ms\n",
+      static_cast<unsigned long long>(result.stats.nodes),
+      static_cast<unsigned long long>(result.stats.backtracks),
+      static_cast<unsigned long long>(result.stats.plansFound), result.stats.milliseconds);
   out += buf;
   if (result.stats.depthBoundHit) out += "note: the depth bound cut some branches (recursion)\n";
   return out;

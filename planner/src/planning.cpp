@@ -1,7 +1,9 @@
 #include "hatp/planning.hpp"
 
+#include <optional>
 #include <stdexcept>
 
+#include "hatp/json_text.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/social_rules.hpp"
 #include "hatp/streams.hpp"
@@ -37,24 +39,37 @@ PlanningOutcome planForTeam(const Model& model, State& state, const Goal& goal,
   for (PlanningExtension* e : request.extensions) e->prepare(request.search, state);
 
   out.result = search(model, state, goal, request.search);
-  out.json = resultToJson(model, out.result);
+  // The JSON is written as text; a tree is parsed from it only for those who want one.
+  std::string& text = out.text;
+  JsonText w(text);
+  w.beginObject();
+  writeResultMembers(w, model, out.result);
   if (out.result.plan && request.analyseTeam) {
+    std::optional<TeamPlan> team;
     try {
-      TeamPlan team = analysePlan(model, state, *out.result.plan);
-      nlohmann::json view = teamPlanToJson(model, *out.result.plan, team);
-      for (auto& [key, value] : view.items()) out.json[key] = std::move(value);
+      team = analysePlan(model, state, *out.result.plan);
     } catch (const std::exception& e) {
-      out.json["streams_error"] = e.what();
+      w.key("streams_error").string(e.what());
     }
+    if (team) writeTeamPlanMembers(w, model, *out.result.plan, *team);
   }
   if (out.judge) {
+    std::string report;
     try {
-      addSocialRulesReport(out.json, *out.judge, out.result.plan ? &*out.result.plan : nullptr);
+      report = socialRulesReport(*out.judge, out.result.plan ? &*out.result.plan : nullptr).dump();
     } catch (const std::exception& e) {
-      out.json["social_rules_error"] = e.what();
+      w.key("social_rules_error").string(e.what());
     }
+    if (!report.empty()) w.key("social_rules").raw(report);
   }
+  w.endObject();
+  if (request.textOnly && request.extensions.empty()) return out;
+  out.json = nlohmann::json::parse(text);
   for (PlanningExtension* e : request.extensions) e->annotate(out.result, out.json);
+  if (request.textOnly)
+    text = out.json.dump();
+  else
+    text.clear();
   return out;
 }
 

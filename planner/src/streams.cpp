@@ -7,6 +7,7 @@
 #include <unordered_map>
 
 #include "hatp/eval.hpp"
+#include "hatp/json_text.hpp"
 #include "hatp/plan_io.hpp"
 
 namespace hatp {
@@ -128,11 +129,6 @@ void reduceByBitsets(const Dag& g, std::vector<char>& kept) {
       nonEmpty[v] = any;
     }
   }
-}
-
-json number(double d) {
-  if (std::floor(d) == d && std::fabs(d) < 9e15) return static_cast<int64_t>(d);
-  return d;
 }
 
 }  // namespace
@@ -383,43 +379,78 @@ std::string linkAttributeText(const Model& model, const CausalLink& link) {
   return model.entities[link.entity].name + "." + model.attributes[link.attr].name;
 }
 
+namespace {
+
+// Indices of `items` by their agent's name: object members in the order nlohmann writes them.
+template <class T>
+std::vector<size_t> byAgentName(const Model& model, const std::vector<T>& items) {
+  std::vector<size_t> order(items.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return model.entities[items[a].agent].name < model.entities[items[b].agent].name;
+  });
+  return order;
+}
+
+}  // namespace
+
+void writeTeamPlanMembers(JsonText& w, const Model& model, const Plan& plan, const TeamPlan& team) {
+  w.key("links").beginArray();
+  for (const CausalLink& l : team.links) {
+    w.beginObject();
+    w.key("attribute").string(linkAttributeText(model, l));
+    w.key("cross_stream").boolean(l.crossStream);
+    w.key("from").integer(l.from);
+    w.key("kind").string(l.kind == CausalLink::ProducerConsumer ? "producer-consumer"
+                                                                : "interference");
+    w.key("synchronises").boolean(l.synchronises);
+    w.key("to").integer(l.to);
+    w.endObject();
+  }
+  w.endArray();
+  w.key("makespan").number(team.makespan);
+  w.key("metrics").beginObject();
+  for (size_t i : byAgentName(model, team.metrics)) {
+    const AgentMetrics& m = team.metrics[i];
+    w.key(model.entities[m.agent].name).beginObject();
+    w.key("busy").number(m.busy);
+    w.key("effort").number(m.effort);
+    w.key("end").number(m.end);
+    w.key("idle").number(m.idleInSpan);
+    w.key("start").number(m.start);
+    w.key("waiting_on_others").number(m.waitingOnOthers);
+    w.endObject();
+  }
+  w.endObject();
+  w.key("order").beginArray();
+  for (const auto& [from, to] : team.order) w.beginArray().integer(from).integer(to).endArray();
+  w.endArray();
+  w.key("schedule").beginArray();
+  for (size_t i = 0; i < team.schedule.size(); ++i) {
+    w.beginObject();
+    w.key("action").string(actionText(model, plan.actions[i]));
+    w.key("end").number(team.schedule[i].end);
+    w.key("id").integer(i);
+    w.key("start").number(team.schedule[i].start);
+    w.endObject();
+  }
+  w.endArray();
+  w.key("streams").beginObject();
+  for (size_t i : byAgentName(model, team.streams)) {
+    w.key(model.entities[team.streams[i].agent].name).beginArray();
+    for (uint32_t a : team.streams[i].actions) w.integer(a);
+    w.endArray();
+  }
+  w.endObject();
+}
+
 json teamPlanToJson(const Model& model, const Plan& plan, const TeamPlan& team) {
-  json streams = json::object();
-  for (const AgentStream& s : team.streams) streams[model.entities[s.agent].name] = s.actions;
-  json links = json::array();
-  for (const CausalLink& l : team.links)
-    links.push_back(
-        {{"from", l.from},
-         {"to", l.to},
-         {"attribute", linkAttributeText(model, l)},
-         {"kind", l.kind == CausalLink::ProducerConsumer ? "producer-consumer" : "interference"},
-         {"cross_stream", l.crossStream},
-         {"synchronises", l.synchronises}});
-  json order = json::array();
-  for (const auto& [from, to] : team.order) order.push_back({from, to});
-  json schedule = json::array();
-  for (size_t i = 0; i < team.schedule.size(); ++i)
-    schedule.push_back({{"id", i},
-                        {"action", actionText(model, plan.actions[i])},
-                        {"start", number(team.schedule[i].start)},
-                        {"end", number(team.schedule[i].end)}});
-  json metrics = json::object();
-  for (const AgentMetrics& m : team.metrics)
-    metrics[model.entities[m.agent].name] = {{"busy", number(m.busy)},
-                                             {"idle", number(m.idleInSpan)},
-                                             {"waiting_on_others", number(m.waitingOnOthers)},
-                                             {"start", number(m.start)},
-                                             {"end", number(m.end)},
-                                             {"effort", number(m.effort)}};
-  // Moved in: an initializer list would copy each part.
-  json out = json::object();
-  out["streams"] = std::move(streams);
-  out["links"] = std::move(links);
-  out["order"] = std::move(order);
-  out["schedule"] = std::move(schedule);
-  out["makespan"] = number(team.makespan);
-  out["metrics"] = std::move(metrics);
-  return out;
+  std::string text;
+  JsonText w(text);
+  w.beginObject();
+  writeTeamPlanMembers(w, model, plan, team);
+  w.endObject();
+  return json::parse(text);
 }
 
 }  // namespace hatp

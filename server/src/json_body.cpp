@@ -1,10 +1,14 @@
 #include "hatp/server/json_body.hpp"
 
-#include <rapidjson/encodedstream.h>
+// SSE2 is in every x86-64 processor: the reader then copies unescaped runs of a string 16
+// bytes at a time (most of a plan request is the domain text, one long string).
+#if defined(__SSE2__) && !defined(RAPIDJSON_SSE2)
+#define RAPIDJSON_SSE2
+#endif
 #include <rapidjson/error/en.h>
-#include <rapidjson/memorystream.h>
 #include <rapidjson/reader.h>
 
+#include <cstring>
 #include <vector>
 
 namespace hatp::server {
@@ -107,17 +111,25 @@ class Builder : public rapidjson::BaseReaderHandler<rapidjson::UTF8<>, Builder> 
 
 }  // namespace
 
-std::optional<json> parseJsonBody(std::string_view text, JsonBodyError* error) {
-  constexpr unsigned kFlags = rapidjson::kParseValidateEncodingFlag |
-                              rapidjson::kParseIterativeFlag | rapidjson::kParseFullPrecisionFlag;
+std::optional<json> parseJsonBody(const std::string& text, JsonBodyError* error) {
+  // No encoding check here: strictUtf8 checks every string and key, and RapidJSON refuses
+  // raw bytes below 0x20 anyway. The string stream reads up to the terminating NUL, so a text
+  // with a NUL byte in it (never valid JSON) goes to nlohmann's parser for its verdict.
+  constexpr unsigned kFlags = rapidjson::kParseIterativeFlag | rapidjson::kParseFullPrecisionFlag;
+  const char* start = text.c_str();
   // nlohmann's parser skips a UTF-8 byte order mark; so do we.
-  if (text.size() >= 3 && text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
-  rapidjson::MemoryStream memory(text.data(), text.size());
-  rapidjson::EncodedInputStream<rapidjson::UTF8<>, rapidjson::MemoryStream> in(memory);
+  if (text.size() >= 3 && std::memcmp(start, "\xEF\xBB\xBF", 3) == 0) start += 3;
+  const bool hasNul = std::memchr(text.data(), '\0', text.size()) != nullptr;
+  rapidjson::StringStream in(start);
   rapidjson::Reader reader;
   Builder builder;
-  rapidjson::ParseResult r = reader.Parse<kFlags>(in, builder);
-  if (!r.IsError()) return std::move(builder.root);
+  rapidjson::ParseResult r;
+  if (!hasNul) {
+    r = reader.Parse<kFlags>(in, builder);
+    if (!r.IsError()) return std::move(builder.root);
+  } else {
+    r.Set(rapidjson::kParseErrorValueInvalid, std::strlen(start));
+  }
   if (builder.tooDeep) {
     if (error)
       *error = {r.Offset(),

@@ -12,6 +12,7 @@
 #include "hatp/eval.hpp"
 #include "hatp/gtp/scene.hpp"
 #include "hatp/hddl.hpp"
+#include "hatp/json_text.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/planning.hpp"
 #include "hatp/server/json_body.hpp"
@@ -296,7 +297,9 @@ struct Service::Job {
   int version = 0;
   std::string replaces;  // the plan this one replaces (replanning)
   int64_t createdMs = 0, startedMs = 0, finishedMs = 0;
-  std::vector<std::function<void(Response)>> waiters;
+  std::vector<std::function<void(Response)>> waiters;  // long-polls: the job's envelope
+  // Stateless requests: they answer with the result text alone, so no envelope is built.
+  std::vector<std::function<void()>> resultWaiters;
   bool finished() const {
     return status == "succeeded" || status == "failed" || status == "cancelled";
   }
@@ -1506,8 +1509,9 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
     try {
       job->beliefModel = beliefs::compileBeliefModel(*job->model);
     } catch (const DiagnosticError& e) {
-      *error = errorResponse(400, "invalid_options", "the domain's observability or beliefs blocks have errors",
-                             {{"path", "/options/belief_aware"}, {"diagnostics", diagnosticsJson(e.diagnostics())}});
+      *error = errorResponse(
+          400, "invalid_options", "the domain's observability or beliefs blocks have errors",
+          {{"path", "/options/belief_aware"}, {"diagnostics", diagnosticsJson(e.diagnostics())}});
       return nullptr;
     }
     if (!job->beliefModel->declared) {
@@ -1560,7 +1564,8 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
       } catch (const StoreError& e) {
         spdlog::error("storing plan {}: {}", job->id, e.what());
       }
-      session->events->publish("plan_queued", {{"plan", job->id}, {"version", job->version}, {"goal", job->goalText}});
+      session->events->publish(
+          "plan_queued", {{"plan", job->id}, {"version", job->version}, {"goal", job->goalText}});
     }
     queue_.push_back(job);
   }
@@ -1630,6 +1635,8 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
       request.extensions.push_back(beliefExtension.get());
     }
     if (geometrySearch) request.extensions.push_back(geometrySearch->extension());
+    // A stateless request only answers with the text: no tree is built and torn down.
+    request.textOnly = job->sessionId.empty();
     PlanningOutcome run;
     try {
       run = planForTeam(*job->model, *job->state, job->goal, std::move(request));
@@ -1640,10 +1647,26 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
     }
     geometrySearch.reset();  // the next job of the session may search
     SearchResult& r = run.result;
-    json result = std::move(run.json);
-    result["goal"] = job->goalText;
-    if (job->hddl && r.plan) result["ipc"] = planToIpc(*job->model, *r.plan);
-    auto text = std::make_shared<const std::string>(result.dump());
+    json result;
+    std::shared_ptr<const std::string> text;
+    if (!run.text.empty()) {  // the goal (and the IPC plan) go into the object's text
+      std::string t = std::move(run.text);
+      t.pop_back();
+      t += ",\"goal\":";
+      appendJsonString(t, job->goalText);
+      if (job->hddl && r.plan) {
+        t += ",\"ipc\":";
+        appendJsonString(t, planToIpc(*job->model, *r.plan));
+      }
+      t += '}';
+      text = std::make_shared<const std::string>(std::move(t));
+      result = {{"status", statusName(r.status)}};  // all the job record reads of it
+    } else {
+      result = std::move(run.json);
+      result["goal"] = job->goalText;
+      if (job->hddl && r.plan) result["ipc"] = planToIpc(*job->model, *r.plan);
+      text = std::make_shared<const std::string>(result.dump());
+    }
     std::lock_guard lock(mutex_);
     job->result = std::move(result);
     job->resultText = std::move(text);
@@ -1655,6 +1678,7 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
 
 void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& status) {
   std::vector<std::function<void(Response)>> waiters;
+  std::vector<std::function<void()>> resultWaiters;
   std::shared_ptr<Session> session;
   {
     std::lock_guard lock(mutex_);
@@ -1668,6 +1692,7 @@ void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& stat
     job->status = status;
     job->finishedMs = nowMs();
     waiters.swap(job->waiters);
+    resultWaiters.swap(job->resultWaiters);
   };
   bool becameCurrent = false;
   if (!session) markFinished();
@@ -1718,9 +1743,16 @@ void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& stat
       checkPlanStillValid(session, job->replaces.empty() ? "world changed while planning"
                                                          : "world changed while replanning");
   }
+  // Waiters hand their answer to their connection's strand: called here, not through one more
+  // hop on the io_context (a thread wake-up per request).
+  for (auto& w : resultWaiters) w();
   if (waiters.empty()) return;
-  auto r = std::make_shared<const Response>(jobResponse(*job));
-  for (auto& w : waiters) boost::asio::post(io_, [w, r] { w(*r); });
+  Response r;
+  {
+    std::lock_guard lock(mutex_);
+    r = jobResponse(*job);
+  }
+  for (auto& w : waiters) w(r);
 }
 
 Response Service::jobResponse(const Job& job) const {
@@ -1887,8 +1919,8 @@ void Service::postStatelessPlan(const json& body, std::function<void(Response)> 
   try {
     addRequestRules(in, options.value("social_rules", json()));
   } catch (const std::invalid_argument& e) {
-    return done(errorResponse(400, "invalid_options", e.what(),
-                              {{"path", "/options/social_rules/add"}}));
+    return done(
+        errorResponse(400, "invalid_options", e.what(), {{"path", "/options/social_rules/add"}}));
   }
   // Scripts send the same domain again and again: compiled models are cached by their text.
   std::string key = in.domainText + '\x1f' + (in.states.empty() ? "" : in.states[0].second);
@@ -1926,7 +1958,7 @@ void Service::answerWhenFinished(const std::shared_ptr<Job>& job,
   // Answer with the plan itself (its result, serialized once) when the job finishes; the job
   // is then forgotten.
   std::lock_guard lock(mutex_);
-  auto finishOnce = [this, done, job](const Response&) {
+  auto finishOnce = [this, done, job] {
     Response plain;
     {
       std::lock_guard l(mutex_);
@@ -1939,9 +1971,9 @@ void Service::answerWhenFinished(const std::shared_ptr<Job>& job,
     done(std::move(plain));
   };
   if (job->finished()) {
-    boost::asio::post(io_, [finishOnce] { finishOnce(Response()); });
+    boost::asio::post(io_, finishOnce);
   } else {
-    job->waiters.push_back(finishOnce);
+    job->resultWaiters.push_back(std::move(finishOnce));
   }
 }
 

@@ -13,7 +13,14 @@ nlohmann::json valueToJson(const Model& model, ValueType type, Value v);
 // Names of the agents of an action step: the Agent-typed arguments, the actor first.
 std::vector<std::string> actionAgents(const Model& model, const PlanAction& action);
 
-// `{"status", "cost", "actions", "tree", "stats"}`; `error` when the status is error.
+class JsonText;
+
+// `{"status", "cost", "actions", "tree", "stats"}`; `error` when the status is error. The
+// write* functions produce the text (members into an object the caller opened); the trees are
+// parsed from it.
+void writeResultMembers(JsonText& out, const Model& model, const SearchResult& result);
+void writePlanMembers(JsonText& out, const Model& model, const Plan& plan);
+void writeStats(JsonText& out, const SearchStats& stats);
 nlohmann::json resultToJson(const Model& model, const SearchResult& result);
 nlohmann::json planToJson(const Model& model, const Plan& plan);
 nlohmann::json statsToJson(const SearchStats& stats);

@@ -37,12 +37,16 @@ struct PlanningRequest {
   nlohmann::json socialRules = nullptr;
   std::vector<PlanningExtension*> extensions;
   bool analyseTeam = true;  // streams, links, schedule and metrics of the plan
+  // Only the JSON text is wanted (PlanningOutcome::text; `json` stays null): no tree is
+  // built. With extensions, which annotate a tree, the text is the annotated tree's dump.
+  bool textOnly = false;
 };
 
 struct PlanningOutcome {
   SearchResult result;
-  nlohmann::json json;                       // resultToJson + team view + "social_rules"
-  std::unique_ptr<SocialRulesJudge> judge;   // null when no rule was judged
+  nlohmann::json json;                      // resultToJson + team view + "social_rules"
+  std::string text;                         // the same as JSON text, with textOnly
+  std::unique_ptr<SocialRulesJudge> judge;  // null when no rule was judged
   PlanningOutcome();
   PlanningOutcome(PlanningOutcome&&) noexcept;
   PlanningOutcome& operator=(PlanningOutcome&&) noexcept;

@@ -111,6 +111,10 @@ TeamPlan analysePlan(const Model& model, const State& initial, const Plan& plan)
 //  "order": [[from, to]...], "schedule": [{"id", "action", "start", "end"}], "makespan",
 //  "metrics": {agent: {"busy", "idle", "waiting_on_others", "start", "end", "effort"}}}
 nlohmann::json teamPlanToJson(const Model& model, const Plan& plan, const TeamPlan& team);
+// The same members as text, into an object the caller opened (teamPlanToJson parses them).
+class JsonText;
+void writeTeamPlanMembers(JsonText& out, const Model& model, const Plan& plan,
+                          const TeamPlan& team);
 
 // The transitive reduction of a DAG whose edges go from lower to higher indices (others are
 // ignored), sorted. Bitsets by blocks of 4096 columns: O(E x n / 64), memory n x 512 bytes.

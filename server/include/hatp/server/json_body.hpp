@@ -18,6 +18,7 @@ struct JsonBodyError {
 inline constexpr size_t kMaxJsonBodyDepth = 512;
 
 // The parsed body, or the error (nothing else: never throws on bad input).
-std::optional<nlohmann::json> parseJsonBody(std::string_view text, JsonBodyError* error = nullptr);
+std::optional<nlohmann::json> parseJsonBody(const std::string& text,
+                                            JsonBodyError* error = nullptr);
 
 }  // namespace hatp::server
