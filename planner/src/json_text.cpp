@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstring>
 
 namespace hatp {
 
@@ -101,6 +102,20 @@ size_t utf8Length(const unsigned char* p, size_t n) {
   return len;
 }
 
+constexpr uint64_t kOnes = 0x0101010101010101ULL, kHighs = 0x8080808080808080ULL;
+
+constexpr bool hasZeroByte(uint64_t w) {
+  return ((w - kOnes) & ~w & kHighs) != 0;
+}
+
+// Whether one of the eight bytes is below 0x20, a quote, a backslash or not ASCII: the bytes
+// a string literal cannot copy as they are (the usual bit tricks; exact as a yes/no answer).
+constexpr bool needsCare(uint64_t w) {
+  bool control = ((w - kOnes * 0x20) & ~w & kHighs) != 0;
+  return control || (w & kHighs) != 0 || hasZeroByte(w ^ (kOnes * '"')) ||
+         hasZeroByte(w ^ (kOnes * '\\'));
+}
+
 }  // namespace
 
 void appendJsonString(std::string& out, std::string_view s) {
@@ -110,6 +125,11 @@ void appendJsonString(std::string& out, std::string_view s) {
   const size_t n = s.size();
   size_t plain = 0;  // start of the run of bytes copied as they are
   for (size_t i = 0; i < n;) {
+    uint64_t word;
+    if (i + 8 <= n && (std::memcpy(&word, p + i, 8), !needsCare(word))) {
+      i += 8;
+      continue;
+    }
     unsigned c = p[i];
     if (c >= 0x20 && c != '"' && c != '\\' && c < 0x80) {
       ++i;

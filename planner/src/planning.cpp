@@ -41,6 +41,7 @@ PlanningOutcome planForTeam(const Model& model, State& state, const Goal& goal,
   out.result = search(model, state, goal, request.search);
   // The JSON is written as text; a tree is parsed from it only for those who want one.
   std::string& text = out.text;
+  text.reserve(4096 + (out.result.plan ? 512 * out.result.plan->actions.size() : 0));
   JsonText w(text);
   w.beginObject();
   writeResultMembers(w, model, out.result);

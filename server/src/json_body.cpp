@@ -23,6 +23,12 @@ using nlohmann::json;
 bool strictUtf8(const char* s, size_t n) {
   const auto* p = reinterpret_cast<const unsigned char*>(s);
   for (size_t i = 0; i < n;) {
+    // Plain ASCII eight bytes at a time: most strings of a request are.
+    uint64_t word;
+    if (i + 8 <= n && (std::memcpy(&word, p + i, 8), (word & 0x8080808080808080ULL) == 0)) {
+      i += 8;
+      continue;
+    }
     unsigned c = p[i];
     if (c < 0x80) {
       ++i;

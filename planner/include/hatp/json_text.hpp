@@ -20,6 +20,16 @@ class JsonText {
   JsonText& endArray();
   // An object member's name; the next call writes its value.
   JsonText& key(std::string_view name);
+  // A name written in the source (plain ASCII, nothing to escape): copied as it is.
+  template <size_t N>
+  JsonText& key(const char (&name)[N]) {
+    separate();
+    out_ += '"';
+    out_.append(name, N - 1);
+    out_ += "\":";
+    needComma_ = false;
+    return *this;
+  }
 
   JsonText& string(std::string_view s);
   JsonText& boolean(bool b);
