@@ -924,6 +924,24 @@ Response Service::getBeliefs(const std::string& id, const std::string& agent) {
              {"divergences", divergences(*s->model, *s->world, *it->second)}});
 }
 
+// The action of a plan result (`{"name", "args"}`): its schema and frame. False when the
+// model has no such action.
+static bool planActionFrame(const Model& m, const json& a, uint32_t& id,
+                            std::vector<Value>& frame) {
+  id = a.contains("name") && a["name"].is_string() ? m.findAction(a["name"].get<std::string>())
+                                                   : kNone;
+  if (id == kNone) return false;
+  const ActionSchema& schema = m.actions[id];
+  frame.assign(std::max<size_t>(schema.frameSize, schema.params.size()), kNull);
+  if (!a.contains("args") || !a["args"].is_array()) return true;
+  const json& args = a["args"];
+  for (size_t k = 0; k < schema.params.size() && k < args.size(); ++k) {
+    std::string ignored;
+    parseAttrValue(m, schema.params[k].type, args[k], frame[k], ignored);
+  }
+  return true;
+}
+
 // The session's plan from its first action not done yet on (nullopt without a current plan);
 // `firstIndex` gets the plan index of its first action.
 static std::optional<Plan> remainingPlan(const Model& m, const json& actions,
@@ -931,16 +949,11 @@ static std::optional<Plan> remainingPlan(const Model& m, const json& actions,
   Plan plan;
   firstIndex = 0;
   while (firstIndex < actions.size() && firstIndex < done.size() && done[firstIndex]) ++firstIndex;
+  std::vector<Value> frame;
   for (size_t i = firstIndex; i < actions.size(); ++i) {
     PlanAction pa;
-    pa.action = m.findAction(actions[i]["name"].get<std::string>());
-    if (pa.action == kNone) return std::nullopt;
-    const ActionSchema& schema = m.actions[pa.action];
-    pa.args.assign(schema.params.size(), kNull);
-    for (size_t k = 0; k < schema.params.size() && k < actions[i]["args"].size(); ++k) {
-      std::string ignored;
-      parseAttrValue(m, schema.params[k].type, actions[i]["args"][k], pa.args[k], ignored);
-    }
+    if (!planActionFrame(m, actions[i], pa.action, frame)) return std::nullopt;
+    pa.args.assign(frame.begin(), frame.begin() + m.actions[pa.action].params.size());
     plan.actions.push_back(std::move(pa));
   }
   return plan;
@@ -1000,24 +1013,6 @@ Response Service::getDivergences(const std::string& id) {
 }
 
 // ------------------------------------------------------------------ updates
-
-// The action of a plan result (`{"name", "args"}`): its schema and frame. False when the
-// model has no such action.
-static bool planActionFrame(const Model& m, const json& a, uint32_t& id,
-                            std::vector<Value>& frame) {
-  id = a.contains("name") && a["name"].is_string() ? m.findAction(a["name"].get<std::string>())
-                                                   : kNone;
-  if (id == kNone) return false;
-  const ActionSchema& schema = m.actions[id];
-  frame.assign(std::max<size_t>(schema.frameSize, schema.params.size()), kNull);
-  if (!a.contains("args") || !a["args"].is_array()) return true;
-  const json& args = a["args"];
-  for (size_t k = 0; k < schema.params.size() && k < args.size(); ++k) {
-    std::string ignored;
-    parseAttrValue(m, schema.params[k].type, args[k], frame[k], ignored);
-  }
-  return true;
-}
 
 // An executed action's effects on `world` and `beliefs`: the agents the observability rules
 // `bm` track learn what they observe of it (beliefs/, docs/beliefs.md); every other agent
