@@ -11,6 +11,7 @@
 #include <iostream>
 
 #include "generators.hpp"
+#include "hatp/json_text.hpp"
 #include "hatp/model.hpp"
 #include "hatp/plan_render.hpp"
 #include "hatp/search.hpp"
@@ -94,6 +95,13 @@ int main(int argc, char** argv) {
     const Plan& plan = *r.plan;
     TeamPlan team;
     double analyseMs = timeIt(repeats, [&] { team = analysePlan(*model, state, plan); });
+    double textMs = timeIt(repeats, [&] {
+      std::string text;
+      JsonText w(text);
+      w.beginObject();
+      writeTeamPlanMembers(w, *model, plan, team);
+      w.endObject();
+    });
     double jsonMs = timeIt(repeats, [&] { teamPlanToJson(*model, plan, team); });
     double svgMs = timeIt(repeats, [&] { teamPlanToSvg(*model, plan, team); });
     size_t cross = 0;
@@ -101,7 +109,7 @@ int main(int argc, char** argv) {
     double perAction = analyseMs * 1000 / plan.actions.size();
     rows.push_back({g.family, g.params, fmtCount(double(plan.actions.size())),
                     std::to_string(team.streams.size()), fmtCount(double(team.links.size())),
-                    fmtCount(double(cross)), fmtMs(analyseMs), fmt(perAction, 2), fmtMs(jsonMs),
+                    fmtCount(double(cross)), fmtMs(analyseMs), fmt(perAction, 2), fmtMs(textMs), fmtMs(jsonMs),
                     fmtMs(svgMs), fmt(team.makespan, 0)});
   }
   printTable(std::cout,
@@ -113,7 +121,8 @@ int main(int argc, char** argv) {
               {"waits", true},
               {"analyse ms", true},
               {"µs/action", true},
-              {"JSON ms", true},
+              {"text ms", true},
+              {"JSON tree ms", true},
               {"SVG ms", true},
               {"makespan", true}},
              rows);
@@ -122,6 +131,7 @@ int main(int argc, char** argv) {
             << repeats
             << " runs; waits: links that make an agent wait for another's action (between "
                "streams or into a joint action). Aim: under 10 ms for 1000 actions, "
-               "µs/action about flat.\n";
+               "µs/action about flat. text: the view as JSON text (what the server sends); JSON "
+               "tree: teamPlanToJson, the text parsed into an nlohmann tree.\n";
   return failed ? 1 : 0;
 }

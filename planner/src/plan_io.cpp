@@ -170,6 +170,7 @@ void writeStats(JsonText& w, const SearchStats& s) {
     w.null();
   else
     w.number(s.firstPlanMilliseconds);
+  w.key("goal_prunes").integer(s.goalPrunes);
   w.key("loop_prunes").integer(s.loopPrunes);
   w.key("max_depth").integer(s.maxDepth);
   w.key("nodes").integer(s.nodes);

@@ -175,6 +175,7 @@ TEST(SearchTechniques, UnreachableStateGoalIsPrunedEarly) {
   expectValid(p, b, 14);
   EXPECT_GT(a.stats.goalPrunes, 0u);
   EXPECT_EQ(b.stats.goalPrunes, 0u);
+  EXPECT_EQ(statsToJson(a.stats)["goal_prunes"].get<uint64_t>(), a.stats.goalPrunes);
   EXPECT_LT(a.stats.nodes, 100u);
   EXPECT_GT(b.stats.nodes, 4096u);
   // The same first plan: the prune only removes subtrees without a plan.
