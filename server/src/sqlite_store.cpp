@@ -17,8 +17,9 @@
 // when a commit leaves kCheckpointPages or more in the WAL, and kCheckpointDelay after the first
 // commit since the last checkpoint. A passive checkpoint cannot let the WAL start over while the
 // writer keeps appending; if the WAL still holds kWalHardPages or more after one, the
-// checkpointer runs a RESTART checkpoint, which makes writers wait (busy handler) until the WAL
-// is copied back and can start over. Should the checkpointer still fall behind (starved, or a
+// checkpointer copies the rest while holding the store's lock (writes wait for one small
+// checkpoint, every few thousand pages under sustained writes), so that the next write starts
+// the WAL over. Should the checkpointer still fall behind (starved, or a
 // reader holding an old snapshot), a commit that leaves kWalLimitPages or more checkpoints
 // itself, as SQLite would, so the WAL stays bounded at any write rate. At close the writer runs
 // a TRUNCATE checkpoint. HATP_SQLITE_CHECKPOINT=commit restores SQLite's automatic checkpoint in
@@ -52,6 +53,7 @@
 #include <mutex>
 #include <system_error>
 #include <thread>
+#include <utility>
 
 #include "hatp/server/store.hpp"
 
@@ -235,7 +237,7 @@ class SqliteStore final : public Store {
   void startCheckpointer(const std::string& sync);
   void stopCheckpointer() noexcept;
   void checkpointLoop();
-  void checkpointOnce();
+  int checkpointOnce();  // the WAL frames copied into the database file (-1: none)
   void traceLine(const char* text);
   void exec(const char* sql, const char* op);
   int64_t pragmaInt(const char* name, const char* op);
@@ -260,6 +262,7 @@ class SqliteStore final : public Store {
   bool ckStop_ = false;
   bool ckDirty_ = false;  // commits since the last checkpoint started
   int ckPages_ = 0;       // WAL frames after the last commit
+  int ckBase_ = 0;        // of which the last checkpoint copied (0 once the WAL starts over)
   Clock::time_point ckDirtySince_;
 
   std::FILE* trace_ = nullptr;  // HATP_STORE_TRACE
@@ -511,11 +514,12 @@ int SqliteStore::walHook(void* arg, sqlite3* db, const char* name, int pages) {
   {
     std::lock_guard lock(self->ckMu_);
     self->ckPages_ = pages;
+    if (pages < self->ckBase_) self->ckBase_ = 0;  // the WAL started over
     if (!self->ckDirty_) {
       self->ckDirty_ = true;
       self->ckDirtySince_ = Clock::now();
       wake = true;
-    } else if (pages >= kCheckpointPages) {
+    } else if (pages - self->ckBase_ >= kCheckpointPages) {
       wake = true;
     }
   }
@@ -560,25 +564,27 @@ void SqliteStore::stopCheckpointer() noexcept {
   ckDb_ = nullptr;
 }
 
-// Checkpoints once the WAL holds kCheckpointPages, or kCheckpointDelay after the first commit
-// since the last checkpoint.
+// Checkpoints once the WAL holds kCheckpointPages more than the last checkpoint copied, or
+// kCheckpointDelay after the first commit since the last checkpoint. (The WAL starts over only
+// when a write begins after a checkpoint copied all of it; until then its size stays, and
+// checkpointing again at every commit would only chase the writer with fsyncs.)
 void SqliteStore::checkpointLoop() {
   std::unique_lock lock(ckMu_);
   for (;;) {
     ckCv_.wait(lock, [&] { return ckStop_ || ckDirty_; });
     if (ckStop_) return;
     ckCv_.wait_until(lock, ckDirtySince_ + kCheckpointDelay,
-                     [&] { return ckStop_ || ckPages_ >= kCheckpointPages; });
+                     [&] { return ckStop_ || ckPages_ - ckBase_ >= kCheckpointPages; });
     if (ckStop_) return;
     ckDirty_ = false;
-    ckPages_ = 0;
     lock.unlock();
-    checkpointOnce();
+    int copied = checkpointOnce();
     lock.lock();
+    if (copied > 0 && ckPages_ >= copied) ckBase_ = copied;
   }
 }
 
-void SqliteStore::checkpointOnce() {
+int SqliteStore::checkpointOnce() {
   auto run = [&](int mode, const char* name) {
     int log = -1, copied = -1;
     auto t0 = Clock::now();
@@ -594,11 +600,19 @@ void SqliteStore::checkpointOnce() {
     if (rc != SQLITE_OK && rc != SQLITE_BUSY)
       spdlog::warn("sqlite store {}: {} checkpoint: {} (sqlite code {})", path_, name,
                    sqlite3_errmsg(ckDb_), rc);
-    return rc == SQLITE_OK ? log : -1;
+    if (rc != SQLITE_OK) log = copied = -1;
+    return std::pair(log, copied);
   };
-  int log = run(SQLITE_CHECKPOINT_PASSIVE, "passive");
-  // The writer did not let the WAL start over: make it wait once so the WAL stays bounded.
-  if (log >= kWalHardPages) run(SQLITE_CHECKPOINT_RESTART, "restart");
+  auto [log, copied] = run(SQLITE_CHECKPOINT_PASSIVE, "passive");
+  // Commits during each checkpoint kept the WAL from starting over. Copy the rest while writes
+  // wait on the store's lock (a mutex, not SQLite's busy handler, which sleeps in steps of up
+  // to 100 ms): that catch-up has only the frames since the passive checkpoint, and the next
+  // write starts the WAL over.
+  if (log >= kWalHardPages) {
+    std::lock_guard lock(mu_);
+    copied = run(SQLITE_CHECKPOINT_PASSIVE, "catch-up").second;
+  }
+  return copied;
 }
 
 void SqliteStore::exec(const char* sql, const char* op) {
