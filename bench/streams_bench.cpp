@@ -96,11 +96,7 @@ int main(int argc, char** argv) {
     TeamPlan team;
     double analyseMs = timeIt(repeats, [&] { team = analysePlan(*model, state, plan); });
     double textMs = timeIt(repeats, [&] {
-      std::string text;
-      JsonText w(text);
-      w.beginObject();
-      writeTeamPlanMembers(w, *model, plan, team);
-      w.endObject();
+      jsonObjectText([&](JsonText& w) { writeTeamPlanMembers(w, *model, plan, team); });
     });
     double jsonMs = timeIt(repeats, [&] { teamPlanToJson(*model, plan, team); });
     double svgMs = timeIt(repeats, [&] { teamPlanToSvg(*model, plan, team); });

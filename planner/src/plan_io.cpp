@@ -153,10 +153,6 @@ void writeNode(JsonText& w, const Model& model, const PlanTreeNode& n, size_t id
   w.endObject();
 }
 
-json parsed(const std::string& text) {
-  return json::parse(text);
-}
-
 }  // namespace
 
 void writeStats(JsonText& w, const SearchStats& s) {
@@ -224,25 +220,15 @@ json statsToJson(const SearchStats& s) {
   std::string text;
   JsonText w(text);
   writeStats(w, s);
-  return parsed(text);
+  return json::parse(text);
 }
 
 json planToJson(const Model& model, const Plan& plan) {
-  std::string text;
-  JsonText w(text);
-  w.beginObject();
-  writePlanMembers(w, model, plan);
-  w.endObject();
-  return parsed(text);
+  return json::parse(jsonObjectText([&](JsonText& w) { writePlanMembers(w, model, plan); }));
 }
 
 json resultToJson(const Model& model, const SearchResult& result) {
-  std::string text;
-  JsonText w(text);
-  w.beginObject();
-  writeResultMembers(w, model, result);
-  w.endObject();
-  return parsed(text);
+  return json::parse(jsonObjectText([&](JsonText& w) { writeResultMembers(w, model, result); }));
 }
 
 std::string actionText(const Model& model, const PlanAction& a) {

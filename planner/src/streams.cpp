@@ -445,12 +445,8 @@ void writeTeamPlanMembers(JsonText& w, const Model& model, const Plan& plan, con
 }
 
 json teamPlanToJson(const Model& model, const Plan& plan, const TeamPlan& team) {
-  std::string text;
-  JsonText w(text);
-  w.beginObject();
-  writeTeamPlanMembers(w, model, plan, team);
-  w.endObject();
-  return json::parse(text);
+  return json::parse(
+      jsonObjectText([&](JsonText& w) { writeTeamPlanMembers(w, model, plan, team); }));
 }
 
 }  // namespace hatp

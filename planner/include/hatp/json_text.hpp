@@ -57,6 +57,17 @@ class JsonText {
   bool needComma_ = false;
 };
 
+// The text of one object whose members `writeMembers(JsonText&)` writes.
+template <class WriteMembers>
+std::string jsonObjectText(WriteMembers&& writeMembers) {
+  std::string text;
+  JsonText w(text);
+  w.beginObject();
+  writeMembers(w);
+  w.endObject();
+  return text;
+}
+
 // Appends `s` as a JSON string literal: quotes, escapes as nlohmann writes them, and each byte
 // that is not part of valid UTF-8 replaced by U+FFFD.
 void appendJsonString(std::string& out, std::string_view s);
