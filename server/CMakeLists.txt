@@ -25,13 +25,18 @@ add_custom_command(
           ${CMAKE_CURRENT_SOURCE_DIR}/web/embed_web.cmake)
 add_custom_target(hatp_web DEPENDS ${WEB_HEADER})
 
+# The bounded JSON reader of every request body and DDS sample (RapidJSON, nlohmann's verdict on
+# the rare texts they disagree on, one depth limit on both paths).
+add_library(hatp_json_body STATIC src/json_body.cpp)
+target_include_directories(hatp_json_body PUBLIC include)
+target_link_libraries(hatp_json_body PUBLIC nlohmann_json::nlohmann_json)
+
 add_library(hatp_server
   src/service.cpp
   src/http.cpp
   src/validation.cpp
   src/sqlite_store.cpp
   src/memory_store.cpp
-  src/json_body.cpp
   src/session_geometry.cpp
 )
 add_dependencies(hatp_server hatp_schemas hatp_web)
@@ -41,7 +46,7 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   set_source_files_properties(src/validation.cpp PROPERTIES COMPILE_OPTIONS -Wno-restrict)
 endif()
 target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
-target_link_libraries(hatp_server PUBLIC hatp_planner hatp_beliefs Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
+target_link_libraries(hatp_server PUBLIC hatp_json_body hatp_planner hatp_beliefs Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
 # Sessions with a scene plan with the GTP (session_geometry.cpp); scene file names are looked up
 # in $HATP_GTP_MODEL_PATH, then here.
 target_link_libraries(hatp_server PRIVATE hatp_gtp_planner)

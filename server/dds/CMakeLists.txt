@@ -19,7 +19,7 @@ target_link_libraries(hatp_exec PUBLIC hatp_server)
 add_library(hatp_dds_common src/dds_common.cpp)
 target_include_directories(hatp_dds_common PUBLIC include)
 target_link_libraries(hatp_dds_common PUBLIC hatp_dds_types CycloneDDS::ddsc
-                      nlohmann_json::nlohmann_json)
+                      nlohmann_json::nlohmann_json hatp_json_body)
 
 # hatpd's side: applies updates and statuses through the Service, publishes plans.
 add_library(hatp_dds src/dds_bridge.cpp)

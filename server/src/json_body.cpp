@@ -118,39 +118,53 @@ class Builder : public rapidjson::BaseReaderHandler<rapidjson::UTF8<>, Builder> 
 }  // namespace
 
 std::optional<json> parseJsonBody(const std::string& text, JsonBodyError* error) {
+  auto refuse = [&](size_t offset, std::string message) -> std::optional<json> {
+    if (error) *error = {offset, std::move(message)};
+    return std::nullopt;
+  };
+  // A NUL byte is never valid JSON (inside a string it must be written \u0000). Refused before
+  // any parser sees it: nlohmann's lexer takes it for the end of the input and would accept
+  // "{}\0anything", and RapidJSON's string stream stops at it.
+  if (const void* nul = std::memchr(text.data(), '\0', text.size()))
+    return refuse(static_cast<const char*>(nul) - text.data(),
+                  "NUL byte (a NUL inside a string must be written \\u0000)");
   // No encoding check here: strictUtf8 checks every string and key, and RapidJSON refuses
-  // raw bytes below 0x20 anyway. The string stream reads up to the terminating NUL, so a text
-  // with a NUL byte in it (never valid JSON) goes to nlohmann's parser for its verdict.
+  // raw bytes below 0x20 anyway.
   constexpr unsigned kFlags = rapidjson::kParseIterativeFlag | rapidjson::kParseFullPrecisionFlag;
   const char* start = text.c_str();
   // nlohmann's parser skips a UTF-8 byte order mark; so do we.
   if (text.size() >= 3 && std::memcmp(start, "\xEF\xBB\xBF", 3) == 0) start += 3;
-  const bool hasNul = std::memchr(text.data(), '\0', text.size()) != nullptr;
+  const std::string tooDeep =
+      "nested deeper than " + std::to_string(kMaxJsonBodyDepth) + " arrays and objects";
   rapidjson::StringStream in(start);
   rapidjson::Reader reader;
   Builder builder;
-  rapidjson::ParseResult r;
-  if (!hasNul) {
-    r = reader.Parse<kFlags>(in, builder);
-    if (!r.IsError()) return std::move(builder.root);
-  } else {
-    r.Set(rapidjson::kParseErrorValueInvalid, std::strlen(start));
-  }
-  if (builder.tooDeep) {
-    if (error)
-      *error = {r.Offset(),
-                "nested deeper than " + std::to_string(kMaxJsonBodyDepth) + " arrays and objects"};
-    return std::nullopt;
-  }
+  rapidjson::ParseResult r = reader.Parse<kFlags>(in, builder);
+  if (!r.IsError()) return std::move(builder.root);
+  if (builder.tooDeep) return refuse(r.Offset(), tooDeep);
   // Bad input is rare: nlohmann's parser gives the verdict, so both readers agree on the
-  // corners where RapidJSON is stricter (0e999999 is 0 there, too big here).
-  json slow = json::parse(text.begin(), text.end(), nullptr, false);
-  if (!slow.is_discarded()) return slow;
-  if (error) {
-    error->offset = r.Offset();
-    error->message = rapidjson::GetParseError_En(r.Code());
+  // corners where RapidJSON is stricter (0e999999 is 0 there, too big here). RapidJSON may
+  // have stopped before the deep part of the text, so the same depth limit holds here: the
+  // callback sees each container open with the number of containers around it.
+  struct TooDeep {};
+  const int maxDepth = static_cast<int>(kMaxJsonBodyDepth);
+  json slow;
+  try {
+    slow = json::parse(
+        text.begin(), text.end(),
+        [&](int depth, json::parse_event_t event, json&) {
+          if (depth >= maxDepth && (event == json::parse_event_t::object_start ||
+                                    event == json::parse_event_t::array_start))
+            throw TooDeep{};
+          return true;
+        },
+        false);
+  } catch (const TooDeep&) {
+    // RapidJSON's offset: the first place the text is known to be wrong.
+    return refuse(r.Offset(), tooDeep);
   }
-  return std::nullopt;
+  if (!slow.is_discarded()) return std::optional<json>(std::move(slow));
+  return refuse(r.Offset(), rapidjson::GetParseError_En(r.Code()));
 }
 
 }  // namespace hatp::server

@@ -147,8 +147,18 @@ TEST(JsonBody, EdgeCases) {
                         "// c\n{}",
                         "[1] [2]"})
     agrees(std::string(t));
-  agrees(std::string("{\"a\":\"b\0c\"}", 11));
-  agrees(std::string("{}\0", 3));
+}
+
+// nlohmann's lexer ends the input at a NUL byte, so "{}\0..." would be accepted with whatever
+// follows ignored (issue 16, defect 7): every NUL is refused, with its offset.
+TEST(JsonBody, NulBytesAreRefusedWhereverTheyAre) {
+  for (const std::string& t : {std::string("{\"a\":\"b\0c\"}", 11), std::string("{}\0", 3),
+                               std::string("{}\0{\"x\": 1}", 11), std::string("\0", 1)}) {
+    JsonBodyError why;
+    EXPECT_FALSE(parseJsonBody(t, &why)) << t;
+    EXPECT_EQ(why.offset, t.find('\0'));
+    EXPECT_NE(why.message.find("NUL"), std::string::npos) << why.message;
+  }
 }
 
 TEST(JsonBody, NestingUpToTheLimitIsKept) {
@@ -165,6 +175,42 @@ TEST(JsonBody, DeeperNestingIsRefusedWithoutACrash) {
     open.append(n, '[');
     EXPECT_FALSE(parseJsonBody(open, &why));
   }
+}
+
+// The reproductions of issue 16, defects 1 and 2: RapidJSON refuses the text for another
+// reason before the deep part (a number too big for nlohmann, a NUL byte), and the fallback
+// parser must keep the same limit (it had none: a stack overflow in hatpd).
+TEST(JsonBody, DeepNestingAfterAnotherErrorIsRefusedToo) {
+  const size_t n = 100000;
+  for (const std::string& head :
+       {std::string("[0e999999,"), std::string("{\"a\": 0e999999, \"b\":")}) {
+    std::string text = head + std::string(n, '[') + std::string(n, ']') + "]";
+    if (head[0] == '{') text.back() = '}';
+    JsonBodyError why;
+    EXPECT_FALSE(parseJsonBody(text, &why)) << head;
+    EXPECT_NE(why.message.find("nested deeper than"), std::string::npos) << why.message;
+  }
+  std::string withNul = std::string(n, '[') + std::string(n, ']');
+  withNul.push_back('\0');
+  EXPECT_FALSE(parseJsonBody(withNul));
+  std::string megabytes(8 << 20, '[');
+  megabytes.back() = '\0';
+  JsonBodyError why;
+  EXPECT_FALSE(parseJsonBody(megabytes, &why));
+  EXPECT_EQ(why.offset, megabytes.size() - 1);
+}
+
+// Through the fallback parser, the limit is the same as through RapidJSON: 512 levels kept,
+// 513 refused (0e999999 sends the text to nlohmann, which reads it as 0).
+TEST(JsonBody, TheFallbackParserKeepsTheSameLimit) {
+  const size_t n = hatp::server::kMaxJsonBodyDepth;
+  auto nested = [](size_t levels) {
+    return std::string(levels, '[') + "0e999999" + std::string(levels, ']');
+  };
+  EXPECT_TRUE(parseJsonBody(nested(n)));
+  JsonBodyError why;
+  EXPECT_FALSE(parseJsonBody(nested(n + 1), &why));
+  EXPECT_NE(why.message.find("nested deeper than"), std::string::npos) << why.message;
 }
 
 TEST(JsonBody, ErrorNamesTheByte) {

@@ -5,6 +5,8 @@
 #include <map>
 #include <mutex>
 
+#include "hatp/server/json_body.hpp"
+
 namespace hatp::dds {
 
 using nlohmann::json;
@@ -291,8 +293,9 @@ bool worldUpdateToRequest(const hatp_dds_WorldUpdate& s, json& body, std::string
   if (s.seq < 0) return error = "/seq: must not be negative", false;
   if (s.seq > 0) body["seq"] = s.seq;
   auto parseValue = [&](const char* v, const std::string& path, json& out) {
-    out = json::parse(text(v), nullptr, false);
-    if (out.is_discarded() || out.is_object()) {
+    auto parsed = hatp::server::parseJsonBody(text(v));
+    out = parsed ? std::move(*parsed) : json();
+    if (!parsed || out.is_object()) {
       error =
           path + ": not a JSON value (string, number, boolean, null or array): '" + text(v) + "'";
       return false;

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "hatp/dds/dds_common.hpp"
+#include "hatp/server/json_body.hpp"
 
 using namespace hatp::dds;
 using nlohmann::json;
@@ -31,8 +32,8 @@ json parseAssignment(const std::string& text, const char* key) {
   if (eq == std::string::npos || dot == std::string::npos || dot > eq)
     throw std::invalid_argument("'" + text + "': expected ENTITY.ATTRIBUTE=VALUE");
   std::string valueText = text.substr(eq + 1);
-  json value = json::parse(valueText, nullptr, false);
-  if (value.is_discarded()) value = valueText;
+  auto parsed = hatp::server::parseJsonBody(valueText);
+  json value = parsed ? std::move(*parsed) : json(valueText);
   return {{"entity", text.substr(0, dot)},
           {"attribute", text.substr(dot + 1, eq - dot - 1)},
           {key, value}};
@@ -298,8 +299,10 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   try {
     if (*update) {
-      json u = jsonBody.empty() ? json::object() : json::parse(jsonBody, nullptr, false);
-      if (u.is_discarded() || !u.is_object()) {
+      auto parsed = jsonBody.empty() ? std::optional<json>(json::object())
+                                     : hatp::server::parseJsonBody(jsonBody);
+      json u = parsed ? std::move(*parsed) : json();
+      if (!u.is_object()) {
         std::cerr << "hatp-dds: --json is not a JSON object\n";
         return 2;
       }
@@ -334,8 +337,9 @@ int main(int argc, char** argv) {
       std::string line;
       for (int n = 1; std::getline(std::cin, line); ++n) {
         if (line.empty()) continue;
-        json j = json::parse(line, nullptr, false);
-        if (j.is_discarded() || !j.is_object()) {
+        auto parsed = hatp::server::parseJsonBody(line);
+        json j = parsed ? std::move(*parsed) : json();
+        if (!j.is_object()) {
           std::cerr << "hatp-dds: stdin:" << n << ": not a JSON object\n";
           return 2;
         }

@@ -1,7 +1,9 @@
 #pragma once
 // Request bodies parsed into nlohmann::json by RapidJSON's reader: the same documents accepted
 // and rejected as nlohmann's parser (strict RFC 8259, UTF-8 checked, nothing after the value),
-// about five times faster on bodies that carry a whole domain's text.
+// about five times faster on bodies that carry a whole domain's text. Two differences, both
+// refusals: a NUL byte anywhere (nlohmann stops reading there) and nesting past
+// kMaxJsonBodyDepth, on every path through either parser.
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -14,7 +16,8 @@ struct JsonBodyError {
   std::string message;  // what was wrong there
 };
 
-// Deeper documents are refused (the validator and the handlers walk them recursively).
+// Deeper documents are refused (the validator and the handlers walk them recursively, and
+// nlohmann::json copies recursively): time, memory and stack stay bounded by the text's length.
 inline constexpr size_t kMaxJsonBodyDepth = 512;
 
 // The parsed body, or the error (nothing else: never throws on bad input).
