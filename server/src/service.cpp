@@ -28,6 +28,18 @@ using nlohmann::json;
 
 namespace {
 
+// Automatic replans of a session allowed per applied update (or plan request): the first one,
+// and two more when the world changes while they run. Beyond it the session is stalled until
+// the next update (issue 18: a plan the check refused was replanned thousands of times a
+// second).
+constexpr int kReplansPerUpdate = 3;
+
+// What a plan was made with decides what the live check replays: a belief-blind plan never
+// modelled the agents' beliefs, so they do not invalidate it (docs/api.md, "Replanning").
+bool beliefAware(const json& options) {
+  return options.is_object() && options.value("belief_aware", false);
+}
+
 int64_t nowMs() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
              std::chrono::system_clock::now().time_since_epoch())
@@ -75,10 +87,19 @@ bool parseAttrValue(const Model& m, ValueType type, const json& j, Value& out, s
     return true;
   }
   switch (type.kind) {
-    case BaseKind::Int:
+    case BaseKind::Int: {
+      // 64-bit signed, without its least value (the language's NULL); 18446744073709551615
+      // would otherwise wrap to -1.
+      const char* range =
+          "an integer from -9223372036854775807 to 9223372036854775807 (out of range)";
       if (!j.is_number_integer()) return why = "an integer", false;
+      if (j.is_number_unsigned() &&
+          j.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max()))
+        return why = range, false;
       out = j.get<int64_t>();
+      if (out == kNull) return why = range, false;
       return true;
+    }
     case BaseKind::Bool:
       if (!j.is_boolean()) return why = "true or false", false;
       out = j.get<bool>();
@@ -226,6 +247,17 @@ struct Service::Session {
   bool invalid = false;
   bool replanPending = false;  // a replacement for the invalid plan is queued or running
   int activeJobs = 0;
+  // The loop guard of automatic replanning: updates applied so far (a job records the count
+  // when its world was taken, so a plan refused by the check is planned again only if the
+  // world changed since), the automatic replans left before the next update or plan request,
+  // and why no executable plan could be published since the last one (empty: not stalled).
+  uint64_t updatesApplied = 0;
+  int replansLeft = kReplansPerUpdate;
+  std::string stalled;
+  void updateApplied() {
+    ++updatesApplied;
+    replansLeft = kReplansPerUpdate;
+  }
   // Per source, the last `source_seq` applied: each (source, source_seq) is applied once.
   std::map<std::string, int64_t> sourceSeqs;
   // Execution status of plan actions from the accepted action_status reports, per plan id and
@@ -295,7 +327,11 @@ struct Service::Job {
   std::shared_ptr<const std::string> resultText;
   bool hddl = false;  // an HDDL problem: HDDL search settings, the IPC plan text in the result
   int version = 0;
-  std::string replaces;  // the plan this one replaces (replanning)
+  std::string replaces;         // the plan this one replaces (replanning)
+  uint64_t sessionUpdates = 0;  // the session's updatesApplied when the job was queued
+  // Why the session's plan check refused this plan when it was found (it then did not become
+  // the plan being executed); empty when it was adopted or is not a session's.
+  std::string refused;
   int64_t createdMs = 0, startedMs = 0, finishedMs = 0;
   std::vector<std::function<void(Response)>> waiters;  // long-polls: the job's envelope
   // Stateless requests: they answer with the result text alone, so no envelope is built.
@@ -371,9 +407,19 @@ std::string Service::newId(char prefix) {
   return std::string(1, prefix) + std::to_string(nextId_++);
 }
 
+// In time that does not depend on where the first difference is: an early exit would let a
+// client find the token byte by byte from the answer times.
+static bool constantTimeEqual(std::string_view a, std::string_view b) {
+  unsigned diff = a.size() != b.size();
+  for (size_t i = 0, n = std::max(a.size(), b.size()); i < n; ++i)
+    diff |= static_cast<unsigned char>(i < a.size() ? a[i] : 0) ^
+            static_cast<unsigned char>(i < b.size() ? b[i] : 0);
+  return diff == 0;
+}
+
 bool Service::authorized(const Request& r) const {
   if (config_.authToken.empty()) return true;
-  return r.authorization == "Bearer " + config_.authToken;
+  return constantTimeEqual(r.authorization, "Bearer " + config_.authToken);
 }
 
 // ------------------------------------------------------------------ recovery
@@ -879,7 +925,8 @@ Response Service::getSession(const std::string& id) {
              {"seq", s->lastSeq},
              {"world", stateJson(*s->model, *s->world)},
              {"scene", s->geometry ? s->geometry->stateJson() : json(nullptr)},
-             {"current_plan", plan}});
+             {"current_plan", plan},
+             {"stalled", s->stalled.empty() ? json(nullptr) : json(s->stalled)}});
 }
 
 Response Service::deleteSession(const std::string& id) {
@@ -1085,16 +1132,22 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
       std::string path = "/changes/" + std::to_string(i);
       std::string why = applyChange(m, *s.world, c);
       if (!why.empty()) return fail(path, why);
-      std::vector<EntityId> observers;
+      std::set<EntityId> observers;
       if (c.contains("observed_by")) {
         for (size_t k = 0; k < c["observed_by"].size(); ++k) {
           EntityId e = m.findEntity(c["observed_by"][k].get<std::string>());
           if (e == kNone || !s.beliefs.count(e))
             return fail(path + "/observed_by/" + std::to_string(k), "an agent name");
-          observers.push_back(e);
+          observers.insert(e);
         }
+        // In a domain with an observability block, `observed_by` speaks of the agents it
+        // tracks: the others (a robot, say) are modelled as seeing the world, so they follow
+        // every change (docs/beliefs.md, "Untracked agents").
+        if (const beliefs::BeliefModel* bm = s.observed())
+          for (auto& [a, b] : s.beliefs)
+            if (bm->tracked(a) < 0) observers.insert(a);
       } else {
-        for (auto& [a, b] : s.beliefs) observers.push_back(a);
+        for (auto& [a, b] : s.beliefs) observers.insert(a);
       }
       for (EntityId o : observers) applyChange(m, *s.beliefs[o], c);
       ++changes;
@@ -1202,6 +1255,7 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
   }
   if (summary) *summary = {{"changes", changes}, {"action_status", statusInfo}};
   if (summary && !sceneInfo.is_null()) (*summary)["scene"] = sceneInfo;
+  s.updateApplied();
   return std::nullopt;
 }
 
@@ -1294,13 +1348,78 @@ struct Service::Invalidation {
   json options;
   int version = 0;
   std::unique_ptr<State> snapshot;  // the world to replan from
+  uint64_t snapshotUpdates = 0;     // the session's updatesApplied when it was taken
 };
 
-// Replays the remaining actions of the current plan on copies of the world and of the actors'
-// beliefs, after the effects of the actions of replaced plans that are still running (the
-// plan was made assuming them); on the first broken precondition (or a failed action) the plan
-// is invalidated and a new version is to be planned from the current world, with the effects
-// of every running action assumed.
+// Replays `actions` (those not `done`) on the session's own world and beliefs, after the
+// effects of the running actions of replaced plans (of every plan for a `candidate` that is to
+// replace the current one), and undoes it all through their trails (no
+// copies: the check runs after every update, thousands per second in a burst). Why the first
+// action that does not apply fails, or empty. The semantics are the planner's: the world for
+// every plan; with `beliefAware`, the beliefs of the agents the observability block tracks, by
+// its rules (an untracked agent, a robot say, is modelled as seeing the world).
+std::string Service::replayPlan(Session& s, const json& actions, const std::vector<bool>& done,
+                                bool withBeliefs, bool candidate) {
+  const Model& m = *s.model;
+  std::string why;
+  State& world = *s.world;
+  std::map<EntityId, State*> all, tracked;
+  size_t worldMark = world.mark();
+  std::vector<size_t> beliefMarks;
+  for (auto& [a, b] : s.beliefs) {
+    all[a] = b.get();
+    beliefMarks.push_back(b->mark());
+  }
+  const beliefs::BeliefModel* bm = withBeliefs ? s.observed() : nullptr;
+  if (bm)
+    for (auto& [agent, belief] : all)
+      if (bm->tracked(agent) >= 0) tracked[agent] = belief;
+  try {
+    assumeRunning(s, world, all, candidate);
+  } catch (const EvalError& e) {
+    why = std::string("replay error: ") + e.what();
+  }
+  for (size_t i = 0; i < actions.size() && why.empty(); ++i) {
+    if (i < done.size() && done[i]) continue;
+    uint32_t actionId;
+    std::vector<Value> frame;
+    if (!planActionFrame(m, actions[i], actionId, frame)) {
+      why = "action " + std::to_string(i) + " is not an action of the domain";
+      break;
+    }
+    const ActionSchema& schema = m.actions[actionId];
+    const std::string named = "action " + std::to_string(i) + " (" + schema.name + ")";
+    try {
+      Evaluator ev(m, world);
+      std::vector<Value> f = frame;
+      if (!ev.test(schema.precondition, f.data())) {
+        why = named + " no longer applicable in the world";
+        break;
+      }
+      if (tracked.empty()) {
+        ev.applyEffects(schema.effectsBegin, schema.effectsEnd, f.data());
+        continue;
+      }
+      std::vector<Value> args(frame.begin(), frame.begin() + schema.params.size());
+      if (!beliefs::applyObserved(*bm, world, tracked, actionId, args, false)) {
+        why = named + " not applicable in the beliefs of " +
+              m.entities[frame[schema.agentParams[0]]].name;
+        break;
+      }
+    } catch (const EvalError& e) {
+      why = std::string("replay error: ") + e.what();
+    }
+  }
+  world.undoTo(worldMark);
+  size_t k = 0;
+  for (auto& [a, b] : s.beliefs) b->undoTo(beliefMarks[k++]);
+  return why;
+}
+
+// The current plan's remaining actions replayed (replayPlan) with the semantics it was made
+// with; on the first broken precondition (or a failed action) the plan is invalidated and a
+// new version is to be planned from the current world, with the effects of every running
+// action assumed.
 std::unique_ptr<Service::Invalidation> Service::planCheck(Session& s, const std::string& reason) {
   // While a replacement is being planned, later updates are checked when it arrives.
   if (s.currentPlan.empty() || s.replanPending) return nullptr;
@@ -1310,96 +1429,24 @@ std::unique_ptr<Service::Invalidation> Service::planCheck(Session& s, const std:
     job = findIn(jobs_, s.currentPlan);
   }
   if (!job || !job->result.contains("actions")) return nullptr;
-  const Model& m = *s.model;
-  std::string why;
-  if (s.invalid) {
-    why = reason;
-  } else {
-    // Replayed on the session's own states and undone through their trails (no copies: the
-    // check runs after every update, thousands per second in a burst).
-    State& world = *s.world;
-    std::map<EntityId, State*> all, tracked;
-    size_t worldMark = world.mark();
-    std::vector<size_t> beliefMarks;
-    for (auto& [a, b] : s.beliefs) {
-      all[a] = b.get();
-      beliefMarks.push_back(b->mark());
-    }
-    std::map<EntityId, State*>& beliefs = all;
-    // Agents tracked by the domain's observability block follow its rules (beliefs/);
-    // the others see every effect.
-    const beliefs::BeliefModel* bm = s.observed();
-    if (bm)
-      for (auto& [agent, belief] : all)
-        if (bm->tracked(agent) >= 0) tracked[agent] = belief;
-    try {
-      assumeRunning(s, world, all, false);
-    } catch (const EvalError& e) {
-      why = std::string("replay error: ") + e.what();
-    }
-    const json& actions = job->result["actions"];
-    for (size_t i = 0; i < actions.size() && why.empty(); ++i) {
-      if (i < s.done.size() && s.done[i]) continue;
-      uint32_t actionId;
-      std::vector<Value> frame;
-      if (!planActionFrame(m, actions[i], actionId, frame)) {
-        why = "action " + std::to_string(i) + " is not an action of the domain";
-        break;
-      }
-      const ActionSchema& schema = m.actions[actionId];
-      try {
-        Evaluator ev(m, world);
-        std::vector<Value> f = frame;
-        if (!ev.test(schema.precondition, f.data())) {
-          why = "action " + std::to_string(i) + " (" + schema.name +
-                ") no longer applicable in the world";
-          break;
-        }
-        if (!schema.agentParams.empty()) {
-          auto it = beliefs.find(static_cast<EntityId>(frame[schema.agentParams[0]]));
-          if (it != beliefs.end() && !tracked.count(it->first)) {
-            std::vector<Value> f2 = frame;
-            Evaluator bev(m, *it->second);
-            if (!bev.test(schema.precondition, f2.data())) {
-              why = "action " + std::to_string(i) + " (" + schema.name +
-                    ") not applicable in the beliefs of " +
-                    m.entities[frame[schema.agentParams[0]]].name;
-              break;
-            }
-          }
-        }
-        if (tracked.empty()) {
-          ev.applyEffects(schema.effectsBegin, schema.effectsEnd, f.data());
-        } else {
-          std::vector<Value> args(frame.begin(), frame.begin() + schema.params.size());
-          if (!beliefs::applyObserved(*bm, world, tracked, actionId, args, false)) {
-            why = "action " + std::to_string(i) + " (" + schema.name +
-                  ") not applicable in the beliefs of " +
-                  m.entities[frame[schema.agentParams[0]]].name;
-            break;
-          }
-        }
-        for (auto& [agent, belief] : beliefs) {
-          if (tracked.count(agent)) continue;
-          std::vector<Value> f2 = frame;
-          Evaluator bev(m, *belief);
-          bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f2.data());
-        }
-      } catch (const EvalError& e) {
-        why = std::string("replay error: ") + e.what();
-      }
-    }
-    world.undoTo(worldMark);
-    size_t k = 0;
-    for (auto& [a, b] : s.beliefs) b->undoTo(beliefMarks[k++]);
-  }
+  std::string why =
+      s.invalid ? reason
+                : replayPlan(s, job->result["actions"], s.done, beliefAware(s.planOptions), false);
   if (why.empty()) return nullptr;
   s.invalid = true;
-  s.replanPending = s.planOptions.value("replan", true);
+  return invalidation(s, s.currentPlan, s.goalText, s.planOptions, why);
+}
+
+// What replan() needs: the plan given up, its goal and options, and the world to plan from.
+std::unique_ptr<Service::Invalidation> Service::invalidation(Session& s, const std::string& planId,
+                                                             const std::string& goalText,
+                                                             const json& options,
+                                                             const std::string& why) {
+  s.replanPending = options.value("replan", true);
   auto inv = std::make_unique<Invalidation>();
-  inv->planId = s.currentPlan;
-  inv->goalText = s.goalText;
-  inv->options = s.planOptions;
+  inv->planId = planId;
+  inv->goalText = goalText;
+  inv->options = options;
   inv->version = s.version;
   inv->why = why;
   // The new version starts where the running actions will have brought the world: they are
@@ -1411,7 +1458,22 @@ std::unique_ptr<Service::Invalidation> Service::planCheck(Session& s, const std:
     spdlog::warn("session {}: assuming the running actions' effects: {}", s.id, e.what());
   }
   inv->snapshot->commit();
+  inv->snapshotUpdates = s.updatesApplied;
   return inv;
+}
+
+// Under the session's lock: no executable plan can be published now. True the first time for
+// this reason: the caller then says so once, after the lock (publishStall), and the session
+// waits for the next update.
+bool Service::markStalled(Session& s, const std::string& why) {
+  s.replanPending = false;
+  if (s.stalled == why) return false;
+  s.stalled = why;
+  return true;
+}
+
+void Service::publishStall(Session& s, const std::string& planId, const std::string& why) {
+  s.events->publish("execution_stalled", {{"plan", planId}, {"reason", why}});
 }
 
 void Service::replan(const std::shared_ptr<Session>& s, std::unique_ptr<Invalidation> inv) {
@@ -1422,6 +1484,18 @@ void Service::replan(const std::shared_ptr<Session>& s, std::unique_ptr<Invalida
     s->replanPending = false;
   };
   if (!inv->options.value("replan", true)) return notPending();
+  {
+    std::unique_lock lock(s->mutex);
+    if (s->replansLeft <= 0) {
+      std::string why = "no executable plan after " + std::to_string(kReplansPerUpdate) +
+                        " replans since the last update (last: " + inv->why + ")";
+      bool say = markStalled(*s, why);
+      lock.unlock();
+      if (say) publishStall(*s, inv->planId, why);
+      return;
+    }
+    --s->replansLeft;
+  }
   Goal goal;
   try {
     goal = compileGoal(*s->model, inv->goalText);
@@ -1430,7 +1504,7 @@ void Service::replan(const std::shared_ptr<Session>& s, std::unique_ptr<Invalida
   }
   Response err;
   auto job = submit(s, s->model, std::move(inv->snapshot), std::move(goal), inv->goalText,
-                    inv->options, &err, inv->planId);
+                    inv->options, &err, inv->planId, false, inv->snapshotUpdates);
   if (!job) {
     notPending();
     s->events->publish("replan_failed", {{"plan", inv->planId}, {"reason", err.body["error"]}});
@@ -1464,7 +1538,7 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
                                               std::unique_ptr<State> state, Goal goal,
                                               std::string goalText, const json& options,
                                               Response* error, const std::string& replaces,
-                                              bool hddl) {
+                                              bool hddl, uint64_t snapshotUpdates) {
   auto job = std::make_shared<Job>();
   job->hddl = hddl;
   job->replaces = replaces;
@@ -1546,6 +1620,7 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
       }
       ++session->activeJobs;
       job->version = ++session->version;
+      job->sessionUpdates = snapshotUpdates;
     }
     {
       std::lock_guard lock2(mutex_);
@@ -1690,6 +1765,12 @@ void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& stat
     resultWaiters.swap(job->resultWaiters);
   };
   bool becameCurrent = false;
+  // The invariant of the live loop: a plan becomes the one executed only if the session's own
+  // check accepts it now. A plan it refuses is planned again if the world changed while it was
+  // planned (within the replan budget), else the session is stalled until the next update.
+  std::string refused;
+  std::unique_ptr<Invalidation> retry;
+  std::string stallToSay;
   if (!session) markFinished();
   if (session) {
     {
@@ -1704,13 +1785,29 @@ void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& stat
           current = session->currentPlan.empty() ? nullptr : jobs_[session->currentPlan];
         }
         if (!current || current->version < job->version) {
-          session->currentPlan = job->id;
-          session->goalText = job->goalText;
-          session->planOptions = job->options;
-          session->done.assign(job->result["actions"].size(), false);
-          session->invalid = false;
-          becameCurrent = true;
+          refused =
+              replayPlan(*session, job->result["actions"], {}, beliefAware(job->options), true);
+          if (refused.empty()) {
+            session->currentPlan = job->id;
+            session->goalText = job->goalText;
+            session->planOptions = job->options;
+            session->done.assign(job->result["actions"].size(), false);
+            session->invalid = false;
+            session->stalled.clear();
+            becameCurrent = true;
+          } else if (session->updatesApplied != job->sessionUpdates &&
+                     job->options.value("replan", true)) {
+            retry = invalidation(*session, job->id, job->goalText, job->options,
+                                 "world changed while planning: " + refused);
+          } else {
+            std::string why = "the plan found is not executable: " + refused;
+            if (markStalled(*session, why)) stallToSay = why;
+          }
         }
+      }
+      if (!refused.empty()) {
+        std::lock_guard l2(mutex_);
+        job->refused = refused;
       }
       markFinished();
     }
@@ -1733,10 +1830,8 @@ void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& stat
     } else {
       session->events->publish(job->status == "cancelled" ? "plan_cancelled" : "plan_failed", ev);
     }
-    // The world may have changed while this plan (first or replacement) was computed.
-    if (becameCurrent)
-      checkPlanStillValid(session, job->replaces.empty() ? "world changed while planning"
-                                                         : "world changed while replanning");
+    if (!stallToSay.empty()) publishStall(*session, job->id, stallToSay);
+    if (retry) replan(session, std::move(retry));
   }
   // Waiters hand their answer to their connection's strand: called here, not through one more
   // hop on the io_context (a thread wake-up per request).
@@ -1774,6 +1869,7 @@ json Service::jobJson(const Job& job, bool withResult) const {
     out["version"] = job.version;
   }
   if (!job.replaces.empty()) out["replaces"] = job.replaces;
+  if (!job.refused.empty()) out["refused"] = job.refused;
   if (withResult && job.finished()) out["result"] = job.result;
   return out;
 }
@@ -1796,13 +1892,17 @@ void Service::postPlan(const std::string& sessionId, const json& body,
                       {{"path", "/goal"}, {"diagnostics", diagnosticsJson(e.diagnostics())}}));
   }
   std::unique_ptr<State> snapshot;
+  uint64_t snapshotUpdates = 0;
   {
     std::lock_guard lock(s->mutex);
     snapshot = std::make_unique<State>(*s->world);
+    snapshotUpdates = s->updatesApplied;
+    s->replansLeft = kReplansPerUpdate;
   }
   Response err;
   json options = body.value("options", json::object());
-  auto job = submit(s, s->model, std::move(snapshot), std::move(goal), goalText, options, &err);
+  auto job = submit(s, s->model, std::move(snapshot), std::move(goal), goalText, options, &err, "",
+                    false, snapshotUpdates);
   if (!job) return done(err);
   Response r =
       ok({{"id", job->id}, {"status", "queued"}, {"version", job->version}, {"session", sessionId}},

@@ -18,3 +18,14 @@ set_tests_properties(server_hddl_route PROPERTIES TIMEOUT 120)
 # Throughput of the update journal (a benchmark, not a test).
 add_executable(store_bench store_bench.cpp)
 target_link_libraries(store_bench PRIVATE hatp_server)
+
+# Hostile request bodies (issue 16): deep nesting, NUL bytes, megabytes of brackets.
+add_test(NAME server_hostile_input
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/hostile_input_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_hostile_input PROPERTIES TIMEOUT 300)
+
+# The live session loop (issue 18): plans checked with the planner's semantics, no runaway
+# replanning.
+add_test(NAME server_live_loop
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/live_loop_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_live_loop PROPERTIES TIMEOUT 300)

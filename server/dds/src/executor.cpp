@@ -251,6 +251,10 @@ void Executor::handle(const Item& item) {
     if (item.data.value("plan", "") == s.plan) s.reason = item.data.value("reason", "");
   } else if (item.type == "plan_failed" || item.type == "replan_failed") {
     s.replanFailed = true;
+  } else if (item.type == "execution_stalled") {
+    // No executable plan for now (the Service says so once and waits for the next update).
+    s.replanFailed = true;
+    s.reason = item.data.value("reason", "");
   }
 }
 

@@ -21,8 +21,8 @@
 namespace hatp::server {
 
 struct ServiceConfig {
-  size_t workers = 2;           // plan worker threads
-  size_t maxQueuedJobs = 64;    // beyond: 503 with Retry-After
+  size_t workers = 2;             // plan worker threads
+  size_t maxQueuedJobs = 64;      // beyond: 503 with Retry-After
   size_t maxJobsPerSession = 16;  // queued or running; beyond: 429
   int64_t defaultTimeLimitMs = 10000;
   int64_t maxTimeLimitMs = 120000;
@@ -36,8 +36,8 @@ struct Request {
   std::string path;                          // without the query
   std::map<std::string, std::string> query;  // decoded
   std::string body;
-  std::string authorization;                 // the Authorization header
-  std::string lastEventId;                   // the Last-Event-ID header
+  std::string authorization;  // the Authorization header
+  std::string lastEventId;    // the Last-Event-ID header
 };
 
 struct Response {
@@ -170,7 +170,8 @@ class Service {
   std::shared_ptr<Job> submit(std::shared_ptr<Session> session, std::shared_ptr<const Model> model,
                               std::unique_ptr<State> state, Goal goal, std::string goalText,
                               const nlohmann::json& options, Response* error,
-                              const std::string& replaces = "", bool hddl = false);
+                              const std::string& replaces = "", bool hddl = false,
+                              uint64_t snapshotUpdates = 0);
   void workerLoop();
   void runJob(const std::shared_ptr<Job>& job);
   // The job's end (status succeeded, failed or cancelled): the session's current plan, the
@@ -181,9 +182,18 @@ class Service {
   Response jobResponse(const Job& job) const;
   void checkPlanStillValid(const std::shared_ptr<Session>& s, const std::string& reason);
   struct Invalidation;
+  // Under the session's lock: why `actions` (those not `done`) do not apply to the session's
+  // world now (and, `withBeliefs`, to the tracked agents' beliefs), or empty.
+  std::string replayPlan(Session& s, const nlohmann::json& actions, const std::vector<bool>& done,
+                         bool withBeliefs, bool candidate);
   // Under the session's lock: checks the current plan (remaining actions replayed after the
   // running actions of replaced plans) and marks it invalid; what to announce and replan then.
   std::unique_ptr<Invalidation> planCheck(Session& s, const std::string& reason);
+  std::unique_ptr<Invalidation> invalidation(Session& s, const std::string& planId,
+                                             const std::string& goalText,
+                                             const nlohmann::json& options, const std::string& why);
+  bool markStalled(Session& s, const std::string& why);
+  void publishStall(Session& s, const std::string& planId, const std::string& why);
   // Outside the lock: announces the invalidation and submits the new version.
   void replan(const std::shared_ptr<Session>& s, std::unique_ptr<Invalidation> inv);
   // Applies the effects of the session's running actions to `world` and `beliefs`: those of
