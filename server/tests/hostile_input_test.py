@@ -10,6 +10,7 @@ import threading
 import unittest
 
 from hatpd_process import Hatpd
+from shared_domains import LOOP_DOMAIN
 
 HATPD = None
 EXAMPLES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "examples")
@@ -125,6 +126,47 @@ class HostileBodies(unittest.TestCase):
         self.assertEqual(status, 400, body)
         self.assertNotEqual(body["error"]["code"], "invalid_json", body)
         self.assertAlive()
+
+    def post_json(self, path, value):
+        return self.request("POST", path, json.dumps(value).encode())
+
+    def test_sequence_numbers_are_bounded(self):
+        # Defect 5: seq 2^63 - 1 was accepted, and the next default (last + 1) overflowed, so
+        # every later update was "duplicate" forever.
+        sid = self.post_json("/v1/sessions", {"domain": self.loop_domain()})[1]["id"]
+        updates = "/v1/sessions/%s/updates" % sid
+        for field in ("seq", "source_seq"):
+            status, body = self.post_json(updates, {field: 9223372036854775807, "source": "s",
+                                                    "changes": []})
+            self.assertEqual(status, 400, body)
+            self.assertEqual(body["error"]["details"]["path"], "/" + field, body)
+        status, body = self.post_json(updates, {"changes": []})
+        self.assertEqual((status, body["applied"], body["seq"]), (200, True, 1), body)
+        status, body = self.post_json(updates, {"seq": 9007199254740991, "changes": []})
+        self.assertEqual((status, body["applied"]), (200, True), body)
+
+    def test_integers_out_of_range_are_refused(self):
+        # Defect 6: 18446744073709551615 for an int attribute was stored as -1.
+        sid = self.post_json("/v1/sessions", {"domain": self.loop_domain()})[1]["id"]
+        updates = "/v1/sessions/%s/updates" % sid
+        for value in (18446744073709551615, 9223372036854775808, -9223372036854775808):
+            status, body = self.post_json(updates, {"changes": [
+                {"entity": "X", "attribute": "n", "value": value}]})
+            self.assertEqual(status, 400, body)
+            self.assertEqual(body["error"]["details"]["path"], "/changes/0", body)
+            self.assertIn("out of range", body["error"]["message"])
+        status, body = self.post_json(updates, {"changes": [
+            {"entity": "X", "attribute": "n", "value": 9223372036854775807}]})
+        self.assertEqual(status, 200, body)
+        status, body = self.request("GET", "/v1/sessions/" + sid)
+        self.assertEqual(body["world"]["X"]["n"], 9223372036854775807)
+
+    def loop_domain(self):
+        if not hasattr(self, "_loop_domain"):
+            status, body = self.post_json("/v1/domains", {"name": "loop", "source": LOOP_DOMAIN})
+            self.assertEqual(status, 201, body)
+            type(self)._loop_domain = body["id"]
+        return self._loop_domain
 
 
 if __name__ == "__main__":
