@@ -232,9 +232,10 @@ async function submitGoal(ev) {
     const job = await state.client.requestPlan(state.sessionId, $('goal').value, options);
     status.textContent = `${job.id} queued…`;
     const done = await state.client.waitPlan(job.id, 130000);
+    // Drawn first, then the status: whoever reads "succeeded" finds this plan in the chart.
+    await showPlan(done.id);
     status.textContent = `${done.id}: ${done.status}${done.result?.status ? ` (${done.result.status})` : ''}`;
     if (done.status !== 'succeeded') status.className = 'error';
-    await showPlan(done.id);
   } catch (e) {
     status.className = 'error';
     status.textContent = describe(e);

@@ -60,6 +60,17 @@ async function ensureLoaded() {
   }
 }
 
+// The goal form's plan, once its status matches `done` and the chart shows that very plan (the
+// status names it: "p12: succeeded (optimal)"); its id.
+async function planShownAfterGoal(done) {
+  const handle = await page.waitForFunction((source) => {
+    const m = /^(p\d+): (\w+)/.exec(document.querySelector('#goal-status').textContent);
+    if (!m || !new RegExp(source).test(m[2])) return null;
+    return document.querySelector('#gantt').dataset.plan === m[1] ? m[1] : null;
+  }, done.source, { timeout: 30000 });
+  return handle.jsonValue();
+}
+
 async function laneAgents() {
   return page.$$eval('#gantt g.lane', (lanes) => lanes.map((l) => l.dataset.agent));
 }
@@ -79,8 +90,7 @@ test('the page shows the DWR streams, follows the events and redraws on replan',
   // Post the goal with the form.
   await page.fill('#goal', DWR_GOAL);
   await page.click('#plan-button');
-  await page.waitForFunction(() => document.querySelector('#gantt')?.dataset.plan && document.querySelector('#gantt g.lane'));
-  const first = await page.$eval('#gantt', (g) => g.dataset.plan);
+  const first = await planShownAfterGoal(/succeeded/);
   const job = await api.getPlan(first);
   assert.equal(job.status, 'succeeded');
   assert.deepEqual((await laneAgents()).sort(), Object.keys(job.result.streams).sort());
@@ -129,11 +139,7 @@ test('social rule scores of the clean-table plan', { skip }, async () => {
   await page.fill('#goal', 'CleanTable(TABLE1)');
   await page.selectOption('#mode', 'first');
   await page.click('#plan-button');
-  await page.waitForFunction((sid) => {
-    const g = document.querySelector('#gantt');
-    return g.dataset.plan && document.querySelector('#goal-status').textContent.includes('succeeded');
-  }, ct.id, { timeout: 30000 });
-  const planId = await page.$eval('#gantt', (g) => g.dataset.plan);
+  const planId = await planShownAfterGoal(/succeeded/);
   const job = await api.getPlan(planId);
   assert.equal(job.session, ct.id);
   assert.deepEqual((await laneAgents()).sort(), Object.keys(job.result.streams).sort());
@@ -157,8 +163,7 @@ test('belief-aware plan: the inform action highlighted, divergences per step', {
   await page.selectOption('#mode', 'optimal');
   await page.check('#belief-aware');
   await page.click('#plan-button');
-  await page.waitForFunction(() => /succeeded|failed/.test(document.querySelector('#goal-status').textContent), null, { timeout: 30000 });
-  const planId = await page.$eval('#gantt', (g) => g.dataset.plan);
+  const planId = await planShownAfterGoal(/succeeded|failed/);
   const job = await api.getPlan(planId);
   assert.equal(job.session, s.id);
   if (!job.result.beliefs) {
