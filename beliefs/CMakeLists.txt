@@ -5,6 +5,7 @@ add_library(hatp_beliefs
   src/tracker.cpp
   src/analysis.cpp
   src/extension.cpp
+  src/observation_order.cpp
 )
 target_include_directories(hatp_beliefs PUBLIC include)
 target_link_libraries(hatp_beliefs PUBLIC hatp_planner)

@@ -1,5 +1,7 @@
 #include "hatp/beliefs/extension.hpp"
 
+#include "hatp/beliefs/observation_order.hpp"
+
 namespace hatp::beliefs {
 
 using nlohmann::json;
@@ -28,6 +30,12 @@ void annotatePlan(const BeliefModel& bm, const State& world, const std::vector<S
     }
   }
   out["beliefs"] = std::move(j);
+}
+
+void BeliefExtension::requiredOrderings(const Plan& plan, const State& initial,
+                                        std::vector<CausalLink>& out) {
+  std::vector<CausalLink> mine = observationOrderings(*bm_, initial, plan);
+  out.insert(out.end(), mine.begin(), mine.end());
 }
 
 void BeliefExtension::annotate(const SearchResult& result, json& out) {

@@ -48,7 +48,10 @@ PlanningOutcome planForTeam(const Model& model, State& state, const Goal& goal,
   if (out.result.plan && request.analyseTeam) {
     std::optional<TeamPlan> team;
     try {
-      team = analysePlan(model, state, *out.result.plan);
+      std::vector<CausalLink> required;
+      for (PlanningExtension* e : request.extensions)
+        e->requiredOrderings(*out.result.plan, state, required);
+      team = analysePlan(model, state, *out.result.plan, required);
     } catch (const std::exception& e) {
       w.key("streams_error").string(e.what());
     }

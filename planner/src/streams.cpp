@@ -166,7 +166,8 @@ std::vector<EntityId> stepAgents(const Model& model, const PlanAction& action) {
   return agents;
 }
 
-TeamPlan analysePlan(const Model& model, const State& initial, const Plan& plan) {
+TeamPlan analysePlan(const Model& model, const State& initial, const Plan& plan,
+                     const std::vector<CausalLink>& required) {
   const auto n = static_cast<uint32_t>(plan.actions.size());
   TeamPlan team;
 
@@ -266,6 +267,9 @@ TeamPlan analysePlan(const Model& model, const State& initial, const Plan& plan)
       }
     }
   }
+
+  for (const CausalLink& r : required)
+    if (r.from < r.to && r.to < n) causes.push_back({r.from, r.to, r.attr, r.entity, r.kind});
 
   // The candidate DAG (CSR) and its reduction.
   for (const Cause& c : causes) edges.push_back({c.from, c.to});
@@ -404,7 +408,8 @@ void writeTeamPlanMembers(JsonText& w, const Model& model, const Plan& plan, con
     w.key("cross_stream").boolean(l.crossStream);
     w.key("from").integer(l.from);
     w.key("kind").string(l.kind == CausalLink::ProducerConsumer ? "producer-consumer"
-                                                                : "interference");
+                         : l.kind == CausalLink::Interference   ? "interference"
+                                                                : "observation");
     w.key("synchronises").boolean(l.synchronises);
     w.key("to").integer(l.to);
     w.endObject();

@@ -161,8 +161,11 @@ export function ganttSvg(result, { width = 900, highlight = null } = {}) {
     const y1 = fy + (ty > fy ? barH / 2 : -barH / 2);
     const y2 = ty + (ty > fy ? -barH / 2 : barH / 2);
     const mid = (y1 + y2) / 2;
-    out.push(`<path class="link" data-from="${arrow.from}" data-to="${arrow.to}" d="M${x1},${y1} C${x1},${mid} ${x2},${mid} ${x2},${y2}" marker-end="url(#arrowhead)">`
-      + `<title>${esc(`${arrow.toAgent} waits for #${arrow.from} (${arrow.causes.join(', ')})`)}</title></path>`);
+    // An observation arrow keeps who sees what: the belief reasoning relied on this order.
+    const observation = arrow.kind === 'observation';
+    const why = observation ? `observation: ${arrow.causes.join(', ')} decides who sees it` : arrow.causes.join(', ');
+    out.push(`<path class="link${observation ? ' observation' : ''}" data-from="${arrow.from}" data-to="${arrow.to}" data-kind="${esc(arrow.kind ?? '')}" d="M${x1},${y1} C${x1},${mid} ${x2},${mid} ${x2},${y2}" marker-end="url(#arrowhead)">`
+      + `<title>${esc(`${arrow.toAgent} waits for #${arrow.from} (${why})`)}</title></path>`);
   }
   out.push('</g></svg>');
   return out.join('');

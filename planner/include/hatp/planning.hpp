@@ -14,6 +14,7 @@
 #include "hatp/model.hpp"
 #include "hatp/search.hpp"
 #include "hatp/state.hpp"
+#include "hatp/streams.hpp"
 
 namespace hatp {
 
@@ -27,6 +28,13 @@ class PlanningExtension {
   virtual void prepare(SearchOptions& options, const State& initial) = 0;
   // Called once after the search, with the JSON object about to be returned.
   virtual void annotate(const SearchResult& result, nlohmann::json& out) = 0;
+  // Orderings of the plan found that the extension's reasoning relied on beyond the actions'
+  // reads and writes (analysePlan's `required`): executing the plan in an order that breaks
+  // one would void that reasoning. Appended to `out`; none by default.
+  virtual void requiredOrderings(const Plan& plan, const State& initial,
+                                 std::vector<CausalLink>& out) {
+    (void)plan, (void)initial, (void)out;
+  }
 };
 
 struct PlanningRequest {

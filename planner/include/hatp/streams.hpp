@@ -57,6 +57,8 @@ struct CausalLink {
   enum Kind : uint8_t {
     ProducerConsumer,  // `to` reads what `from` wrote last
     Interference,      // `to` overwrites what `from` read or wrote
+    Observation,       // required by a planning extension: who observes `from` or `to`
+                       // depends on this pair (beliefs/: co-presence at an observable change)
   };
   uint32_t from = 0, to = 0;
   AttrId attr = kNone;
@@ -102,9 +104,14 @@ std::vector<EntityId> stepAgents(const Model& model, const PlanAction& action);
 
 // Replays `plan` from `initial` (which is not modified) and computes the team view.
 // Durations are PlanAction::duration (negative ones count as 0), efforts PlanAction::cost.
+// `required`: orderings that reasoning outside the plan's reads and writes relied on (a
+// planning extension's, see PlanningExtension::requiredOrderings), each with its cause; they
+// join the data orderings (those with from >= to are ignored) and appear in `order` and, when
+// kept by the reduction, in `links`.
 // Throws std::runtime_error if an action's precondition does not hold during the replay, and
 // EvalError for run-time errors of the domain.
-TeamPlan analysePlan(const Model& model, const State& initial, const Plan& plan);
+TeamPlan analysePlan(const Model& model, const State& initial, const Plan& plan,
+                     const std::vector<CausalLink>& required = {});
 
 // {"streams": {agent: [action ids]}, "links": [{"from", "to", "attribute": "Entity.attr",
 //  "kind": "producer-consumer"|"interference", "cross_stream", "synchronises"}],

@@ -23,6 +23,9 @@ class BeliefExtension : public PlanningExtension {
 
   void prepare(SearchOptions& options, const State& initial) override;
   void annotate(const SearchResult& result, nlohmann::json& out) override;
+  // The co-presence orderings the belief reasoning relied on (observationOrderings).
+  void requiredOrderings(const Plan& plan, const State& initial,
+                         std::vector<CausalLink>& out) override;
 
   const BeliefTracker* tracker() const { return tracker_.get(); }
   const std::vector<State>& initial() const { return initial_; }
