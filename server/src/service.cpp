@@ -470,20 +470,24 @@ void Service::recover() {
         job->version = p.record.value("version", 0);
         job->status = p.record.value("status", "failed");
         job->result = p.record.value("result", json());
+        job->replaces = p.record.value("replaces", "");
+        job->refused = p.record.value("refused", "");
+        job->createdMs = p.record.value("created_ms", int64_t(0));
         if (!job->finished()) {
           job->status = "cancelled";
           job->result = {{"status", "cancelled"}, {"reason", "interrupted by a server restart"}};
         }
         jobs_[p.id] = job;
         maxId = std::max(maxId, idNumber(p.id));
-        if (job->status == "succeeded" && job->version >= s->version) {
+        // The newest plan the check accepted is the one executed (as before the restart).
+        if (job->status == "succeeded" && job->refused.empty() && job->version >= s->version) {
           s->currentPlan = job->id;
           s->goalText = job->goalText;
           s->planOptions = job->options;
-          s->version = job->version;
           s->done.assign(job->result.value("actions", json::array()).size(), false);
           s->invalid = false;
         }
+        s->version = std::max(s->version, job->version);
       }
     }
     for (const auto& u : store_->updates(stored.id, 0)) {
