@@ -3,7 +3,9 @@
 #include "hatp/server/http.hpp"
 
 #include <spdlog/spdlog.h>
+#include <sys/resource.h>
 
+#include <algorithm>
 #include <boost/asio/bind_executor.hpp>
 #include <boost/asio/dispatch.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -13,6 +15,8 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <deque>
+#include <limits>
+#include <optional>
 
 #include "embedded_web.hpp"
 
@@ -64,44 +68,148 @@ std::string errorBody(const std::string& code, const std::string& message,
   return json{{"error", {{"code", code}, {"message", message}, {"details", details}}}}.dump();
 }
 
+// A resumption point from a client: decimal digits only, at most 2^63 - 1 (the largest id a
+// session's event log can reach). std::stoull would take "12abc" as 12 and "-1" as 2^64 - 1.
+std::optional<uint64_t> parseEventId(std::string_view text) {
+  size_t i = 0;
+  while (i + 1 < text.size() && text[i] == '0') ++i;
+  text.remove_prefix(i);
+  if (text.empty() || text.size() > 19) return std::nullopt;
+  uint64_t value = 0;
+  for (char c : text) {
+    if (c < '0' || c > '9') return std::nullopt;
+    value = value * 10 + static_cast<uint64_t>(c - '0');  // 19 digits fit in 64 bits
+  }
+  if (value > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) return std::nullopt;
+  return value;
+}
+
+// A client's text quoted in an error message: printable ASCII (the JSON must stay valid
+// UTF-8), at most 40 characters.
+std::string quoteClientText(std::string_view text) {
+  std::string out = "'";
+  for (size_t i = 0; i < text.size() && i < 40; ++i)
+    out += text[i] >= 0x20 && text[i] < 0x7f ? text[i] : '?';
+  return out + (text.size() > 40 ? "...'" : "'");
+}
+
+// Connections beyond the limit being answered 503 at once; beyond these, a connection is
+// closed without an answer.
+constexpr size_t kRefusalSlots = 64;
+// How long an answered connection that is to be closed keeps reading (and discarding) what
+// the client still sends, so that closing with unread input does not reset the connection
+// before the client has read the answer.
+constexpr auto kLinger = std::chrono::seconds(2);
+constexpr auto kRefusalLinger = std::chrono::milliseconds(500);
+
 class Connection : public std::enable_shared_from_this<Connection> {
  public:
-  Connection(tcp::socket socket, Service& service, const HttpConfig& config)
+  enum class Role { serve, refuse };
+  Connection(tcp::socket socket, Service& service, const HttpConfig& config,
+             std::shared_ptr<ConnectionCounts> counts, Role role)
       : stream_(std::move(socket)),
         service_(service),
         config_(config),
+        counts_(std::move(counts)),
+        role_(role),
         heartbeat_(stream_.get_executor()) {}
 
+  ~Connection() {
+    if (role_ == Role::serve)
+      --counts_->open;
+    else
+      --counts_->refused;
+  }
+
   void start() {
+    if (role_ == Role::refuse) {
+      return asio::dispatch(stream_.get_executor(), [self = shared_from_this()] {
+        self->sendRaw(503,
+                      errorBody("too_many_connections",
+                                "the server has " + std::to_string(self->config_.maxConnections) +
+                                    " connections open; try again later",
+                                {{"max_connections", self->config_.maxConnections}}),
+                      {{"Retry-After", "1"}});
+      });
+    }
     asio::dispatch(stream_.get_executor(),
                    beast::bind_front_handler(&Connection::read, shared_from_this()));
   }
 
  private:
+  // A request is read in phases, each with its own deadline: waiting for its first byte (the
+  // keep-alive idle timeout), its headers (the header timeout, which for a connection's first
+  // request runs from the accept: a client that trickles bytes or sends nothing is closed),
+  // then its body (the body timeout).
   void read() {
-    // Beast reads at most the buffer's free capacity (at least 512 bytes) per system call: a
-    // plan request of 11 KB took some 25 reads, each with its timer and epoll round.
-    if (buffer_.capacity() < kReadChunk) buffer_.reserve(kReadChunk);
+    // Beast reads at most the buffer's free capacity (at least 512 bytes) per system call; a
+    // request with a body gets kReadChunk (a plan request of 11 KB took some 25 reads in 512
+    // byte steps), an idle or slow connection holds only kHeaderChunk.
+    if (buffer_.capacity() < kHeaderChunk) buffer_.reserve(kHeaderChunk);
     parser_.emplace();
     parser_->body_limit(config_.maxBodyBytes);
     parser_->header_limit(64 * 1024);
+    if (!served_ || buffer_.size() > 0) return readHeader();  // first or pipelined request
     stream_.expires_after(std::chrono::seconds(config_.idleTimeoutS));
-    http::async_read(stream_, buffer_, *parser_,
-                     beast::bind_front_handler(&Connection::onRead, shared_from_this()));
+    stream_.async_read_some(buffer_.prepare(buffer_.capacity()),
+                            [self = shared_from_this()](beast::error_code ec, size_t n) {
+                              if (ec) return self->close();
+                              self->buffer_.commit(n);
+                              self->readHeader();
+                            });
   }
 
-  void onRead(beast::error_code ec, size_t) {
+  void readHeader() {
+    stream_.expires_after(std::chrono::seconds(config_.headerTimeoutS));
+    http::async_read_header(stream_, buffer_, *parser_,
+                            beast::bind_front_handler(&Connection::onHeader, shared_from_this()));
+  }
+
+  void onHeader(beast::error_code ec, size_t) {
+    if (ec) return onReadError(ec);
+    if (parser_->is_done()) return onRead();
+    if (buffer_.capacity() < kReadChunk) buffer_.reserve(kReadChunk);
+    stream_.expires_after(std::chrono::seconds(config_.bodyTimeoutS));
+    auto& msg = parser_->get();
+    if (auto it = msg.find(http::field::expect);
+        it != msg.end() && beast::iequals(it->value(), "100-continue")) {
+      // curl, for one, waits a second for this before it sends a large body.
+      static const std::string kContinue = "HTTP/1.1 100 Continue\r\n\r\n";
+      return asio::async_write(stream_, asio::buffer(kContinue),
+                               [self = shared_from_this()](beast::error_code ec, size_t) {
+                                 if (ec) return self->close();
+                                 self->readBody();
+                               });
+    }
+    readBody();
+  }
+
+  void readBody() {
+    http::async_read(stream_, buffer_, *parser_,
+                     [self = shared_from_this()](beast::error_code ec, size_t) {
+                       if (ec) return self->onReadError(ec);
+                       self->onRead();
+                     });
+  }
+
+  void onReadError(beast::error_code ec) {
     if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
-        ec == asio::error::connection_reset || ec == asio::error::eof) {
+        ec == asio::error::connection_reset || ec == asio::error::eof ||
+        ec == asio::error::operation_aborted) {
       return close();
     }
+    // Refused on its length alone (Content-Length) or once the limit is passed (chunked): the
+    // rest of the body is discarded, never held.
     if (ec == http::error::body_limit) {
       return sendRaw(413,
                      errorBody("too_large", "request body exceeds " +
-                                                std::to_string(config_.maxBodyBytes) + " bytes"),
-                     false);
+                                                std::to_string(config_.maxBodyBytes) + " bytes"));
     }
-    if (ec) return sendRaw(400, errorBody("bad_http", ec.message()), false);
+    sendRaw(400, errorBody("bad_http", ec.message()));
+  }
+
+  void onRead() {
+    served_ = true;
     auto& msg = parser_->get();
     Request req;
     req.method = std::string(msg.method_string());
@@ -142,6 +250,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
     res->keep_alive(keepAlive_);
     res->body() = r.raw ? *r.raw : r.body.dump();
     res->prepare_payload();
+    stream_.expires_after(std::chrono::seconds(config_.idleTimeoutS));
     http::async_write(stream_, *res,
                       [self = shared_from_this(), res](beast::error_code ec, size_t) {
                         if (ec || !self->keepAlive_) return self->close();
@@ -149,17 +258,44 @@ class Connection : public std::enable_shared_from_this<Connection> {
                       });
   }
 
-  void sendRaw(int status, std::string body, bool keep) {
+  // An error answer after which the connection is closed.
+  void sendRaw(int status, std::string body,
+               std::vector<std::pair<std::string, std::string>> headers = {}) {
     auto res =
         std::make_shared<http::response<http::string_body>>(static_cast<http::status>(status), 11);
     res->set(http::field::server, "hatpd");
     res->set(http::field::content_type, "application/json");
-    res->keep_alive(keep);
+    for (auto& [k, v] : headers) res->set(k, v);
+    res->keep_alive(false);
     res->body() = std::move(body);
     res->prepare_payload();
-    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code, size_t) {
-      self->close();
-    });
+    stream_.expires_after(kLinger);
+    http::async_write(stream_, *res,
+                      [self = shared_from_this(), res](beast::error_code ec, size_t) {
+                        if (ec) return self->close();
+                        self->lingeringClose();
+                      });
+  }
+
+  // Closing a socket with unread input makes the kernel reset the connection, which can
+  // destroy the answer before the client has read it (a client still sending a refused body
+  // would see only "connection reset"). So: end our side, read and discard until the client
+  // closes or the linger time is over, then close.
+  void lingeringClose() {
+    beast::error_code ec;
+    stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+    if (ec) return close();
+    buffer_.clear();
+    stream_.expires_after(role_ == Role::refuse ? kRefusalLinger : kLinger);
+    discard();
+  }
+
+  void discard() {
+    stream_.async_read_some(buffer_.prepare(std::max(buffer_.capacity(), kHeaderChunk)),
+                            [self = shared_from_this()](beast::error_code ec, size_t) {
+                              if (ec) return self->close();
+                              self->discard();
+                            });
   }
 
   // The web page (server/web/ and clients/js, embedded at build time). Public like
@@ -184,6 +320,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
     res->keep_alive(keepAlive_);
     res->body() = it->second.second;
     res->prepare_payload();
+    stream_.expires_after(std::chrono::seconds(config_.idleTimeoutS));
     http::async_write(stream_, *res,
                       [self = shared_from_this(), res](beast::error_code ec, size_t) {
                         if (ec || !self->keepAlive_) return self->close();
@@ -194,24 +331,29 @@ class Connection : public std::enable_shared_from_this<Connection> {
   // ---- server-sent events ----
   void startEvents(const Request& req) {
     if (!service_.authorized(req))
-      return sendRaw(401, errorBody("unauthorized", "missing or wrong bearer token"), false);
+      return sendRaw(401, errorBody("unauthorized", "missing or wrong bearer token"));
     std::string id = req.path.substr(13, req.path.size() - 13 - 7);
     log_ = service_.events(id);
-    if (!log_) return sendRaw(404, errorBody("not_found", "no session " + id), false);
+    if (!log_) return sendRaw(404, errorBody("not_found", "no session " + id));
     uint64_t after = 0;
-    std::string last =
-        !req.lastEventId.empty()
-            ? req.lastEventId
-            : (req.query.count("last_event_id") ? req.query.at("last_event_id") : "");
-    if (!last.empty()) {
-      try {
-        after = std::stoull(last);
-      } catch (...) {
-        return sendRaw(400,
-                       errorBody("invalid_header", "Last-Event-ID must be a number",
-                                 {{"path", "Last-Event-ID"}}),
-                       false);
-      }
+    if (!req.lastEventId.empty()) {
+      auto id = parseEventId(req.lastEventId);
+      if (!id)
+        return sendRaw(400, errorBody("invalid_header",
+                                      "Last-Event-ID must be an event id from 0 to " +
+                                          std::to_string(std::numeric_limits<int64_t>::max()) +
+                                          ", got " + quoteClientText(req.lastEventId),
+                                      {{"path", "Last-Event-ID"}}));
+      after = *id;
+    } else if (auto it = req.query.find("last_event_id"); it != req.query.end()) {
+      auto id = parseEventId(it->second);
+      if (!id)
+        return sendRaw(400, errorBody("invalid_query",
+                                      "last_event_id must be an event id from 0 to " +
+                                          std::to_string(std::numeric_limits<int64_t>::max()) +
+                                          ", got " + quoteClientText(it->second),
+                                      {{"path", "?last_event_id"}}));
+      after = *id;
     }
     stream_.expires_never();
     std::string head =
@@ -293,11 +435,15 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   static constexpr size_t kReadChunk = 64 * 1024;
+  static constexpr size_t kHeaderChunk = 4 * 1024;
   beast::tcp_stream stream_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   Service& service_;
   const HttpConfig& config_;
+  std::shared_ptr<ConnectionCounts> counts_;
+  Role role_;
+  bool served_ = false;  // a request was read: later ones wait with the idle timeout
   bool keepAlive_ = true;
   std::chrono::steady_clock::time_point started_;
   // Event stream.
@@ -311,8 +457,25 @@ class Connection : public std::enable_shared_from_this<Connection> {
 
 }  // namespace
 
+size_t defaultMaxConnections() {
+  constexpr size_t kMost = 16384;
+  rlimit limit{};
+  if (getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur == RLIM_INFINITY) return kMost;
+  size_t soft = limit.rlim_cur;
+  // Idle, hatpd holds about 20 descriptors (SQLite's files, epoll, timers, logs; DDS adds a
+  // dozen); the rest of the reserve is for refusing connections beyond the limit.
+  size_t reserve = std::min<size_t>(soft / 2, 64 + kRefusalSlots);
+  return std::clamp<size_t>(soft - reserve, 1, kMost);
+}
+
 HttpServer::HttpServer(asio::io_context& io, Service& service, HttpConfig config)
-    : io_(io), service_(service), config_(std::move(config)), acceptor_(asio::make_strand(io)) {}
+    : io_(io),
+      service_(service),
+      config_(std::move(config)),
+      acceptor_(asio::make_strand(io)),
+      acceptRetry_(acceptor_.get_executor()) {
+  if (config_.maxConnections == 0) config_.maxConnections = defaultMaxConnections();
+}
 
 uint16_t HttpServer::listen() {
   beast::error_code ec;
@@ -331,19 +494,63 @@ uint16_t HttpServer::listen() {
 }
 
 void HttpServer::stop() {
-  beast::error_code ec;
-  acceptor_.close(ec);
+  asio::dispatch(acceptor_.get_executor(), [this] {
+    beast::error_code ec;
+    acceptor_.close(ec);
+    acceptRetry_.cancel();
+  });
 }
 
 void HttpServer::accept() {
   acceptor_.async_accept(asio::make_strand(io_), [this](beast::error_code ec, tcp::socket socket) {
     if (ec == asio::error::operation_aborted) return;
-    if (!ec) {
-      socket.set_option(tcp::no_delay(true), ec);
-      std::make_shared<Connection>(std::move(socket), service_, config_)->start();
+    if (ec && ec != asio::error::connection_aborted) return backOff(ec);
+    if (acceptDelayMs_ > 0) {
+      spdlog::info("accept: accepting again ({} connections open)", counts_->open.load());
+      acceptDelayMs_ = 0;
     }
+    if (!ec) admit(std::move(socket));
     accept();
   });
+}
+
+// Out of descriptors (EMFILE, ENFILE) or memory, accept fails at once and would fail again
+// at once: retrying in a loop spun a core while the pending clients waited anyway. They
+// stay in the listen backlog and are taken a few milliseconds after descriptors free up.
+void HttpServer::backOff(const boost::system::error_code& ec) {
+  if (acceptDelayMs_ == 0)
+    spdlog::warn(
+        "accept: {} ({} connections open, --max-connections {}); retrying every {} ms at most "
+        "until it succeeds (raise ulimit -n or lower --max-connections)",
+        ec.message(), counts_->open.load(), config_.maxConnections, kMaxAcceptDelayMs);
+  acceptDelayMs_ = std::clamp(acceptDelayMs_ * 2, 5, kMaxAcceptDelayMs);
+  acceptRetry_.expires_after(std::chrono::milliseconds(acceptDelayMs_));
+  acceptRetry_.async_wait([this](beast::error_code ec) {
+    if (!ec) accept();
+  });
+}
+
+void HttpServer::admit(tcp::socket socket) {
+  beast::error_code ec;
+  socket.set_option(tcp::no_delay(true), ec);
+  auto role = Connection::Role::serve;
+  if (counts_->open.load() < config_.maxConnections) {
+    ++counts_->open;
+  } else if (counts_->refused.load() < kRefusalSlots) {
+    ++counts_->refused;
+    role = Connection::Role::refuse;
+    auto now = std::chrono::steady_clock::now();
+    ++refusedSinceLog_;
+    if (now - lastRefusalLog_ > std::chrono::seconds(10)) {
+      spdlog::warn("refused {} connection(s) with 503: {} open (--max-connections)",
+                   refusedSinceLog_, config_.maxConnections);
+      lastRefusalLog_ = now;
+      refusedSinceLog_ = 0;
+    }
+  } else {
+    return;  // closed unanswered: the refusals in progress hold descriptors enough
+  }
+  std::make_shared<Connection>(std::move(socket), service_, config_, counts_, role)->start();
 }
 
 }  // namespace hatp::server

@@ -1,5 +1,6 @@
 // hatpd: the planning server.
 #include <spdlog/spdlog.h>
+#include <sys/resource.h>
 
 #include <CLI/CLI.hpp>
 #include <boost/asio/io_context.hpp>
@@ -42,6 +43,22 @@ int main(int argc, char** argv) {
                  "largest planning time limit a request may ask");
   app.add_option("--max-body-bytes", hc.maxBodyBytes, "largest request body (413 beyond)");
   app.add_option("--heartbeat-ms", hc.heartbeatMs, "event-stream heartbeat period");
+  app.add_option("--max-connections", hc.maxConnections,
+                 "connections open at once, event streams included; beyond: 503 and close "
+                 "(default: ulimit -n less a reserve, here " +
+                     std::to_string(defaultMaxConnections()) + ")")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--header-timeout-s", hc.headerTimeoutS,
+                 "a request's headers must arrive within this (from its first byte, or from "
+                 "the accept for a connection's first request; default 10)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--body-timeout-s", hc.bodyTimeoutS,
+                 "a request's body must arrive within this after its headers (default 60)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--idle-timeout-s", hc.idleTimeoutS,
+                 "close a keep-alive connection idle this long; also bounds writing an answer "
+                 "(default 120)")
+      ->check(CLI::PositiveNumber);
   app.add_option(
       "--auth-token-file", tokenFile,
       "require 'Authorization: Bearer <token>' (token in this file; or env HATPD_TOKEN)");
@@ -113,12 +130,18 @@ int main(int argc, char** argv) {
     }
     executor.addSink(bridge.get());
     const char* uri = std::getenv("CYCLONEDDS_URI");
-    spdlog::info("dds: domain {} partition '{}' config {}", ddsOptions.domain,
-                 ddsOptions.partition, uri && *uri ? "CYCLONEDDS_URI" : "loopback");
+    spdlog::info("dds: domain {} partition '{}' config {}", ddsOptions.domain, ddsOptions.partition,
+                 uri && *uri ? "CYCLONEDDS_URI" : "loopback");
   }
   executor.start();
   if (bridge) bridge->start();
   HttpServer server(io, service, hc);
+  if (rlimit limit{}; getrlimit(RLIMIT_NOFILE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY &&
+                      server.maxConnections() + 32 > limit.rlim_cur)
+    spdlog::warn(
+        "--max-connections {} leaves too few of the {} descriptors (ulimit -n) for the rest: "
+        "accept will pause when they run out",
+        server.maxConnections(), limit.rlim_cur);
   uint16_t port;
   try {
     port = server.listen();
@@ -132,8 +155,9 @@ int main(int argc, char** argv) {
     out.close();
     std::filesystem::rename(portFile + ".tmp", portFile);
   }
-  spdlog::info("listening on {}:{} data_dir={} workers={} auth={}", hc.host, port, dataDir,
-               sc.workers, sc.authToken.empty() ? "off" : "bearer");
+  spdlog::info("listening on {}:{} data_dir={} workers={} auth={} max_connections={}", hc.host,
+               port, dataDir, sc.workers, sc.authToken.empty() ? "off" : "bearer",
+               server.maxConnections());
 
   asio::signal_set signals(io, SIGINT, SIGTERM);
   signals.async_wait([&](const boost::system::error_code&, int sig) {

@@ -14,6 +14,11 @@ add_test(NAME server_hddl_route
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/hddl_route_test.py
                  $<TARGET_FILE:hatpd> $<TARGET_FILE:hatp>)
 set_tests_properties(server_hddl_route PROPERTIES TIMEOUT 120)
+# The HTTP front end under abuse (issue 16): descriptor exhaustion, Last-Event-ID values,
+# slowloris, 1,000 connections, pipelining, 100 MB bodies.
+add_test(NAME server_abuse
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/abuse_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_abuse PROPERTIES TIMEOUT 180)
 
 # Throughput of the update journal (a benchmark, not a test).
 add_executable(store_bench store_bench.cpp)

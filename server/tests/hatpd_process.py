@@ -10,6 +10,7 @@ Its output goes to <data_dir>/log.txt, appended across restarts.
     server.stop()                                 # the exit code (0: a clean SIGTERM exit)
     server.cleanup()                              # stops it, removes a temporary data dir
 
+`preexec_fn=` runs in the child before exec (limits: `resource.setrlimit`).
 `with Hatpd(...) as server:` starts it and cleans up. A process left running when the test
 program ends is killed."""
 import atexit
@@ -31,12 +32,13 @@ def _kill_leftovers():
 
 class Hatpd:
     def __init__(self, binary, *extra, data_dir=None, env=None, prefix="hatpd-test-",
-                 start_timeout=20):
+                 start_timeout=20, preexec_fn=None):
         if not binary:
             raise ValueError("no hatpd binary given")
         self.binary = binary
         self.extra = [str(a) for a in extra]
         self.env = env
+        self.preexec_fn = preexec_fn  # run in the child before exec (e.g. resource.setrlimit)
         self.temporary = data_dir is None
         self.data_dir = data_dir if data_dir is not None else tempfile.mkdtemp(prefix=prefix)
         self.port_file = os.path.join(self.data_dir, "port")
@@ -59,7 +61,8 @@ class Hatpd:
         self.proc = subprocess.Popen(
             [self.binary, "--listen", "127.0.0.1:0", "--data-dir", self.data_dir,
              "--port-file", self.port_file] + self.extra,
-            stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT, env=self.env)
+            stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT, env=self.env,
+            preexec_fn=self.preexec_fn)
         _running.add(self)
         deadline = time.time() + self.start_timeout
         while time.time() < deadline:
