@@ -2,7 +2,9 @@
 # Load benchmark of hatpd over loopback: requests/s and p50/p99 latency of GET /v1/health and
 # of stateless DWR planning (POST /v1/plan) with 1, 16 and 64 connections, each while 100
 # server-sent event streams of the DWR session are held open; then the time from an
-# invalidating update (POST /v1/sessions/{id}/updates) to the `replanned` event.
+# invalidating update (POST /v1/sessions/{id}/updates) to the `replanned` event; then the
+# latency of GET /v1/health while hostile clients are connected (slowloris, 1000 connections,
+# pipelining, 100 MB bodies, all at once).
 #
 # Requirements (this script installs nothing): a Release hatpd
 #   cmake -S . -B build-release -DCMAKE_BUILD_TYPE=Release && cmake --build build-release --target hatpd
@@ -11,15 +13,18 @@
 #
 # Usage: bench/server_bench.sh [--quick] [--hatpd PATH] [--duration SECONDS] [--trials N]
 #                              [--streams N] [--connections 1,16,64] [--rows FILE]
-#                              [--memory] [-- EXTRA_HATPD_FLAGS...]
-#   --quick        2 s per wrk row and 50 replanning trials (default: 10 s and 200)
+#                              [--memory] [--abuse-duration S] [-- EXTRA_HATPD_FLAGS...]
+#   --quick        2 s per wrk row, 50 replanning trials, 2 s per abuse row (default: 10 s,
+#                  200 and 5 s)
+#   --abuse-duration S  seconds per abuse row (0: no abuse rows)
 #   --hatpd PATH   the server binary (default: build-release/server/hatpd; env HATPD)
 #   --rows FILE    also keep the measured rows as JSON lines in FILE
 #   --memory       run hatpd with --data-dir none (no SQLite) instead of a temporary data dir
 # The server runs on 127.0.0.1 (ephemeral port) with a temporary SQLite data dir, its default
 # 2 plan workers and 2 HTTP threads unless flags after `--` say otherwise. Helpers live in
 # bench/server/: wrk_report.lua (wrk script: POST body, JSON summary), sse_hold.py (holds the
-# streams), replan_latency.py (update -> replanned trials), report.py (the table).
+# streams), replan_latency.py (update -> replanned trials), abuse_latency.py (the hostile
+# clients and the health probe), report.py (the table).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
@@ -28,6 +33,7 @@ HERE=$ROOT/bench/server
 HATPD=${HATPD:-$ROOT/build-release/server/hatpd}
 DURATION=10
 TRIALS=200
+ABUSE_DURATION=5
 STREAMS=100
 CONNECTIONS=1,16,64
 ROWS_OUT=""
@@ -35,16 +41,17 @@ MEMORY=0
 EXTRA=()
 while [ $# -gt 0 ]; do
   case "$1" in
-    --quick) DURATION=2; TRIALS=50 ;;
+    --quick) DURATION=2; TRIALS=50; ABUSE_DURATION=2 ;;
     --hatpd) HATPD=$2; shift ;;
     --duration) DURATION=$2; shift ;;
     --trials) TRIALS=$2; shift ;;
+    --abuse-duration) ABUSE_DURATION=$2; shift ;;
     --streams) STREAMS=$2; shift ;;
     --connections) CONNECTIONS=$2; shift ;;
     --rows) ROWS_OUT=$2; shift ;;
     --memory) MEMORY=1 ;;
     --) shift; EXTRA=("$@"); break ;;
-    -h|--help) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,28p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "server_bench: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
   shift
@@ -187,6 +194,17 @@ if [ -n "$SSE_PID" ]; then
     python3 -c 'import json,sys; r=json.loads(open(sys.argv[1]).read()); r["kind"]="sse"; print(json.dumps(r))' \
       "$TMP/sse.json" >>"$ROWS"
   fi
+fi
+
+# GET /v1/health while hostile clients are connected (after the event streams are closed).
+if [ "$ABUSE_DURATION" != 0 ]; then
+  out=$(python3 "$HERE/abuse_latency.py" --port "$PORT" --pid "$HATPD_PID" \
+        --duration "$ABUSE_DURATION" 2>&1) || { echo "$out" >&2; exit 1; }
+  printf '%s\n' "$out" | sed -n 's/^HATP_BENCH //p' | python3 -c '
+import json, sys
+for line in sys.stdin:
+    r = json.loads(line); r.update(kind="abuse", target=20.0); print(json.dumps(r))' >>"$ROWS"
+  echo "  abuse rows: done" >&2
 fi
 
 LOAD_AFTER=$(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null || echo "?")

@@ -5,7 +5,8 @@ Usage: report.py ROWS.jsonl [--title TEXT]
 
 Each line is one row: {"kind": "wrk", "name", "connections", "rps", "p50_us", "p99_us",
 "errors", ...} from wrk_report.lua, or {"kind": "replan", "name", "trials", "replanned_p50_ms",
-...} from replan_latency.py, with a "target" the row is compared with and "server_cpu_ms", the
+...} from replan_latency.py, or {"kind": "abuse", "phase", "p99_ms", ...} from
+abuse_latency.py, with a "target" the row is compared with and "server_cpu_ms", the
 CPU time hatpd used during the row (the table shows it per request or per trial: the CPU time
 is 10 ms-granular, so short rows give coarse figures)."""
 import json
@@ -59,6 +60,15 @@ def main():
             if r.get("replanned_missing"):
                 note += "; `replanned` event missing in %d trials" % r["replanned_missing"]
             print(note)
+        elif r["kind"] == "abuse":
+            if target:
+                verdict = "p99 < %g ms: %s" % (target, "ok" if r["p99_ms"] < target else "MISSED")
+            print("%-46s %6s %9s %8.2f %8.2f %8.2f %7d %9s  %s" % (
+                "GET /v1/health during " + r["phase"], r["load_connections"], "-", r["p50_ms"],
+                r["p99_ms"], r["max_ms"], r["errors"], "-", verdict))
+            print("  the load: %s; %d of its requests answered in %g s; %d probe answers; "
+                  "hatpd VmRSS peak %.0f MB" % (r["load"], r["load_requests"], r["duration_s"],
+                                                r["samples"], r["peak_rss_kb"] / 1024.0))
     sse = [r for r in rows if r["kind"] == "sse"]
     for r in sse:
         print("event streams: %d opened, %d still open at the end, %d events and %d heartbeats "
