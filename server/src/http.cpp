@@ -494,16 +494,13 @@ uint16_t HttpServer::listen() {
 }
 
 void HttpServer::stop() {
-  asio::dispatch(acceptor_.get_executor(), [this] {
-    beast::error_code ec;
-    acceptor_.close(ec);
-    acceptRetry_.cancel();
-  });
+  beast::error_code ec;
+  acceptor_.close(ec);  // the pending accept or back-off ends with an error and is not renewed
 }
 
 void HttpServer::accept() {
   acceptor_.async_accept(asio::make_strand(io_), [this](beast::error_code ec, tcp::socket socket) {
-    if (ec == asio::error::operation_aborted) return;
+    if (ec == asio::error::operation_aborted || !acceptor_.is_open()) return;
     if (ec && ec != asio::error::connection_aborted) return backOff(ec);
     if (acceptDelayMs_ > 0) {
       spdlog::info("accept: accepting again ({} connections open)", counts_->open.load());
@@ -526,7 +523,7 @@ void HttpServer::backOff(const boost::system::error_code& ec) {
   acceptDelayMs_ = std::clamp(acceptDelayMs_ * 2, 5, kMaxAcceptDelayMs);
   acceptRetry_.expires_after(std::chrono::milliseconds(acceptDelayMs_));
   acceptRetry_.async_wait([this](beast::error_code ec) {
-    if (!ec) accept();
+    if (!ec && acceptor_.is_open()) accept();
   });
 }
 

@@ -33,7 +33,8 @@ def raise_own_descriptor_limit():
 
 
 def descriptor_limit(n):
-    """A preexec_fn: the child runs with `ulimit -n n`."""
+    """A preexec_fn: the child runs with `ulimit -n n` (or the hard limit, if lower)."""
+    n = min(n, resource.getrlimit(resource.RLIMIT_NOFILE)[1])
     return lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (n, n))
 
 
@@ -150,8 +151,8 @@ class HealthProbe:
 
 
 class DescriptorExhaustion(unittest.TestCase):
-    """Defect 4: with its descriptors used up, hatpd spun in its accept loop (65% of a core)
-    and new connections timed out."""
+    """Defect 4: with its descriptors used up, hatpd spun in its accept loop (65% of a core in
+    the report, 0.5 s of CPU per second here) and new connections timed out."""
 
     LIMIT = 128  # ulimit -n of the server: it takes 64 connections by default
 
@@ -184,7 +185,7 @@ class DescriptorExhaustion(unittest.TestCase):
                 for key, _ in sel.select(timeout=0.2):
                     try:
                         chunk = key.fileobj.recv(65536)
-                    except OSError as e:
+                    except OSError:
                         chunk = b""
                     answers[key.fileobj] = answers.get(key.fileobj, b"") + chunk
                     if not chunk:
@@ -320,7 +321,9 @@ class Abuse(unittest.TestCase):
 
     @classmethod
     def setUpClass(cls):
-        raise_own_descriptor_limit()
+        # Where the hard limit is low, fewer connections (the test's and the server's
+        # descriptors both come under it, and the server keeps a reserve).
+        cls.at_most = max(100, (raise_own_descriptor_limit() - 200) // 2)
         cls.server = Hatpd(HATPD, "--header-timeout-s", cls.HEADER_TIMEOUT_S,
                            preexec_fn=descriptor_limit(8192)).start()
         # Warm up (the first requests pay for lazy initialisation), then the baseline.
@@ -345,7 +348,7 @@ class Abuse(unittest.TestCase):
         self.assertTrue(self.server.running())
 
     def test_slowloris_half_open_connections_are_timed_out(self):
-        count = 2000
+        count = min(2000, self.at_most)
         with HealthProbe(self.server) as probe:
             socks = open_connections(self.server.port, count)
             request_line = b"GET /v1/health HTTP/1.1\r\nHost: t\r\nX-Slow: " + b"a" * 1000
@@ -377,7 +380,7 @@ class Abuse(unittest.TestCase):
         self.assertHealthyThroughout(probe)
 
     def test_thousand_concurrent_connections(self):
-        count = 1000
+        count = min(1000, self.at_most)
         with HealthProbe(self.server) as probe:
             socks = open_connections(self.server.port, count)
             for _ in range(3):  # three rounds of keep-alive requests, all in flight at once
