@@ -93,8 +93,8 @@ std::string quoteClientText(std::string_view text) {
   return out + (text.size() > 40 ? "...'" : "'");
 }
 
-// Connections beyond the limit being answered 503 at once; beyond these, a connection is
-// closed without an answer.
+// Connections beyond the limit being answered 503 at once, at most; beyond these, a connection
+// is closed without an answer.
 constexpr size_t kRefusalSlots = 64;
 // How long an answered connection that is to be closed keeps reading (and discarding) what
 // the client still sends, so that closing with unread input does not reset the connection
@@ -455,17 +455,22 @@ class Connection : public std::enable_shared_from_this<Connection> {
   bool closed_ = false, closeAfterWrites_ = false;
 };
 
+std::optional<size_t> descriptorLimit() {
+  rlimit limit{};
+  if (getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur == RLIM_INFINITY) return std::nullopt;
+  return static_cast<size_t>(limit.rlim_cur);
+}
+
 }  // namespace
 
 size_t defaultMaxConnections() {
   constexpr size_t kMost = 16384;
-  rlimit limit{};
-  if (getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur == RLIM_INFINITY) return kMost;
-  size_t soft = limit.rlim_cur;
+  auto soft = descriptorLimit();
+  if (!soft) return kMost;
   // Idle, hatpd holds about 20 descriptors (SQLite's files, epoll, timers, logs; DDS adds a
   // dozen); the rest of the reserve is for refusing connections beyond the limit.
-  size_t reserve = std::min<size_t>(soft / 2, 64 + kRefusalSlots);
-  return std::clamp<size_t>(soft - reserve, 1, kMost);
+  size_t reserve = std::min<size_t>(*soft / 2, 64 + kRefusalSlots);
+  return std::clamp<size_t>(*soft - reserve, 1, kMost);
 }
 
 HttpServer::HttpServer(asio::io_context& io, Service& service, HttpConfig config)
@@ -475,6 +480,13 @@ HttpServer::HttpServer(asio::io_context& io, Service& service, HttpConfig config
       acceptor_(asio::make_strand(io)),
       acceptRetry_(acceptor_.get_executor()) {
   if (config_.maxConnections == 0) config_.maxConnections = defaultMaxConnections();
+  // Refusals take half of what the limit leaves of the descriptors, the rest is for hatpd's
+  // own files: answering them must not itself run out (64 refusals of 64 connections at
+  // ulimit -n 128 did).
+  auto soft = descriptorLimit();
+  refusalSlots_ =
+      soft ? std::min(kRefusalSlots, (*soft - std::min(*soft, config_.maxConnections)) / 2)
+           : kRefusalSlots;
 }
 
 uint16_t HttpServer::listen() {
@@ -533,7 +545,7 @@ void HttpServer::admit(tcp::socket socket) {
   auto role = Connection::Role::serve;
   if (counts_->open.load() < config_.maxConnections) {
     ++counts_->open;
-  } else if (counts_->refused.load() < kRefusalSlots) {
+  } else if (counts_->refused.load() < refusalSlots_) {
     ++counts_->refused;
     role = Connection::Role::refuse;
     auto now = std::chrono::steady_clock::now();

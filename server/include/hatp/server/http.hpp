@@ -53,6 +53,7 @@ class HttpServer {
   static constexpr int kMaxAcceptDelayMs = 100;
   boost::asio::steady_timer acceptRetry_;  // on the acceptor's strand, as what follows
   int acceptDelayMs_ = 0;                  // > 0 while accept fails for lack of descriptors
+  size_t refusalSlots_ = 0;                // refusals answered at once (beyond: closed unanswered)
   size_t refusedSinceLog_ = 0;
   std::chrono::steady_clock::time_point lastRefusalLog_{};
   std::shared_ptr<ConnectionCounts> counts_ = std::make_shared<ConnectionCounts>();
