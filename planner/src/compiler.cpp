@@ -62,13 +62,20 @@ struct Compiled {
 Value literalValue(const Model& m, const ast::Expr& e, ValueType& type, DiagnosticSink& sink,
                    const std::function<SymbolId(const std::string&)>& symbol) {
   switch (e.kind) {
-    case ast::Expr::Kind::Int: type = ValueType::integer(); return e.ival;
-    case ast::Expr::Kind::Bool: type = ValueType::boolean(); return e.ival;
-    case ast::Expr::Kind::Null: type = {}; return kNull;
+    case ast::Expr::Kind::Int:
+      type = ValueType::integer();
+      return e.ival;
+    case ast::Expr::Kind::Bool:
+      type = ValueType::boolean();
+      return e.ival;
+    case ast::Expr::Kind::Null:
+      type = {};
+      return kNull;
     case ast::Expr::Kind::String: {
       type = ValueType::string();
       SymbolId id = symbol(e.text);
-      if (id == kNone) sink.error(e.loc, "string \"" + e.text + "\" does not occur in the domain or state");
+      if (id == kNone)
+        sink.error(e.loc, "string \"" + e.text + "\" does not occur in the domain or state");
       return id == kNone ? kNull : id;
     }
     case ast::Expr::Kind::Name: {
@@ -167,13 +174,17 @@ class ModelBuilder {
   }
 
   bool resolveValueType(const std::string& name, SourceLoc loc, ValueType& out) {
-    if (name == "int") out = ValueType::integer();
-    else if (name == "bool") out = ValueType::boolean();
-    else if (name == "string") out = ValueType::string();
+    if (name == "int")
+      out = ValueType::integer();
+    else if (name == "bool")
+      out = ValueType::boolean();
+    else if (name == "string")
+      out = ValueType::string();
     else {
       TypeId t = m_.findType(name);
       if (t == kNone) {
-        sink_.error(loc, "unknown type '" + name + "' (expected int, bool, string or a declared entity type)");
+        sink_.error(loc, "unknown type '" + name +
+                             "' (expected int, bool, string or a declared entity type)");
         return false;
       }
       out = ValueType::entity(t);
@@ -252,8 +263,8 @@ class ModelBuilder {
       }
       AttrId a = m_.findAttribute(m_.entities[e].type, f.attr);
       if (a == kNone) {
-        sink_.error(f.loc, "type '" + m_.types[m_.entities[e].type].name +
-                               "' has no attribute '" + f.attr + "'");
+        sink_.error(f.loc, "type '" + m_.types[m_.entities[e].type].name + "' has no attribute '" +
+                               f.attr + "'");
         continue;
       }
       const AttributeInfo& info = m_.attributes[a];
@@ -311,17 +322,24 @@ class ModelBuilder {
 
   // A literal or entity name; reports an error and returns NULL otherwise.
   Value constantValue(const ast::Expr& e, ValueType& type) {
-    return literalValue(m_, e, type, sink_, [this](const std::string& text) { return intern(text); });
+    return literalValue(m_, e, type, sink_,
+                        [this](const std::string& text) { return intern(text); });
   }
 
   std::string typeName(ValueType t) const {
     switch (t.kind) {
-      case BaseKind::Int: return "int";
-      case BaseKind::Bool: return "bool";
-      case BaseKind::String: return "string";
-      case BaseKind::Number: return "number";
-      case BaseKind::Entity: return t.entityType == kNone ? "entity" : m_.types[t.entityType].name;
-      case BaseKind::Void: return "NULL";
+      case BaseKind::Int:
+        return "int";
+      case BaseKind::Bool:
+        return "bool";
+      case BaseKind::String:
+        return "string";
+      case BaseKind::Number:
+        return "number";
+      case BaseKind::Entity:
+        return t.entityType == kNone ? "entity" : m_.types[t.entityType].name;
+      case BaseKind::Void:
+        return "NULL";
     }
     return "?";
   }
@@ -441,8 +459,10 @@ class ModelBuilder {
       compilingFunction_ = kNone;
       m_.functions[i].body = body.node;
       m_.functions[i].frameSize = scope.high;
-      m_.functions[i].resultKind = body.type.kind == BaseKind::Void ? BaseKind::Int : body.type.kind;
-      if (scope.high > 64) sink_.error(d.loc, "function '" + d.name + "' uses more than 64 variables");
+      m_.functions[i].resultKind =
+          body.type.kind == BaseKind::Void ? BaseKind::Int : body.type.kind;
+      if (scope.high > 64)
+        sink_.error(d.loc, "function '" + d.name + "' uses more than 64 variables");
     }
   }
 
@@ -483,7 +503,9 @@ class ModelBuilder {
   // A value-producing expression (set references are rejected).
   Compiled value(const ast::Expr& e, Scope& scope) {
     Compiled c = expr(e, scope);
-    if (c.isSetRef) return error(e.loc, "'" + m_.attributes[c.attr].name + "' is a set: use it with '>>', '!>>', size() or a set effect");
+    if (c.isSetRef)
+      return error(e.loc, "'" + m_.attributes[c.attr].name +
+                              "' is a set: use it with '>>', '!>>', size() or a set effect");
     return c;
   }
 
@@ -519,17 +541,35 @@ class ModelBuilder {
     using K = ast::Expr::Kind;
     Compiled c;
     switch (e.kind) {
-      case K::Int: c.type = ValueType::integer(); c.node = constant(e.ival, c.type, e.loc); return c;
-      case K::Bool: c.type = ValueType::boolean(); c.node = constant(e.ival, c.type, e.loc); return c;
-      case K::String: c.type = ValueType::string(); c.node = constant(intern(e.text), c.type, e.loc); return c;
-      case K::Null: c.type = {}; c.node = constant(kNull, c.type, e.loc); return c;
-      case K::Name: return name(e, scope);
-      case K::Attr: return attribute(e, scope);
-      case K::Call: return call(e, scope);
-      case K::Unary: return unaryOp(e, scope);
-      case K::Binary: return binaryOp(e, scope);
+      case K::Int:
+        c.type = ValueType::integer();
+        c.node = constant(e.ival, c.type, e.loc);
+        return c;
+      case K::Bool:
+        c.type = ValueType::boolean();
+        c.node = constant(e.ival, c.type, e.loc);
+        return c;
+      case K::String:
+        c.type = ValueType::string();
+        c.node = constant(intern(e.text), c.type, e.loc);
+        return c;
+      case K::Null:
+        c.type = {};
+        c.node = constant(kNull, c.type, e.loc);
+        return c;
+      case K::Name:
+        return name(e, scope);
+      case K::Attr:
+        return attribute(e, scope);
+      case K::Call:
+        return call(e, scope);
+      case K::Unary:
+        return unaryOp(e, scope);
+      case K::Binary:
+        return binaryOp(e, scope);
       case K::Exist:
-      case K::Forall: return quantifier(e, scope);
+      case K::Forall:
+        return quantifier(e, scope);
       case K::Or: {
         std::vector<uint32_t> alts;
         for (const auto& b : e.blocks) alts.push_back(block(b, scope, e.loc));
@@ -547,7 +587,8 @@ class ModelBuilder {
         c.node = node(n);
         return c;
       }
-      case K::SetLit: return error(e.loc, "a set literal '{...}' is only allowed in state assignments");
+      case K::SetLit:
+        return error(e.loc, "a set literal '{...}' is only allowed in state assignments");
     }
     return error(e.loc, "unsupported expression");
   }
@@ -579,10 +620,12 @@ class ModelBuilder {
     Compiled base = value(*e.args[0], scope);
     if (base.isNull) return base;
     if (base.type.kind != BaseKind::Entity || base.type.entityType == kNone)
-      return error(e.loc, "'." + e.text + "' needs an entity on its left, found " + typeName(base.type));
+      return error(e.loc,
+                   "'." + e.text + "' needs an entity on its left, found " + typeName(base.type));
     AttrId a = m_.findAttribute(base.type.entityType, e.text);
     if (a == kNone)
-      return error(e.loc, "type '" + m_.types[base.type.entityType].name + "' has no attribute '" + e.text + "'");
+      return error(e.loc, "type '" + m_.types[base.type.entityType].name + "' has no attribute '" +
+                              e.text + "'");
     const AttributeInfo& info = m_.attributes[a];
     Compiled c;
     if (info.isSet) {
@@ -606,10 +649,12 @@ class ModelBuilder {
   Compiled call(const ast::Expr& e, Scope& scope) {
     Compiled c;
     if (e.text == "size") {
-      if (e.args.size() != 1) return error(e.loc, "size() takes one set attribute, as in size(E.set)");
+      if (e.args.size() != 1)
+        return error(e.loc, "size() takes one set attribute, as in size(E.set)");
       Compiled s = expr(*e.args[0], scope);
       if (s.isNull) return s;
-      if (!s.isSetRef) return error(e.args[0]->loc, "size() needs a set attribute, as in size(E.set)");
+      if (!s.isSetRef)
+        return error(e.args[0]->loc, "size() needs a set attribute, as in size(E.set)");
       ExprNode n;
       n.op = Op::SetSize;
       n.a = s.object;
@@ -725,7 +770,8 @@ class ModelBuilder {
       Compiled set = expr(*e.args[1], scope);
       if (set.isNull) return set;
       if (!set.isSetRef)
-        return error(e.args[1]->loc, "'" + op + "' needs a set attribute on its right, as in 'X " + op + " E.set'");
+        return error(e.args[1]->loc,
+                     "'" + op + "' needs a set attribute on its right, as in 'X " + op + " E.set'");
       if (!elem.isNull) compareTypes(e.loc, elem.type, set.type, op);
       n.op = Op::SetHas;
       n.a = elem.node;
@@ -747,15 +793,17 @@ class ModelBuilder {
     }
     Compiled l = value(*e.args[0], scope);
     Compiled r = value(*e.args[1], scope);
-    static const std::pair<const char*, Op> kCmp[] = {{"==", Op::Eq}, {"!=", Op::Ne}, {"<", Op::Lt},
-                                                      {"<=", Op::Le}, {">", Op::Gt},  {">=", Op::Ge}};
+    static const std::pair<const char*, Op> kCmp[] = {{"==", Op::Eq}, {"!=", Op::Ne},
+                                                      {"<", Op::Lt},  {"<=", Op::Le},
+                                                      {">", Op::Gt},  {">=", Op::Ge}};
     for (auto [text, code] : kCmp) {
       if (op != text) continue;
       if (!l.isNull && !r.isNull) {
         if (code == Op::Eq || code == Op::Ne) {
           compareTypes(e.loc, l.type, r.type, op);
         } else if (!numeric(l.type) || !numeric(r.type)) {
-          return error(e.loc, "'" + op + "' compares numbers, found " + typeName(l.type) + " and " + typeName(r.type));
+          return error(e.loc, "'" + op + "' compares numbers, found " + typeName(l.type) + " and " +
+                                  typeName(r.type));
         }
       }
       n.op = code;
@@ -771,7 +819,8 @@ class ModelBuilder {
     for (auto [text, code] : kArith) {
       if (op != text) continue;
       if (!l.isNull && !r.isNull && (!numeric(l.type) || !numeric(r.type)))
-        return error(e.loc, "'" + op + "' needs numbers, found " + typeName(l.type) + " and " + typeName(r.type));
+        return error(e.loc, "'" + op + "' needs numbers, found " + typeName(l.type) + " and " +
+                                typeName(r.type));
       bool real = l.type.kind == BaseKind::Number || r.type.kind == BaseKind::Number;
       if (real && code == Op::Mod) return error(e.loc, "'%' needs integers");
       n.op = code;
@@ -788,12 +837,14 @@ class ModelBuilder {
   // Equality between values: an error when kinds cannot match, a warning for unrelated entities.
   void compareTypes(SourceLoc loc, ValueType a, ValueType b, const std::string& op) {
     if (a.kind == BaseKind::Void || b.kind == BaseKind::Void) {
-      if (numeric(a) || numeric(b)) sink_.warning(loc, "comparing a number with NULL is never true");
+      if (numeric(a) || numeric(b))
+        sink_.warning(loc, "comparing a number with NULL is never true");
       return;
     }
     if (numeric(a) && numeric(b)) return;
     if (a.kind != b.kind) {
-      sink_.error(loc, "'" + op + "' between " + typeName(a) + " and " + typeName(b) + " (the types cannot match)");
+      sink_.error(loc, "'" + op + "' between " + typeName(a) + " and " + typeName(b) +
+                           " (the types cannot match)");
       return;
     }
     if (a.kind == BaseKind::Entity && a.entityType != kNone && b.entityType != kNone &&
@@ -875,7 +926,8 @@ class ModelBuilder {
       }
       case K::Assign:
       case K::Add:
-      case K::Remove: break;
+      case K::Remove:
+        break;
     }
     const ast::Expr& target = *e.target;
     Compiled base = value(*target.args[0], scope);
@@ -894,22 +946,27 @@ class ModelBuilder {
     }
     AttrId a = m_.findAttribute(base.type.entityType, target.text);
     if (a == kNone) {
-      sink_.error(target.loc, "type '" + m_.types[base.type.entityType].name + "' has no attribute '" + target.text + "'");
+      sink_.error(target.loc, "type '" + m_.types[base.type.entityType].name +
+                                  "' has no attribute '" + target.text + "'");
       n.op = EffOp::Call;
       n.value = base.node;
       return effectNode(n);
     }
     const AttributeInfo& info = m_.attributes[a];
     if (info.isStatic)
-      sink_.error(target.loc, "'" + target.text + "' is static: effects cannot change it (declare it dynamic)");
+      sink_.error(target.loc,
+                  "'" + target.text + "' is static: effects cannot change it (declare it dynamic)");
     Compiled v = value(*e.value, scope);
     n.attr = a;
     n.value = v.node;
     if (e.kind == K::Assign) {
-      if (info.isSet) sink_.error(e.loc, "'" + target.text + "' is a set: use '<<=' to add or '=>>' to remove");
+      if (info.isSet)
+        sink_.error(e.loc, "'" + target.text + "' is a set: use '<<=' to add or '=>>' to remove");
       n.op = EffOp::Assign;
     } else {
-      if (!info.isSet) sink_.error(e.loc, "'" + target.text + "' is an atom: use '=' (only sets take '<<=' and '=>>')");
+      if (!info.isSet)
+        sink_.error(e.loc,
+                    "'" + target.text + "' is an atom: use '=' (only sets take '<<=' and '=>>')");
       n.op = e.kind == K::Add ? EffOp::Add : EffOp::Remove;
     }
     if (!v.isNull) checkAssignable(e.value->loc, info.valueType, v.type, "'" + target.text + "'");
@@ -954,19 +1011,32 @@ class ModelBuilder {
   }
 
   // `visiting` holds the functions being walked, so that mutual recursion terminates.
-  void collectExpr(uint32_t id, std::set<AttrId>& reads, bool& calls, std::set<uint32_t>& visiting) {
+  void collectExpr(uint32_t id, std::set<AttrId>& reads, bool& calls,
+                   std::set<uint32_t>& visiting) {
     if (id == kNone) return;
     const ExprNode& n = m_.exprs[id];
     switch (n.op) {
-      case Op::AtomGet: reads.insert(static_cast<AttrId>(n.imm)); collectExpr(n.a, reads, calls, visiting); break;
-      case Op::SetHas: reads.insert(static_cast<AttrId>(n.imm)); collectExpr(n.a, reads, calls, visiting); collectExpr(n.b, reads, calls, visiting); break;
-      case Op::SetSize: reads.insert(static_cast<AttrId>(n.imm)); collectExpr(n.a, reads, calls, visiting); break;
-      case Op::And: case Op::Or:
+      case Op::AtomGet:
+        reads.insert(static_cast<AttrId>(n.imm));
+        collectExpr(n.a, reads, calls, visiting);
+        break;
+      case Op::SetHas:
+        reads.insert(static_cast<AttrId>(n.imm));
+        collectExpr(n.a, reads, calls, visiting);
+        collectExpr(n.b, reads, calls, visiting);
+        break;
+      case Op::SetSize:
+        reads.insert(static_cast<AttrId>(n.imm));
+        collectExpr(n.a, reads, calls, visiting);
+        break;
+      case Op::And:
+      case Op::Or:
         for (uint32_t i = 0; i < n.b; ++i) collectExpr(m_.lists[n.a + i], reads, calls, visiting);
         break;
       case Op::Call: {
         const FunctionInfo& f = m_.functions[static_cast<uint32_t>(n.imm)];
-        if (f.external) calls = true;
+        if (f.external)
+          calls = true;
         else if (f.body != kNone && visiting.insert(static_cast<uint32_t>(n.imm)).second) {
           collectExpr(f.body, reads, calls, visiting);
           visiting.erase(static_cast<uint32_t>(n.imm));
@@ -974,15 +1044,29 @@ class ModelBuilder {
         for (uint32_t i = 0; i < n.b; ++i) collectExpr(m_.lists[n.a + i], reads, calls, visiting);
         break;
       }
-      case Op::Const: case Op::Var: break;
-      case Op::Exist: collectExpr(n.b, reads, calls, visiting); break;
-      case Op::Forall: collectExpr(n.b, reads, calls, visiting); collectExpr(n.c, reads, calls, visiting); break;
-      case Op::Neg: case Op::Not: collectExpr(n.a, reads, calls, visiting); break;
-      default: collectExpr(n.a, reads, calls, visiting); collectExpr(n.b, reads, calls, visiting); break;
+      case Op::Const:
+      case Op::Var:
+        break;
+      case Op::Exist:
+        collectExpr(n.b, reads, calls, visiting);
+        break;
+      case Op::Forall:
+        collectExpr(n.b, reads, calls, visiting);
+        collectExpr(n.c, reads, calls, visiting);
+        break;
+      case Op::Neg:
+      case Op::Not:
+        collectExpr(n.a, reads, calls, visiting);
+        break;
+      default:
+        collectExpr(n.a, reads, calls, visiting);
+        collectExpr(n.b, reads, calls, visiting);
+        break;
     }
   }
 
-  void collectEffects(uint32_t begin, uint32_t end, std::set<AttrId>& reads, std::set<AttrId>& writes, bool& calls) {
+  void collectEffects(uint32_t begin, uint32_t end, std::set<AttrId>& reads,
+                      std::set<AttrId>& writes, bool& calls) {
     for (uint32_t i = begin; i < end; ++i) {
       const EffectNode& e = m_.effects[m_.effectLists[i]];
       if (e.attr != kNone) writes.insert(e.attr);
@@ -1043,7 +1127,8 @@ class ModelBuilder {
                                                              : BindKind::SelectOrdered;
       spec.type = entityType(b.typeName, b.loc);
       if (spec.type == kNone) continue;
-      if (scope.find(b.var)) sink_.error(b.loc, "variable '" + b.var + "' is already bound in this method");
+      if (scope.find(b.var))
+        sink_.error(b.loc, "variable '" + b.var + "' is already bound in this method");
       spec.slot = scope.declare(b.var, ValueType::entity(spec.type));
       spec.condition = optionalBlock(b.condition, scope, b.loc);
       if (b.relation) {
@@ -1060,7 +1145,8 @@ class ModelBuilder {
     for (uint32_t i = 0; i < d.tasks.size(); ++i) {
       const auto& t = d.tasks[i];
       if (t.label.empty()) continue;
-      if (!labels.emplace(t.label, i).second) sink_.error(t.loc, "label '" + t.label + "' is used twice");
+      if (!labels.emplace(t.label, i).second)
+        sink_.error(t.loc, "label '" + t.label + "' is used twice");
     }
     for (uint32_t i = 0; i < d.tasks.size(); ++i) {
       const auto& t = d.tasks[i];
@@ -1145,7 +1231,8 @@ class ModelBuilder {
           if (before[i] >> j & 1) before[i] |= before[j];
     for (size_t i = 0; i < n; ++i) {
       if (before[i] >> i & 1) {
-        sink_.error(ds.tasks[i].loc, "the ordering constraints form a cycle through task '" + ds.tasks[i].label + "'");
+        sink_.error(ds.tasks[i].loc, "the ordering constraints form a cycle through task '" +
+                                         ds.tasks[i].label + "'");
         for (auto& t : ds.tasks) t.predecessors = 0;
         return;
       }
@@ -1155,7 +1242,8 @@ class ModelBuilder {
         if (!(before[i] >> j & 1) && !(before[j] >> i & 1)) ds.totallyOrdered = false;
   }
 
-  TaskRef taskRef(const std::string& name, const std::vector<ast::ExprPtr>& args, SourceLoc loc, Scope& scope) {
+  TaskRef taskRef(const std::string& name, const std::vector<ast::ExprPtr>& args, SourceLoc loc,
+                  Scope& scope) {
     TaskRef ref;
     ref.loc = loc;
     std::vector<uint32_t> nodes;
@@ -1173,8 +1261,8 @@ class ModelBuilder {
       ref.id = action;
       const auto& params = m_.actions[action].params;
       if (params.size() != args.size()) {
-        sink_.error(loc, "action '" + name + "' takes " + std::to_string(params.size()) + " arguments, " +
-                             std::to_string(args.size()) + " given");
+        sink_.error(loc, "action '" + name + "' takes " + std::to_string(params.size()) +
+                             " arguments, " + std::to_string(args.size()) + " given");
         return ref;
       }
       for (size_t i = 0; i < args.size(); ++i)
@@ -1490,11 +1578,16 @@ class ModelBuilder {
 
   std::string settingText(const ast::Expr& e) {
     switch (e.kind) {
-      case ast::Expr::Kind::Int: return std::to_string(e.ival);
-      case ast::Expr::Kind::String: return e.text;
-      case ast::Expr::Kind::Bool: return e.ival ? "true" : "false";
-      case ast::Expr::Kind::Name: return e.text;
-      default: return "";
+      case ast::Expr::Kind::Int:
+        return std::to_string(e.ival);
+      case ast::Expr::Kind::String:
+        return e.text;
+      case ast::Expr::Kind::Bool:
+        return e.ival ? "true" : "false";
+      case ast::Expr::Kind::Name:
+        return e.text;
+      default:
+        return "";
     }
   }
 
@@ -1545,8 +1638,10 @@ uint32_t Model::findCompound(std::string_view name, uint32_t arity) const {
 std::string Model::valueText(ValueType type, Value v) const {
   if (v == kNull) return "NULL";
   switch (type.kind) {
-    case BaseKind::Int: return std::to_string(v);
-    case BaseKind::Bool: return v ? "true" : "false";
+    case BaseKind::Int:
+      return std::to_string(v);
+    case BaseKind::Bool:
+      return v ? "true" : "false";
     case BaseKind::String:
       return v >= 0 && static_cast<size_t>(v) < symbols.size() ? "\"" + symbols[v] + "\"" : "\"?\"";
     case BaseKind::Entity:
@@ -1557,7 +1652,8 @@ std::string Model::valueText(ValueType type, Value v) const {
       std::snprintf(buf, sizeof buf, "%g", d);
       return buf;
     }
-    case BaseKind::Void: return "NULL";
+    case BaseKind::Void:
+      return "NULL";
   }
   return "?";
 }
@@ -1583,7 +1679,8 @@ void Model::finalizeLookups() {
 
 // ------------------------------------------------------------------ entry points
 
-std::shared_ptr<const Model> compileModel(const ModelInput& input, const FunctionRegistry& registry) {
+std::shared_ptr<const Model> compileModel(const ModelInput& input,
+                                          const FunctionRegistry& registry) {
   auto model = std::make_shared<Model>();
   SourceSet& sources = model->sources;
   DiagnosticSink sink(&sources);
@@ -1628,14 +1725,17 @@ namespace {
 
 // A goal argument: a literal or an entity name. Strings must occur in the model already.
 Value goalConstant(const Model& model, const ast::Expr& e, ValueType& type, DiagnosticSink& sink) {
-  return literalValue(model, e, type, sink, [&model](const std::string& text) { return model.findSymbol(text); });
+  return literalValue(model, e, type, sink,
+                      [&model](const std::string& text) { return model.findSymbol(text); });
 }
 
 bool goalArgFits(const Model& model, ValueType param, ValueType arg, Value v) {
   if (arg.kind == BaseKind::Void) return true;
-  if (param.kind == BaseKind::Number) return arg.kind == BaseKind::Int || arg.kind == BaseKind::Number;
+  if (param.kind == BaseKind::Number)
+    return arg.kind == BaseKind::Int || arg.kind == BaseKind::Number;
   if (param.kind != arg.kind) return false;
-  if (param.kind == BaseKind::Entity) return model.isInstance(static_cast<EntityId>(v), param.entityType);
+  if (param.kind == BaseKind::Entity)
+    return model.isInstance(static_cast<EntityId>(v), param.entityType);
   return true;
 }
 

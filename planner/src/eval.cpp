@@ -8,7 +8,9 @@ namespace {
 constexpr int kMaxCallDepth = 64;
 constexpr uint32_t kMaxFunctionFrame = 64;
 
-bool isNumber(const ExprNode& n) { return n.type.kind == BaseKind::Number; }
+bool isNumber(const ExprNode& n) {
+  return n.type.kind == BaseKind::Number;
+}
 
 }  // namespace
 
@@ -21,8 +23,10 @@ EntityId Evaluator::objectOf(uint32_t expr, Value* frame, SourceLoc loc, const c
 Value Evaluator::eval(uint32_t index, Value* frame) {
   const ExprNode& n = model_.exprs[index];
   switch (n.op) {
-    case Op::Const: return n.imm;
-    case Op::Var: return frame[n.a];
+    case Op::Const:
+      return n.imm;
+    case Op::Var:
+      return frame[n.a];
     case Op::AtomGet: {
       Value obj = eval(n.a, frame);
       if (obj == kNull) return kNull;
@@ -68,10 +72,14 @@ Value Evaluator::eval(uint32_t index, Value* frame) {
       if (av == kNull || bv == kNull) return 0;
       double a = valueAsDouble(l.type.kind, av), b = valueAsDouble(r.type.kind, bv);
       switch (n.op) {
-        case Op::Lt: return a < b;
-        case Op::Le: return a <= b;
-        case Op::Gt: return a > b;
-        default: return a >= b;
+        case Op::Lt:
+          return a < b;
+        case Op::Le:
+          return a <= b;
+        case Op::Gt:
+          return a > b;
+        default:
+          return a >= b;
       }
     }
     case Op::Add:
@@ -86,21 +94,28 @@ Value Evaluator::eval(uint32_t index, Value* frame) {
       if (isNumber(n)) {
         double a = valueAsDouble(l.type.kind, av), b = valueAsDouble(r.type.kind, bv);
         switch (n.op) {
-          case Op::Add: return doubleAsValue(a + b);
-          case Op::Sub: return doubleAsValue(a - b);
-          case Op::Mul: return doubleAsValue(a * b);
+          case Op::Add:
+            return doubleAsValue(a + b);
+          case Op::Sub:
+            return doubleAsValue(a - b);
+          case Op::Mul:
+            return doubleAsValue(a * b);
           case Op::Div:
             if (b == 0) throw EvalError(n.loc, "division by zero");
             return doubleAsValue(a / b);
-          default: throw EvalError(n.loc, "'%' needs integers");
+          default:
+            throw EvalError(n.loc, "'%' needs integers");
         }
       }
       // Integer arithmetic wraps instead of invoking undefined behaviour.
       auto ua = static_cast<uint64_t>(av), ub = static_cast<uint64_t>(bv);
       switch (n.op) {
-        case Op::Add: return static_cast<Value>(ua + ub);
-        case Op::Sub: return static_cast<Value>(ua - ub);
-        case Op::Mul: return static_cast<Value>(ua * ub);
+        case Op::Add:
+          return static_cast<Value>(ua + ub);
+        case Op::Sub:
+          return static_cast<Value>(ua - ub);
+        case Op::Mul:
+          return static_cast<Value>(ua * ub);
         case Op::Div:
           if (bv == 0) throw EvalError(n.loc, "division by zero");
           if (bv == -1) return static_cast<Value>(0 - ua);
@@ -125,7 +140,8 @@ Value Evaluator::eval(uint32_t index, Value* frame) {
       for (uint32_t i = 0; i < n.b; ++i)
         if (eval(model_.lists[n.a + i], frame)) return 1;
       return 0;
-    case Op::Not: return eval(n.a, frame) ? 0 : 1;
+    case Op::Not:
+      return eval(n.a, frame) ? 0 : 1;
     case Op::Exist: {
       Value saved = frame[n.a];
       for (EntityId e : model_.types[static_cast<TypeId>(n.imm)].members) {
@@ -150,7 +166,8 @@ Value Evaluator::eval(uint32_t index, Value* frame) {
       frame[n.a] = saved;
       return 1;
     }
-    case Op::Call: return callFunction(n, frame);
+    case Op::Call:
+      return callFunction(n, frame);
   }
   return 0;
 }
@@ -174,9 +191,12 @@ Value Evaluator::callFunction(const ExprNode& n, Value* frame) {
     if (r.moreAlternatives) moreAlternatives = true;
     if (r.attachment && attachments) attachments->push_back(std::move(r.attachment));
     switch (n.type.kind) {
-      case BaseKind::Number: return doubleAsValue(r.number);
-      case BaseKind::Bool: return r.number != 0 ? 1 : 0;
-      default: return static_cast<Value>(r.number);
+      case BaseKind::Number:
+        return doubleAsValue(r.number);
+      case BaseKind::Bool:
+        return r.number != 0 ? 1 : 0;
+      default:
+        return static_cast<Value>(r.number);
     }
   }
   Value v = eval(fn.body, local.data());
@@ -242,7 +262,9 @@ void Evaluator::applyEffect(uint32_t index, Value* frame) {
       scratch_.resize(base);
       return;
     }
-    case EffOp::Call: eval(e.value, frame); return;
+    case EffOp::Call:
+      eval(e.value, frame);
+      return;
   }
 }
 

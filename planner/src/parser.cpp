@@ -24,11 +24,16 @@ struct ParseFailure {
 
 std::string describe(const Token& t) {
   switch (t.kind) {
-    case Tok::Ident: return "'" + t.text + "'";
-    case Tok::Int: return "number " + t.text;
-    case Tok::String: return "string \"" + t.text + "\"";
-    case Tok::Punct: return "'" + t.text + "'";
-    case Tok::End: return "end of input";
+    case Tok::Ident:
+      return "'" + t.text + "'";
+    case Tok::Int:
+      return "number " + t.text;
+    case Tok::String:
+      return "string \"" + t.text + "\"";
+    case Tok::Punct:
+      return "'" + t.text + "'";
+    case Tok::End:
+      return "end of input";
   }
   return "?";
 }
@@ -46,8 +51,8 @@ class Lexer {
     unsigned char c = static_cast<unsigned char>(text_[pos_]);
     if (std::isalpha(c) || c == '_') {
       size_t start = pos_;
-      while (pos_ < text_.size() && (std::isalnum(static_cast<unsigned char>(text_[pos_])) ||
-                                     text_[pos_] == '_'))
+      while (pos_ < text_.size() &&
+             (std::isalnum(static_cast<unsigned char>(text_[pos_])) || text_[pos_] == '_'))
         advance();
       t.kind = Tok::Ident;
       t.text = std::string(text_.substr(start, pos_ - start));
@@ -55,7 +60,8 @@ class Lexer {
     }
     if (std::isdigit(c)) {
       size_t start = pos_;
-      while (pos_ < text_.size() && std::isdigit(static_cast<unsigned char>(text_[pos_]))) advance();
+      while (pos_ < text_.size() && std::isdigit(static_cast<unsigned char>(text_[pos_])))
+        advance();
       t.kind = Tok::Int;
       t.text = std::string(text_.substr(start, pos_ - start));
       if (t.text.size() > 18) fail(t.loc, "integer literal " + t.text + " is too large");
@@ -215,7 +221,8 @@ class Parser {
       tasks.push_back(std::move(call));
       if (!acceptPunct(";")) break;
     }
-    if (cur_.kind != Tok::End) fail(cur_.loc, "expected ';' between tasks, found " + describe(cur_));
+    if (cur_.kind != Tok::End)
+      fail(cur_.loc, "expected ';' between tasks, found " + describe(cur_));
     if (tasks.empty()) fail(cur_.loc, "expected at least one task, as in 'Task(a, b)'");
     return tasks;
   }
@@ -282,14 +289,17 @@ class Parser {
     return take();
   }
   Token expectIdent(std::string_view what) {
-    if (cur_.kind != Tok::Ident) fail(cur_.loc, "expected " + std::string(what) + ", found " + describe(cur_));
+    if (cur_.kind != Tok::Ident)
+      fail(cur_.loc, "expected " + std::string(what) + ", found " + describe(cur_));
     return take();
   }
   void expectKeyword(std::string_view kw) {
     if (!isIdent(kw)) fail(cur_.loc, "expected '" + std::string(kw) + "', found " + describe(cur_));
     take();
   }
-  [[noreturn]] void fail(SourceLoc loc, std::string message) { Lexer::fail(loc, std::move(message)); }
+  [[noreturn]] void fail(SourceLoc loc, std::string message) {
+    Lexer::fail(loc, std::move(message));
+  }
 
   // Each operator in a chain `a + b + c` adds a level to the tree being built.
   struct ChainGuard {
@@ -299,7 +309,9 @@ class Parser {
     void next(SourceLoc loc) {
       ++added;
       if (++p.depth_ > kMaxNesting)
-        p.fail(loc, "expression nests too deeply (more than 1000 levels of brackets, operators or attribute paths)");
+        p.fail(loc,
+               "expression nests too deeply (more than 1000 levels of brackets, operators or "
+               "attribute paths)");
     }
     ~ChainGuard() { p.depth_ -= added; }
   };
@@ -307,7 +319,10 @@ class Parser {
   struct DepthGuard {
     Parser& p;
     DepthGuard(Parser& parser, SourceLoc loc) : p(parser) {
-      if (++p.depth_ > kMaxNesting) p.fail(loc, "expression nests too deeply (more than 1000 levels of brackets, operators or attribute paths)");
+      if (++p.depth_ > kMaxNesting)
+        p.fail(loc,
+               "expression nests too deeply (more than 1000 levels of brackets, operators or "
+               "attribute paths)");
     }
     ~DepthGuard() { --p.depth_; }
   };
@@ -356,8 +371,8 @@ class Parser {
         expectPunct("}");
         acceptPunct(";");
       } else {
-        fail(what.loc, "expected 'entityType' or 'entityAttributes' after 'define', found " +
-                           describe(what));
+        fail(what.loc,
+             "expected 'entityType' or 'entityAttributes' after 'define', found " + describe(what));
       }
       return;
     }
@@ -720,8 +735,8 @@ class Parser {
         expectPunct("}");
         (part.text == "cost" ? a.cost : a.duration) = std::move(e);
       } else {
-        fail(part.loc, "expected 'preconditions', 'effects', 'cost' or 'duration', found " +
-                           describe(part));
+        fail(part.loc,
+             "expected 'preconditions', 'effects', 'cost' or 'duration', found " + describe(part));
       }
       acceptPunct(";");
     }
