@@ -107,6 +107,7 @@ class ModelBuilder {
     declareAttributes(program);
     declareEntities(program);
     m_.finalizeLookups();
+    lookupsFinal_ = true;
     initialState(program);
     declareFunctions(program);
     declareTasks(program);
@@ -158,6 +159,50 @@ class ModelBuilder {
     }
     for (TypeId t = 0; t < m_.types.size(); ++t) m_.types[t].isAgent = isSubtype(t, m_.agentType);
     m_.attrIndex_.resize(m_.types.size());
+    // Room for the placeholders of unknown types: references into `types` stay valid.
+    m_.types.reserve(m_.types.size() + kMaxPlaceholderTypes);
+  }
+
+  // An unknown type name is reported once, where it is first used, and then declared as a
+  // placeholder so that its uses (attributes, entities, parameters) compile and say nothing
+  // more: one misspelt type gave 55 diagnostics, all but one of them its consequences. The
+  // model is never used (the error stands).
+  static constexpr size_t kMaxPlaceholderTypes = 64;
+  TypeId unknownType(const std::string& name, SourceLoc loc, const std::string& message,
+                     const std::string& expected) {
+    std::string hint;
+    for (const auto& t : m_.types)
+      if (nearlySame(t.name, name)) {
+        hint = ": did you mean '" + t.name + "'?";
+        break;
+      }
+    sink_.error(loc, message + hint + " (" + expected + "its other uses are not reported)");
+    if (m_.types.size() >= m_.types.capacity()) return kNone;
+    TypeId id = static_cast<TypeId>(m_.types.size());
+    m_.typeIndex_[name] = id;
+    m_.types.push_back({name, kNone, false, {}, loc});
+    m_.attrIndex_.resize(m_.types.size());
+    if (lookupsFinal_) m_.finalizeLookups();
+    return id;
+  }
+
+  // One edit apart (a letter added, dropped, changed, or two swapped), case aside.
+  static bool nearlySame(const std::string& a, const std::string& b) {
+    auto lower = [](std::string s) {
+      for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+      return s;
+    };
+    std::string x = lower(a), y = lower(b);
+    if (x == y) return a != b;
+    if (x.size() > y.size()) std::swap(x, y);
+    if (y.size() - x.size() > 1) return false;
+    size_t i = 0;
+    while (i < x.size() && x[i] == y[i]) ++i;
+    if (x.size() == y.size())
+      return x.compare(i + 1, std::string::npos, y, i + 1, std::string::npos) == 0 ||
+             (i + 1 < x.size() && x[i] == y[i + 1] && x[i + 1] == y[i] &&
+              x.compare(i + 2, std::string::npos, y, i + 2, std::string::npos) == 0);
+    return x.compare(i, std::string::npos, y, i + 1, std::string::npos) == 0;
   }
 
   static bool isBuiltinType(const std::string& n) {
@@ -182,11 +227,10 @@ class ModelBuilder {
       out = ValueType::string();
     else {
       TypeId t = m_.findType(name);
-      if (t == kNone) {
-        sink_.error(loc, "unknown type '" + name +
-                             "' (expected int, bool, string or a declared entity type)");
-        return false;
-      }
+      if (t == kNone)
+        t = unknownType(name, loc, "unknown type '" + name + "'",
+                        "expected int, bool, string or a declared entity type; ");
+      if (t == kNone) return false;
       out = ValueType::entity(t);
     }
     return true;
@@ -194,7 +238,7 @@ class ModelBuilder {
 
   TypeId entityType(const std::string& name, SourceLoc loc) {
     TypeId t = m_.findType(name);
-    if (t == kNone) sink_.error(loc, "unknown entity type '" + name + "'");
+    if (t == kNone) t = unknownType(name, loc, "unknown entity type '" + name + "'", "");
     return t;
   }
 
@@ -1594,6 +1638,7 @@ class ModelBuilder {
   Model& m_;
   const FunctionRegistry& registry_;
   DiagnosticSink& sink_;
+  bool lookupsFinal_ = false;  // Model::finalizeLookups ran (placeholders run it again)
   std::unordered_map<std::string, uint32_t> functionIndex_;
   std::vector<const ast::FunctionDecl*> functionDecl_;
   std::vector<const ast::ActionDecl*> actionDecl_;

@@ -107,30 +107,41 @@ Value Evaluator::eval(uint32_t index, Value* frame) {
             throw EvalError(n.loc, "'%' needs integers");
         }
       }
-      // Integer arithmetic wraps instead of invoking undefined behaviour.
-      auto ua = static_cast<uint64_t>(av), ub = static_cast<uint64_t>(bv);
+      // 64-bit integers without their least value (NULL): a result outside is a run-time
+      // error, not a wrapped number (docs/language.md, "Integers").
+      Value out;
+      bool overflow = false;
       switch (n.op) {
         case Op::Add:
-          return static_cast<Value>(ua + ub);
+          overflow = __builtin_add_overflow(av, bv, &out);
+          break;
         case Op::Sub:
-          return static_cast<Value>(ua - ub);
+          overflow = __builtin_sub_overflow(av, bv, &out);
+          break;
         case Op::Mul:
-          return static_cast<Value>(ua * ub);
+          overflow = __builtin_mul_overflow(av, bv, &out);
+          break;
         case Op::Div:
           if (bv == 0) throw EvalError(n.loc, "division by zero");
-          if (bv == -1) return static_cast<Value>(0 - ua);
-          return av / bv;
+          return av / bv;  // |av / bv| <= |av|: never out of range (av is not NULL)
         default:
           if (bv == 0) throw EvalError(n.loc, "modulo by zero");
           if (bv == -1) return 0;
           return av % bv;
       }
+      if (overflow || out == kNull)
+        throw EvalError(n.loc, "integer overflow: " + std::to_string(av) +
+                                   (n.op == Op::Add   ? " + "
+                                    : n.op == Op::Sub ? " - "
+                                                      : " * ") +
+                                   std::to_string(bv) + " is out of the 64-bit range");
+      return out;
     }
     case Op::Neg: {
       Value v = eval(n.a, frame);
       if (v == kNull) throw EvalError(n.loc, "arithmetic on NULL");
       if (isNumber(n)) return doubleAsValue(-std::bit_cast<double>(v));
-      return static_cast<Value>(0 - static_cast<uint64_t>(v));
+      return -v;  // v is not NULL (the least value), so -v is in range
     }
     case Op::And:
       for (uint32_t i = 0; i < n.b; ++i)

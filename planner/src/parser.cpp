@@ -1,6 +1,7 @@
 #include "hatp/parser.hpp"
 
 #include <cctype>
+#include <charconv>
 #include <cstdio>
 #include <optional>
 
@@ -64,8 +65,9 @@ class Lexer {
         advance();
       t.kind = Tok::Int;
       t.text = std::string(text_.substr(start, pos_ - start));
-      if (t.text.size() > 18) fail(t.loc, "integer literal " + t.text + " is too large");
-      t.ival = std::stoll(t.text);
+      auto [end, ec] = std::from_chars(t.text.data(), t.text.data() + t.text.size(), t.ival);
+      if (ec != std::errc() || end != t.text.data() + t.text.size())
+        fail(t.loc, "integer literal " + t.text + " is out of range (at most 9223372036854775807)");
       return t;
     }
     if (c == '"') return lexString(t, "\"", 1);
@@ -165,6 +167,7 @@ class Parser {
   void domain(ast::Program& out) {
     while (cur_.kind != Tok::End) {
       Token kw = expectIdent("'factdatabase', 'HTN' or 'timePart'");
+      OpenGuard block(*this, "'" + kw.text + "'", kw.loc);
       if (kw.text == "factdatabase") {
         expectPunct("{");
         while (!isPunct("}")) factStatement(out, /*inBlock=*/true);
@@ -298,7 +301,32 @@ class Parser {
     take();
   }
   [[noreturn]] void fail(SourceLoc loc, std::string message) {
+    if (cur_.kind == Tok::End && !open_.empty()) message += unclosed();
     Lexer::fail(loc, std::move(message));
+  }
+
+  // What is being read (block, action, method...) and where it opened: a file that ends too
+  // early is reported with what it left unclosed, innermost first.
+  struct Opened {
+    std::string what;
+    SourceLoc loc;
+  };
+  std::vector<Opened> open_;
+  struct OpenGuard {
+    Parser& p;
+    OpenGuard(Parser& parser, std::string what, SourceLoc loc) : p(parser) {
+      p.open_.push_back({std::move(what), loc});
+    }
+    ~OpenGuard() { p.open_.pop_back(); }
+  };
+  std::string unclosed() const {
+    std::string text = " (the file ends inside ";
+    for (size_t i = open_.size(); i-- > 0;) {
+      if (i + 1 < open_.size()) text += ", inside ";
+      text += open_[i].what + " opened at " + std::to_string(open_[i].loc.line) + ":" +
+              std::to_string(open_[i].loc.column);
+    }
+    return text + ": a '}' is missing)";
   }
 
   // Each operator in a chain `a + b + c` adds a level to the tree being built.
@@ -350,6 +378,7 @@ class Parser {
         expectPunct(";", "after the type declaration");
       } else if (what.text == "entityAttributes") {
         Token owner = expectIdent("a type name");
+        OpenGuard item(*this, "'entityAttributes " + owner.text + "'", what.loc);
         expectPunct("{");
         while (!isPunct("}")) {
           ast::AttrDecl a;
@@ -471,6 +500,7 @@ class Parser {
         "'humans', 'wastedTime', 'effortBalance', 'intricacy', 'undesirableSequence' or "
         "'undesirableState'";
     Token kw = expectIdent(expected);
+    OpenGuard item(*this, "'" + kw.text + "'", kw.loc);
     if (kw.text == "humans") {
       for (auto& n : nameBlock("an agent type or entity")) out.humans.push_back(std::move(n));
       acceptPunct(";");
@@ -715,6 +745,7 @@ class Parser {
     ast::ActionDecl a;
     a.loc = take().loc;
     a.name = expectIdent("an action name").text;
+    OpenGuard item(*this, "action '" + a.name + "'", a.loc);
     a.params = params();
     expectPunct("{", "opening the action body");
     bool seenPre = false, seenEff = false;
@@ -749,6 +780,7 @@ class Parser {
     ast::MethodDecl m;
     m.loc = take().loc;
     m.name = expectIdent("a method name").text;
+    OpenGuard item(*this, "method '" + m.name + "'", m.loc);
     m.params = params();
     expectPunct("{", "opening the method body");
     if (isIdent("goal") || isIdent("empty")) {
@@ -781,6 +813,7 @@ class Parser {
   }
 
   void subtasks(ast::Decomposition& d) {
+    OpenGuard item(*this, "'subtasks'", cur_.loc);
     expectPunct("{");
     while (!isPunct("}")) {
       if (cur_.kind == Tok::Ident && peek_.kind == Tok::Punct && peek_.text == "=") {
@@ -866,6 +899,7 @@ class Parser {
   ast::Block block() {
     DepthGuard guard(*this, cur_.loc);
     ast::Block b;
+    OpenGuard item(*this, "a condition block", cur_.loc);
     expectPunct("{", "opening a condition block");
     while (!isPunct("}")) {
       b.push_back(expr());
@@ -878,6 +912,7 @@ class Parser {
   ast::EffectList effectBlock() {
     DepthGuard guard(*this, cur_.loc);
     ast::EffectList list;
+    OpenGuard item(*this, "an effect block", cur_.loc);
     expectPunct("{", "opening an effect block");
     while (!isPunct("}")) {
       list.push_back(effect());

@@ -1,5 +1,6 @@
 #include "hatp/server/validation.hpp"
 
+#include <cmath>
 #include <map>
 #include <mutex>
 #include <stdexcept>
@@ -100,7 +101,19 @@ std::optional<SchemaViolation> validateRequest(const std::string& schema,
       have = true;
     }
   }
-  return SchemaViolation{pointer(best.context), best.description};
+  std::string path = pointer(best.context);
+  // A number written as an integer but too big for 64 bits is read as a double: say what is
+  // wrong with it rather than what valijson saw ("type not permitted", "must be >= 1").
+  try {
+    const nlohmann::json& value = body.at(nlohmann::json::json_pointer(path));
+    if (value.is_number_float() && std::nearbyint(value.get<double>()) == value.get<double>() &&
+        std::fabs(value.get<double>()) >= 9223372036854775807.0)
+      return SchemaViolation{path,
+                             "integer out of range (from -9223372036854775807 to "
+                             "9223372036854775807)"};
+  } catch (const nlohmann::json::exception&) {
+  }
+  return SchemaViolation{path, best.description};
 }
 
 }  // namespace hatp::server

@@ -161,6 +161,15 @@ class HostileBodies(unittest.TestCase):
         status, body = self.request("GET", "/v1/sessions/" + sid)
         self.assertEqual(body["world"]["X"]["n"], 9223372036854775807)
 
+    def test_huge_integers_are_out_of_range(self):
+        # Defect 10: -99999999999999999999 got "must be >= 1", 2^64 "type not permitted".
+        for text in ("99999999999999999999", "-99999999999999999999", "18446744073709551616"):
+            raw = ('{"goal": "Transport(C1,P21)", "options": {"time_limit_ms": %s}}' % text).encode()
+            status, body = self.request("POST", self.routes[0], raw)
+            self.assertEqual(status, 400, body)
+            self.assertEqual(body["error"]["details"]["path"], "/options/time_limit_ms")
+            self.assertIn("out of range", body["error"]["message"], text)
+
     def loop_domain(self):
         if not hasattr(self, "_loop_domain"):
             status, body = self.post_json("/v1/domains", {"name": "loop", "source": LOOP_DOMAIN})
