@@ -5,6 +5,7 @@ replanning forever. Usage: live_loop_test.py PATH_TO_HATPD [unittest args]."""
 import http.client
 import json
 import os
+import random
 import sys
 import time
 import unittest
@@ -103,6 +104,101 @@ class RunawayReplanning(unittest.TestCase):
         status, robot = s.request("GET", "/v1/sessions/%s/beliefs/ROBOT" % sid)
         if status == 200:  # the robot's beliefs, where served, are the world
             self.assertEqual(robot["beliefs"]["MARBLE"]["on"], "BOX", robot)
+
+
+# Every example domain a session can plan symbolically, with a goal: (domain, state, goal,
+# options).
+DOMAINS = [
+    ("dwr/dwr.hatp", "dwr/problem.hatp", "Transport(C1,P21); Transport(C2,P22)", {}),
+    ("cleantable/cleantable.hatp", "cleantable/problem.hatp", "CleanTable(TABLE1)",
+     {"mode": "first"}),
+    ("beliefs/sally_anne.hatp", None, SALLY_GOAL, {}),
+    ("beliefs/sally_anne.hatp", None, SALLY_GOAL, {"belief_aware": True}),
+    ("beliefs/two_humans.hatp", None, "Tidy(ALICE, BOB, ROBOT)", {"belief_aware": True}),
+    ("beliefs/boxes.hatp", "beliefs/boxes_opaque.hatp", "StoreAndGet(HUMAN, ROBOT, CUBE)",
+     {"belief_aware": True}),
+    ("beliefs/cubes.hatp", "beliefs/cubes_2_opaque.hatp", "Session(H1, C1)",
+     {"belief_aware": True}),
+]
+
+
+class VersionsPerUpdate(unittest.TestCase):
+    """The property of the loop guard: whatever updates arrive, a session makes a bounded
+    number of plan versions per update (at most 3 automatic replans each)."""
+
+    UPDATES = 12
+
+    def setUp(self):
+        self.server = Server().start()
+        self.server.assertions = self
+
+    def tearDown(self):
+        self.server.cleanup()
+
+    def quiet_version(self, sid):
+        """The session's plan version once it stops changing (its jobs done); fails when it
+        keeps changing for 10 s (a session replanning forever)."""
+        last, since, start = None, time.time(), time.time()
+        while True:
+            version, body = self.server.version(sid)
+            if version != last:
+                last, since = version, time.time()
+            elif time.time() - since > 0.25:
+                return version
+            self.assertLess(time.time() - start, 10, "still replanning: %s" % body)
+            time.sleep(0.02)
+
+    @staticmethod
+    def random_change(rng, world):
+        """A change of one dynamic-looking fact to a value the world uses for that attribute
+        (or NULL); some are refused by the server (static attributes, wrong types): fine."""
+        entity = rng.choice(sorted(world))
+        attrs = [a for a in world[entity] if not a.startswith("@")]
+        if not attrs:
+            return None
+        attr = rng.choice(sorted(attrs))
+        values = [w[attr] for w in world.values() if attr in w]
+        value = rng.choice(values + [None])
+        if isinstance(world[entity][attr], list):
+            pool = sorted({v for vs in values if isinstance(vs, list) for v in vs})
+            if not pool:
+                return None
+            return {"entity": entity, "attribute": attr,
+                    rng.choice(["add", "remove"]): rng.choice(pool)}
+        if isinstance(value, list):
+            return None
+        change = {"entity": entity, "attribute": attr, "value": value}
+        if rng.random() < 0.3:
+            change["observed_by"] = []
+        return change
+
+    def test_random_updates_make_a_bounded_number_of_versions(self):
+        rng = random.Random(18)
+        s = self.server
+        worst = {}
+        for domain, state, goal, options in DOMAINS:
+            spec = {"state": example(*state.split("/"))} if state else {}
+            sid = s.session(domain, **spec)
+            s.plan(sid, {"goal": goal, "options": options})
+            before = self.quiet_version(sid)
+            applied = 0
+            for _ in range(self.UPDATES):
+                world = s.request("GET", "/v1/sessions/" + sid)[1]["world"]
+                change = self.random_change(rng, world)
+                if change is None:
+                    continue
+                status, body = s.request("POST", "/v1/sessions/%s/updates" % sid,
+                                         {"changes": [change]})
+                if status != 200:
+                    continue
+                applied += 1
+                after = self.quiet_version(sid)
+                worst[domain + str(options)] = max(worst.get(domain + str(options), 0),
+                                                   after - before)
+                self.assertLessEqual(after - before, 3, (domain, options, change))
+                before = after
+            self.assertGreater(applied, 0, domain)
+        print("most versions after one update, per domain:", worst, file=sys.stderr)
 
 
 if __name__ == "__main__":
