@@ -64,6 +64,7 @@ struct Config {
   uint32_t depthLimit = 100000;
   int64_t restartNodes = -1;  // -1: the HDDL default
   uint64_t nodeLimit = 0;     // 0: none
+  std::string planDir;        // when set, each plan's IPC text is written there
 };
 
 std::string readFile(const fs::path& p) {
@@ -106,6 +107,14 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
 }
 
 // ------------------------------------------------------------------ the child
+
+// `DIR/domain-folder/problem.plan`, so that two runs' plans compare with `diff -r`.
+void writePlan(const fs::path& dir, const Problem& p, const std::string& ipc) {
+  fs::path folder = dir / p.problemFile.parent_path().filename();
+  std::error_code ec;
+  fs::create_directories(folder, ec);
+  std::ofstream(folder / (p.problemFile.stem().string() + ".plan"), std::ios::binary) << ipc;
+}
 
 // Runs one problem and writes one line to `fd`:
 // "status\tms\tsearch_ms\tverify_ms\tactions\tnodes\tcounters\tmessage".
@@ -168,6 +177,7 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
       // The plan as the community reads it, checked by the project's verifier.
       std::string ipc = hatp::planToIpc(*problem.model, *r.plan);
       plannerMs = cpuMs() - cpuStart;
+      if (!c.planDir.empty()) writePlan(c.planDir, p, ipc);
       // Verifying is not planning (the IPC verifies plans apart): the plan counts if it was
       // written within the limit; the verifier gets the rest of the hard limit.
       rlimit verifyLimit{verifyCpu, verifyCpu};
@@ -266,29 +276,32 @@ Outcome finish(Running& r, int waitStatus, bool killed, double wallMs, long peak
 // The child runs as a fresh process (this program again), so that nothing of the parent's
 // memory is copied on write into its measured time.
 std::vector<std::string> childArgs(const Problem& p, const Config& c) {
-  return {"--child-domain",
-          p.domainFile.string(),
-          "--child-problem",
-          p.problemFile.string(),
-          "--limit-ms",
-          std::to_string(c.limitMs),
-          "--memory-mb",
-          std::to_string(c.memoryMb),
-          "--failure-cache",
-          std::to_string(c.failureCache),
-          "--depth-limit",
-          std::to_string(c.depthLimit),
-          c.loopCheck ? "--loop-check=1" : "--loop-check=0",
-          c.ancestors ? "--ancestor-pruning=1" : "--ancestor-pruning=0",
-          c.indexedBindings ? "--indexed-bindings=1" : "--indexed-bindings=0",
-          c.deferBindings ? "--defer-bindings=1" : "--defer-bindings=0",
-          c.goalPrune ? "--goal-prune=1" : "--goal-prune=0",
-          c.failedTasks ? "--failed-tasks=1" : "--failed-tasks=0",
-          c.tailCallsNest ? "--tail-calls-nest=1" : "--tail-calls-nest=0",
-          "--restart-nodes",
-          std::to_string(c.restartNodes),
-          "--node-limit",
-          std::to_string(c.nodeLimit)};
+  std::vector<std::string> args = {
+      "--child-domain",
+      p.domainFile.string(),
+      "--child-problem",
+      p.problemFile.string(),
+      "--limit-ms",
+      std::to_string(c.limitMs),
+      "--memory-mb",
+      std::to_string(c.memoryMb),
+      "--failure-cache",
+      std::to_string(c.failureCache),
+      "--depth-limit",
+      std::to_string(c.depthLimit),
+      c.loopCheck ? "--loop-check=1" : "--loop-check=0",
+      c.ancestors ? "--ancestor-pruning=1" : "--ancestor-pruning=0",
+      c.indexedBindings ? "--indexed-bindings=1" : "--indexed-bindings=0",
+      c.deferBindings ? "--defer-bindings=1" : "--defer-bindings=0",
+      c.goalPrune ? "--goal-prune=1" : "--goal-prune=0",
+      c.failedTasks ? "--failed-tasks=1" : "--failed-tasks=0",
+      c.tailCallsNest ? "--tail-calls-nest=1" : "--tail-calls-nest=0",
+      "--restart-nodes",
+      std::to_string(c.restartNodes),
+      "--node-limit",
+      std::to_string(c.nodeLimit)};
+  if (!c.planDir.empty()) args.insert(args.end(), {"--plan-dir", c.planDir});
+  return args;
 }
 
 std::vector<Outcome> runAll(const std::vector<Problem>& problems, const Config& c, int jobs,
@@ -421,6 +434,8 @@ int main(int argc, char** argv) {
   app.add_option("--restart-nodes", c.restartNodes,
                  "first restart round's node budget (0: no restarts; default: the HDDL default)");
   app.add_option("--node-limit", c.nodeLimit, "stop each search after this many nodes (profiling)");
+  app.add_option("--plan-dir", c.planDir,
+                 "write each plan (IPC text) to DIR/domain/problem.plan, to compare runs");
   std::string onlyUnsolved;
   app.add_option("--only-unsolved", onlyUnsolved,
                  "only the problems this earlier CSV (--csv) does not mark solved");
