@@ -27,6 +27,7 @@ namespace {
 struct LoadOptions {
   std::string domain;
   std::vector<std::string> hddl;  // HDDL domain and problem files (instead of `domain`)
+  std::string transforms;         // HDDL compile-time transformations (setHddlTransforms)
   std::vector<std::string> states;
   std::vector<std::string> functions;
   std::vector<std::string> plugins;
@@ -49,6 +50,14 @@ void addLoadOptions(CLI::App* cmd, LoadOptions& o, bool domainRequired = true, b
                               "HDDL domain and problem files (instead of an HATP domain)")
                   ->expected(2);
     h->excludes(d);  // one of them is required: checked after parsing
+    cmd->add_option("--transform", o.transforms,
+                    "HDDL compile-time transformations: all (the default), none, a comma list "
+                    "of pullup, order-bindings, reverse-index (only those) or no-NAME (all but "
+                    "those)")
+        ->check([](const std::string& list) {
+          hatp::HddlOptions ignored;
+          return hatp::setHddlTransforms(ignored, list);
+        });
   } else if (domainRequired) {
     d->required();
   }
@@ -136,8 +145,10 @@ bool loadHddl(const LoadOptions& o, hatp::FunctionRegistry& registry, hatp::Hddl
     }
   }
   if (!loadPlugins(o, registry, exitCode)) return false;
+  hatp::HddlOptions options;
+  hatp::setHddlTransforms(options, o.transforms);  // checked when parsed
   try {
-    out = hatp::compileHddl(input, registry);
+    out = hatp::compileHddl(input, registry, options);
     printDiagnostics(out.warnings);
     return true;
   } catch (const hatp::DiagnosticError& e) {

@@ -10,6 +10,7 @@ add_library(hatp_planner
   src/json_text.cpp
   src/verify.cpp
   src/hddl.cpp
+  src/hddl/options.cpp
   src/hddl_verify.cpp
   src/hddl_export.cpp
   src/streams.cpp

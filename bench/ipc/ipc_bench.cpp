@@ -65,6 +65,7 @@ struct Config {
   int64_t restartNodes = -1;  // -1: the HDDL default
   uint64_t nodeLimit = 0;     // 0: none
   std::string planDir;        // when set, each plan's IPC text is written there
+  hatp::HddlOptions hddl;     // the compile-time transformations (--transform)
 };
 
 std::string readFile(const fs::path& p) {
@@ -150,7 +151,7 @@ void writePlan(const fs::path& dir, const Problem& p, const std::string& ipc) {
     in.domainText = readFile(p.domainFile);
     in.problemName = p.problemFile.string();
     in.problemText = readFile(p.problemFile);
-    hatp::HddlProblem problem = hatp::compileHddl(in);
+    hatp::HddlProblem problem = hatp::compileHddl(in, hatp::FunctionRegistry(), c.hddl);
     hatp::State state(*problem.model);
     hatp::SearchOptions o;
     hatp::applyHddlSearchDefaults(o);
@@ -299,7 +300,9 @@ std::vector<std::string> childArgs(const Problem& p, const Config& c) {
       "--restart-nodes",
       std::to_string(c.restartNodes),
       "--node-limit",
-      std::to_string(c.nodeLimit)};
+      std::to_string(c.nodeLimit),
+      "--transform",
+      hatp::hddlTransformsText(c.hddl)};
   if (!c.planDir.empty()) args.insert(args.end(), {"--plan-dir", c.planDir});
   return args;
 }
@@ -448,9 +451,9 @@ int main(int argc, char** argv) {
   app.add_flag("--no-goal-prune", noGoalPrune,
                "do not prune tasks after which the state goal cannot hold");
   std::string transforms;
-  app.add_option("--transforms", transforms,
-                 "HDDL compile-time transformations: off, no-pullup, no-order-bindings (sets "
-                 "HATP_HDDL_TRANSFORMS for the children; default: all on)");
+  app.add_option("--transform,--transforms", transforms,
+                 "HDDL compile-time transformations: all (the default), none, a comma list of "
+                 "pullup, order-bindings, reverse-index (only those) or no-NAME (all but those)");
   bool noFailedTasks = false;
   app.add_flag("--no-failed-tasks", noFailedTasks,
                "do not remember tasks that failed before completing (pruneFailedTasks)");
@@ -461,6 +464,10 @@ int main(int argc, char** argv) {
   bool requireSolved = false;
   app.add_flag("--require-solved", requireSolved, "exit 1 unless every problem is solved (tests)");
   CLI11_PARSE(app, argc, argv);
+  if (std::string error = hatp::setHddlTransforms(c.hddl, transforms); !error.empty()) {
+    std::cerr << "hatp_ipc_bench: --transform: " << error << "\n";
+    return 2;
+  }
   if (!childDomain.empty()) child({"", childDomain, childProblem}, c, 1);
   if (noLoop) c.loopCheck = false;
   if (noAncestors) c.ancestors = false;
@@ -468,7 +475,6 @@ int main(int argc, char** argv) {
   if (noDefer) c.deferBindings = false;
   if (noGoalPrune) c.goalPrune = false;
   if (noFailedTasks) c.failedTasks = false;
-  if (!transforms.empty()) setenv("HATP_HDDL_TRANSFORMS", transforms.c_str(), 1);
   if (tailNest) c.tailCallsNest = true;
   if (!fs::is_directory(root)) {
     std::cerr << "hatp_ipc_bench: no benchmark folder '" << root << "' (use --root)\n";
@@ -556,13 +562,13 @@ int main(int argc, char** argv) {
   std::printf(
       "limit %lld ms, memory %lld MB, %d jobs; loop check %s, ancestor pruning %s, "
       "failure cache %u, indexed bindings %s, deferred bindings %s, goal prune %s, failed-task "
-      "prune "
-      "%s, restart nodes %s\n\n",
+      "prune %s, restart nodes %s; HDDL transformations %s\n\n",
       static_cast<long long>(c.limitMs), static_cast<long long>(c.memoryMb), jobs,
       c.loopCheck ? "on" : "off", c.ancestors ? "on" : "off", c.failureCache,
       c.indexedBindings ? "on" : "off", c.deferBindings ? "on" : "off", c.goalPrune ? "on" : "off",
       c.failedTasks ? "on" : "off",
-      c.restartNodes < 0 ? "default" : std::to_string(c.restartNodes).c_str());
+      c.restartNodes < 0 ? "default" : std::to_string(c.restartNodes).c_str(),
+      hatp::hddlTransformsText(c.hddl).c_str());
   std::printf(
       "| domain | problems | solved | failed | timed out | median ms (solved) | agile score |\n");
   std::printf("|:--|--:|--:|--:|--:|--:|--:|\n");

@@ -330,13 +330,6 @@ class Translator {
     pullup_ = options.pullup;
     orderBindings_ = options.orderBindings;
     reverseIndex_ = options.reverseIndex;
-    if (const char* env = std::getenv("HATP_HDDL_TRANSFORMS")) {
-      std::string_view v(env);
-      if (v == "off") pullup_ = orderBindings_ = reverseIndex_ = false;
-      if (v.find("no-pullup") != std::string_view::npos) pullup_ = false;
-      if (v.find("no-order-bindings") != std::string_view::npos) orderBindings_ = false;
-      if (v.find("no-reverse-index") != std::string_view::npos) reverseIndex_ = false;
-    }
   }
 
   void readDomain(const SExprs& s) {

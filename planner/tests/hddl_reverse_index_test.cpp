@@ -175,18 +175,28 @@ TEST(HddlReverseIndex, SamePlanAsWithoutTheTransformationsAndValid) {
               linkAttributeText(*noIndex.model, tc.links[i]));
 }
 
-TEST(HddlReverseIndex, TheEnvironmentTurnsItOff) {
+TEST(HddlReverseIndex, TheTransformListTurnsItOff) {
+  HddlOptions o;
+  ASSERT_EQ(setHddlTransforms(o, "no-reverse-index"), "");
+  auto t = translateHddl(input(kStack, kStackProblem), o);
+  EXPECT_EQ(texts(binding(t, "m-unstack", "?x").condition), "(on ?x ?b)");
+  EXPECT_EQ(attribute(t, "__inv_on"), nullptr);
+}
+
+// The library reads no environment variable: the variable that once turned the
+// transformations off changes nothing.
+TEST(HddlReverseIndex, TheEnvironmentChangesNothing) {
   const char* old = std::getenv("HATP_HDDL_TRANSFORMS");
   std::optional<std::string> saved;
   if (old) saved = old;
-  setenv("HATP_HDDL_TRANSFORMS", "no-reverse-index", 1);
+  setenv("HATP_HDDL_TRANSFORMS", "off", 1);
   auto t = translateHddl(input(kStack, kStackProblem));
   if (saved)
     setenv("HATP_HDDL_TRANSFORMS", saved->c_str(), 1);
   else
     unsetenv("HATP_HDDL_TRANSFORMS");
-  EXPECT_EQ(texts(binding(t, "m-unstack", "?x").condition), "(on ?x ?b)");
-  EXPECT_EQ(attribute(t, "__inv_on"), nullptr);
+  EXPECT_EQ(texts(binding(t, "m-unstack", "?x").condition), "(__inv_on ?b ?x)");
+  EXPECT_NE(attribute(t, "__inv_on"), nullptr);
 }
 
 }  // namespace

@@ -787,6 +787,36 @@ TEST(HddlInputSize, LargeProblemsTranslateInLinearTime) {
   EXPECT_LT(ms, 5000) << problem.size() << " bytes";
 }
 
+// ------------------------------------------------------------------ the --transform list
+
+TEST(HddlTransforms, ListsNamesAndNegations) {
+  auto set = [](std::string_view list) {
+    HddlOptions o;
+    std::string error = setHddlTransforms(o, list);
+    return error.empty() ? hddlTransformsText(o) : "error: " + error;
+  };
+  EXPECT_EQ(set(""), "all");
+  EXPECT_EQ(set("all"), "all");
+  EXPECT_EQ(set("none"), "none");
+  EXPECT_EQ(set("off"), "none");
+  EXPECT_EQ(set("pullup"), "pullup");
+  EXPECT_EQ(set("reverse-index, order-bindings"), "order-bindings,reverse-index");
+  EXPECT_EQ(set("no-pullup"), "order-bindings,reverse-index");
+  EXPECT_EQ(set("no-order-bindings,no-reverse-index"), "pullup");
+  EXPECT_EQ(set("none,reverse-index"), "reverse-index");
+  EXPECT_EQ(set("all,no-pullup,no-reverse-index"), "order-bindings");
+  // Read back, the text gives the same options (the benchmark passes it to its children).
+  for (std::string_view list : {"all", "none", "pullup,reverse-index", "order-bindings"})
+    EXPECT_EQ(set(set(list)), set(list)) << list;
+  HddlOptions o;
+  o.pullup = false;
+  std::string error = setHddlTransforms(o, "reverse-index,pulup");
+  EXPECT_NE(error.find("'pulup'"), std::string::npos) << error;
+  EXPECT_FALSE(o.pullup);  // unchanged on an error
+  EXPECT_TRUE(o.reverseIndex);
+  EXPECT_NE(setHddlTransforms(o, "no-all"), "");
+}
+
 // ------------------------------------------------------------------ IPC 2020 total-order problems
 
 std::filesystem::path ipcDir() {

@@ -43,10 +43,8 @@ struct HddlOptions {
   // subtasks are not totally ordered; when true, they are kept as HATP partial orders.
   bool allowPartialOrder = false;
   // Compile-time method transformations (docs/planner.md, "Search techniques"); each keeps the
-  // plans valid and can be turned off to measure it. The environment variable
-  // HATP_HDDL_TRANSFORMS=off (or a comma list of no-pullup, no-order-bindings,
-  // no-reverse-index) turns them off in every caller, for measurements with programs that use
-  // the defaults.
+  // plans valid and can be turned off to measure it (`hatp plan --hddl ... --transform LIST`,
+  // `hatp_ipc_bench --transform LIST`; setHddlTransforms below).
   // - pullup: a method also checks the preconditions of its leading actions (those no earlier
   //   subtask can change; conjuncts over static predicates and equalities of any action of the
   //   body), so that its free variables are bound against the state when the method is tried;
@@ -61,6 +59,15 @@ struct HddlOptions {
   //   `(q B ?x)` of the same SELECT when that one is smaller) instead of scanning ?x's type.
   bool reverseIndex = true;
 };
+
+// Sets the transformations from a comma list, as the CLI's and the benchmark's `--transform`
+// take it: `all` (the default), `none` (or `off`), transformation names (`pullup`,
+// `order-bindings`, `reverse-index`: only those on) and `no-NAME` (all but that one), applied
+// in order. Returns "" or, leaving `options` as they were, an error naming the unknown item.
+std::string setHddlTransforms(HddlOptions& options, std::string_view list);
+
+// The transformations on, as setHddlTransforms reads them back: `all`, `none` or a list.
+std::string hddlTransformsText(const HddlOptions& options);
 
 // A goal task as names: the task (or action) and its arguments' entity names.
 struct HddlGoalTask {
