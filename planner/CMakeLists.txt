@@ -11,6 +11,8 @@ add_library(hatp_planner
   src/verify.cpp
   src/hddl.cpp
   src/hddl/options.cpp
+  src/hddl/ipc_writer.cpp
+  src/hddl/lexer.cpp
   src/hddl_verify.cpp
   src/hddl_export.cpp
   src/streams.cpp
@@ -18,7 +20,7 @@ add_library(hatp_planner
   src/social_rules.cpp
   src/planning.cpp
 )
-target_include_directories(hatp_planner PUBLIC include)
+target_include_directories(hatp_planner PUBLIC include PRIVATE src)
 target_link_libraries(hatp_planner PUBLIC nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})
 set_target_properties(hatp_planner PROPERTIES POSITION_INDEPENDENT_CODE ON)
 

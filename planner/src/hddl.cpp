@@ -1,5 +1,6 @@
-// HDDL front end: s-expression lexer, domain and problem reader, translation into the HATP
-// syntax tree, and the IPC 2020 plan writer. See hatp/hddl.hpp for the mapping.
+// HDDL front end: the domain and problem reader and the translation into the HATP syntax tree
+// (the lexer is hddl/lexer.cpp, the IPC plan writer hddl/ipc_writer.cpp). See hatp/hddl.hpp
+// for the mapping.
 #include "hatp/hddl.hpp"
 
 #include <algorithm>
@@ -15,160 +16,19 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "hddl/sexpr.hpp"
+
 namespace hatp {
 
 namespace {
 
-constexpr uint32_t kMaxParenDepth = 10000;  // s-expression nesting
-constexpr uint32_t kMaxNesting = 150;       // formula nesting (the compiler recurses over it)
+constexpr uint32_t kMaxNesting = 150;  // formula nesting (the compiler recurses over it)
 
-// ------------------------------------------------------------------ s-expressions
-
-struct SNode {
-  uint32_t begin = 0, count = 0;  // list: children in SExprs::kids; atom: bytes of the text
-  uint32_t line = 0, column = 0;
-  bool list = false;
-};
-
-struct SExprs {
-  std::string_view text;
-  uint32_t file = 0;
-  std::vector<SNode> nodes;
-  std::vector<uint32_t> kids;
-  std::vector<uint32_t> top;
-
-  bool isList(uint32_t n) const { return nodes[n].list; }
-  std::string_view atom(uint32_t n) const {
-    const SNode& s = nodes[n];
-    return s.list ? std::string_view() : text.substr(s.begin, s.count);
-  }
-  uint32_t size(uint32_t n) const { return nodes[n].list ? nodes[n].count : 0; }
-  uint32_t child(uint32_t n, uint32_t i) const { return kids[nodes[n].begin + i]; }
-  SourceLoc loc(uint32_t n) const { return {file, nodes[n].line, nodes[n].column}; }
-  // The first element of a list when it is an atom, else "".
-  std::string_view head(uint32_t n) const {
-    if (!isList(n) || size(n) == 0 || isList(child(n, 0))) return {};
-    return atom(child(n, 0));
-  }
-};
-
-bool isSpace(unsigned char c) {
-  return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v';
-}
-
-// One pass over the text; lists are closed with an explicit stack, so any input is handled in
-// linear time without recursion.
-bool lexSexprs(std::string_view text, uint32_t file, SExprs& out, DiagnosticSink& sink) {
-  out.text = text;
-  out.file = file;
-  out.nodes.reserve(text.size() / 4 + 16);
-  out.kids.reserve(text.size() / 4 + 16);
-  std::vector<uint32_t> open;     // list nodes not yet closed
-  std::vector<size_t> openStart;  // where each open list's children start in `pending`
-  std::vector<uint32_t> pending;  // children of the open lists (and top-level nodes)
-  uint32_t line = 1;
-  size_t lineStart = 0;
-  size_t i = 0;
-  const size_t n = text.size();
-  auto col = [&](size_t at) { return static_cast<uint32_t>(at - lineStart + 1); };
-  while (i < n) {
-    unsigned char c = static_cast<unsigned char>(text[i]);
-    if (c == '\n') {
-      ++line;
-      lineStart = ++i;
-      continue;
-    }
-    if (isSpace(c)) {
-      ++i;
-      continue;
-    }
-    if (c == ';') {
-      while (i < n && text[i] != '\n') ++i;
-      continue;
-    }
-    if (c == '(') {
-      if (open.size() >= kMaxParenDepth) {
-        sink.error({file, line, col(i)}, "parentheses nested more than " +
-                                             std::to_string(kMaxParenDepth) + " levels deep");
-        return false;
-      }
-      SNode node;
-      node.list = true;
-      node.line = line;
-      node.column = col(i);
-      open.push_back(static_cast<uint32_t>(out.nodes.size()));
-      openStart.push_back(pending.size());
-      out.nodes.push_back(node);
-      ++i;
-      continue;
-    }
-    if (c == ')') {
-      if (open.empty()) {
-        sink.error({file, line, col(i)}, "unexpected ')' (no '(' is open here)");
-        return false;
-      }
-      uint32_t id = open.back();
-      size_t start = openStart.back();
-      open.pop_back();
-      openStart.pop_back();
-      SNode& node = out.nodes[id];
-      node.begin = static_cast<uint32_t>(out.kids.size());
-      node.count = static_cast<uint32_t>(pending.size() - start);
-      out.kids.insert(out.kids.end(), pending.begin() + static_cast<std::ptrdiff_t>(start),
-                      pending.end());
-      pending.resize(start);
-      pending.push_back(id);
-      ++i;
-      continue;
-    }
-    if (c < 0x20 || c == 0x7f) {
-      char buf[8];
-      std::snprintf(buf, sizeof buf, "0x%02x", c);
-      sink.error({file, line, col(i)}, std::string("unexpected control character ") + buf);
-      return false;
-    }
-    size_t begin = i;
-    while (i < n) {
-      unsigned char d = static_cast<unsigned char>(text[i]);
-      if (isSpace(d) || d == '(' || d == ')' || d == ';') break;
-      if (d < 0x20 || d == 0x7f) break;
-      ++i;
-    }
-    SNode node;
-    node.begin = static_cast<uint32_t>(begin);
-    node.count = static_cast<uint32_t>(i - begin);
-    node.line = line;
-    node.column = col(begin);
-    pending.push_back(static_cast<uint32_t>(out.nodes.size()));
-    out.nodes.push_back(node);
-  }
-  if (!open.empty()) {
-    const SNode& o = out.nodes[open.back()];
-    sink.error({file, line, col(i)}, "unexpected end of file: the '(' at line " +
-                                         std::to_string(o.line) + ", column " +
-                                         std::to_string(o.column) + " is not closed");
-    return false;
-  }
-  out.top = std::move(pending);
-  return true;
-}
-
-bool ieq(std::string_view a, std::string_view b) {
-  if (a.size() != b.size()) return false;
-  for (size_t i = 0; i < a.size(); ++i)
-    if (std::tolower(static_cast<unsigned char>(a[i])) !=
-        std::tolower(static_cast<unsigned char>(b[i])))
-      return false;
-  return true;
-}
-
-bool isVariable(std::string_view s) {
-  return !s.empty() && s[0] == '?';
-}
-
-std::string quoted(std::string_view s) {
-  return "'" + std::string(s) + "'";
-}
+using hddl::ieq;
+using hddl::isVariable;
+using hddl::lexSexprs;
+using hddl::quoted;
+using hddl::SExprs;
 
 // ------------------------------------------------------------------ syntax tree builders
 
@@ -2294,79 +2154,6 @@ void applyHddlSearchDefaults(SearchOptions& options) {
   options.pruneFailedTasks = true;
   // Towers' plans nest one tail call per move (pfile_18: 262143 moves).
   options.tailCallsNest = false;
-}
-
-// ------------------------------------------------------------------ IPC plan output
-
-std::string planToIpc(const Model& model, const Plan& plan) {
-  const size_t n = plan.tree.size();
-  std::vector<int64_t> id(n, -1);
-  int64_t next = 0;
-  auto hidden = [&](const PlanTreeNode& node) {
-    return isHiddenName(node.primitive ? model.actions[node.task].name
-                                       : model.compoundTasks[node.task].name);
-  };
-  for (const PlanAction& a : plan.actions)
-    if (a.treeNode < n && !isHiddenName(model.actions[a.action].name)) id[a.treeNode] = next++;
-  for (size_t i = 0; i < n; ++i)
-    if (!plan.tree[i].primitive && !hidden(plan.tree[i])) id[i] = next++;
-
-  auto argsText = [&](const std::vector<ParamInfo>& params, const std::vector<Value>& args) {
-    std::string s;
-    for (size_t k = 0; k < args.size(); ++k) {
-      ValueType t = k < params.size() ? params[k].type : ValueType::integer();
-      s.append(" ").append(model.valueText(t, args[k]));
-    }
-    return s;
-  };
-  // The visible nodes standing for `node`: itself, or a hidden task's visible descendants.
-  std::function<void(uint32_t, std::string&, int)> visible = [&](uint32_t node, std::string& out,
-                                                                 int depth) {
-    if (node >= n || depth > 100000) return;
-    if (id[node] >= 0) {
-      out += " " + std::to_string(id[node]);
-      return;
-    }
-    if (plan.tree[node].primitive) return;
-    for (uint32_t c : plan.tree[node].children) visible(c, out, depth + 1);
-  };
-
-  std::string out = "==>\n";
-  for (const PlanAction& a : plan.actions) {
-    if (a.treeNode >= n || id[a.treeNode] < 0) continue;
-    const ActionSchema& s = model.actions[a.action];
-    out += std::to_string(id[a.treeNode]) + " " + s.name + argsText(s.params, a.args) + "\n";
-  }
-  out += "root";
-  for (uint32_t r : plan.roots) visible(r, out, 0);
-  out += "\n";
-  for (size_t i = 0; i < n; ++i) {
-    const PlanTreeNode& node = plan.tree[i];
-    if (node.primitive || id[i] < 0) continue;
-    const MethodSchema& ms = model.methods[node.method];
-    std::string method;
-    if (node.decomposition >= 0 &&
-        static_cast<size_t>(node.decomposition) < ms.decompositions.size() &&
-        !ms.decompositions[node.decomposition].name.empty()) {
-      method = ms.decompositions[node.decomposition].name;
-    } else {
-      // HATP methods have no names: number the compound's decompositions.
-      const auto& methods = model.compoundTasks[node.task].methods;
-      size_t index = 0;
-      for (uint32_t m : methods) {
-        if (m == node.method) break;
-        index += model.methods[m].decompositions.size();
-      }
-      method = node.decomposition < 0 ? ms.name + "_achieved"
-                                      : ms.name + "_" + std::to_string(index + node.decomposition);
-    }
-    std::string line = std::to_string(id[i]) + " " + model.compoundTasks[node.task].name +
-                       argsText(ms.params, node.args) + " -> " + method;
-    for (uint32_t c : node.children) visible(c, line, 0);
-    out += line + "\n";
-  }
-  out += "<==\n";
-  return out;
 }
 
 }  // namespace hatp
