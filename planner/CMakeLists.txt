@@ -9,10 +9,15 @@ add_library(hatp_planner
   src/plan_io.cpp
   src/json_text.cpp
   src/verify.cpp
-  src/hddl.cpp
+  src/hddl/lexer.cpp
+  src/hddl/ir.cpp
+  src/hddl/translator.cpp
+  src/hddl/pullup.cpp
+  src/hddl/binding_order.cpp
+  src/hddl/reverse_index.cpp
+  src/hddl/compile.cpp
   src/hddl/options.cpp
   src/hddl/ipc_writer.cpp
-  src/hddl/lexer.cpp
   src/hddl_verify.cpp
   src/hddl_export.cpp
   src/streams.cpp

@@ -74,11 +74,22 @@ TEST(HddlPullup, LeadingActionPreconditionsBindTheFreeVariables) {
   // reads the smaller set).
   EXPECT_EQ(texts(d.bindings[2].condition), "(__inv_top ?b ?o2), (smaller ?r ?o2)");
   for (const auto& b : d.bindings) EXPECT_EQ(b.kind, ast::Binding::Kind::Select);
+  // The passes' counters: m-mv got the four literals above; `top` is read through its index
+  // twice, mirrored by the effects of `move` and by the three `top` facts.
+  EXPECT_EQ(t.stats.pullup.methods, 1u);
+  EXPECT_EQ(t.stats.pullup.literals, 4u);
+  EXPECT_EQ(t.stats.reverseIndex.predicates, 1u);
+  EXPECT_EQ(t.stats.reverseIndex.conjuncts, 2u);
+  EXPECT_EQ(t.stats.reverseIndex.mirrorFacts, 3u);
 
   auto off = translateHddl(input(kHanoi, kHanoiProblem), transforms(false));
   const ast::Decomposition& o = decomposition(off, "m-mv");
   ASSERT_EQ(o.bindings.size(), 3u);
   for (const auto& b : o.bindings) EXPECT_TRUE(b.condition.empty()) << b.var;
+  EXPECT_EQ(off.stats.pullup.literals, 0u);
+  EXPECT_EQ(off.stats.pullup.rounds, 0u);
+  EXPECT_EQ(off.stats.reverseIndex.conjuncts, 0u);
+  EXPECT_EQ(off.stats.reverseIndex.mirrorFacts, 0u);
 }
 
 TEST(HddlPullup, SamePlanInFewerNodesAndValidWithoutTheTransformations) {
@@ -183,10 +194,12 @@ TEST(HddlPullup, GeneratedVariablesAreBoundFirst) {
   EXPECT_EQ(texts(d.bindings[0].condition), "(at ?i ?late)");
   EXPECT_EQ(d.bindings[1].var, "?free");
   EXPECT_EQ(texts(d.bindings[1].condition), "(__inv_near ?late ?free)");  // reverse index
+  EXPECT_EQ(t.stats.bindingOrder.moved, 1u);                              // ?late, before ?free
   auto off = translateHddl(input(kGen, kGenProblem), transforms(false));
   const ast::Decomposition& o = decomposition(off, "m-fetch");
   ASSERT_EQ(o.bindings.size(), 2u);
   EXPECT_EQ(o.bindings[0].var, "?free");
+  EXPECT_EQ(off.stats.bindingOrder.moved, 0u);
 
   HddlProblem p = compileHddl(input(kGen, kGenProblem));
   SearchResult r = plan(p);

@@ -136,11 +136,22 @@ TEST(HddlReverseIndex, BindingsReadTheReverseIndexKeptInStepByInitAndMirrorEffec
   EXPECT_EQ(effects(t, "to-table"), "-on ?x ?y -__inv_on ?y ?x +on ?x table +__inv_on table ?x");
   EXPECT_EQ(effects(t, "stack-marked"),
             "-on ?z table -__inv_on table ?z +on ?z ?y +__inv_on ?y ?z");
+  // The pass's counters: two indexed predicates, the four mirror effects above, a mirror per
+  // fact of `on` and `fits`; the compiled problem carries them too.
+  const HddlReverseIndexStats& stats = t.stats.reverseIndex;
+  EXPECT_EQ(stats.predicates, 2u);
+  EXPECT_GE(stats.conjuncts, 2u);
+  EXPECT_EQ(stats.mirrorEffects, 4u);
+  EXPECT_EQ(stats.mirrorFacts, facts(t, "on") + facts(t, "fits"));
+  EXPECT_EQ(compileHddl(input(kStack, kStackProblem)).stats.reverseIndex.mirrorFacts,
+            stats.mirrorFacts);
 
   auto plain = translateHddl(input(kStack, kStackProblem), reverseIndex(false));
   EXPECT_EQ(texts(binding(plain, "m-unstack", "?x").condition), "(on ?x ?b)");
   EXPECT_EQ(attribute(plain, "__inv_on"), nullptr);
   EXPECT_EQ(effects(plain, "to-table"), "-on ?x ?y +on ?x table");
+  EXPECT_EQ(plain.stats.reverseIndex.predicates, 0u);
+  EXPECT_EQ(plain.stats.reverseIndex.mirrorEffects, 0u);
 }
 
 TEST(HddlReverseIndex, SamePlanAsWithoutTheTransformationsAndValid) {

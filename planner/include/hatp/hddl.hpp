@@ -18,6 +18,7 @@
 // - the problem's `:htn` is the goal (a hidden `__top` task when it has parameters or
 //   constraints), and a state `:goal` is checked by a final hidden action `__goal`.
 // Names starting with `__` are reserved and never appear in IPC output.
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -69,6 +70,28 @@ std::string setHddlTransforms(HddlOptions& options, std::string_view list);
 // The transformations on, as setHddlTransforms reads them back: `all`, `none` or a list.
 std::string hddlTransformsText(const HddlOptions& options);
 
+// What each compile-time transformation did (all zero when it is off; HddlOptions).
+struct HddlPullupStats {
+  uint32_t methods = 0;          // methods (and the hidden `__top`) given pulled-up literals
+  uint32_t literals = 0;         // literals pulled up, over all of them
+  uint32_t entryConditions = 0;  // entry conditions, over all compound tasks
+  uint32_t rounds = 0;           // rounds of the entry-condition fixpoint
+};
+struct HddlBindingOrderStats {
+  uint32_t moved = 0;  // variables bound before a variable declared ahead of them
+};
+struct HddlReverseIndexStats {
+  uint32_t predicates = 0;     // predicates given a reverse index `__inv_p`
+  uint32_t conjuncts = 0;      // binding conjuncts read through one
+  uint32_t mirrorEffects = 0;  // action effects added to keep the indexes in step
+  uint32_t mirrorFacts = 0;    // :init facts added
+};
+struct HddlTransformStats {
+  HddlPullupStats pullup;
+  HddlBindingOrderStats bindingOrder;
+  HddlReverseIndexStats reverseIndex;
+};
+
 // A goal task as names: the task (or action) and its arguments' entity names.
 struct HddlGoalTask {
   std::string name;
@@ -83,6 +106,7 @@ struct HddlTranslation {
   std::vector<HddlGoalTask> goal;
   std::string domainName, problemName;  // as declared in `(define (domain ...))`
   std::vector<Diagnostic> warnings;
+  HddlTransformStats stats;
 };
 
 // Parses both files and translates them. Throws DiagnosticError with every error found, each
@@ -94,6 +118,7 @@ struct HddlProblem {
   Goal goal;
   std::string domainName, problemName;
   std::vector<Diagnostic> warnings;  // the translator's and the compiler's
+  HddlTransformStats stats;
 };
 
 // translateHddl, then compileProgram with `registry` plus the built-in `__pack`.

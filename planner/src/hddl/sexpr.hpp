@@ -58,7 +58,12 @@ inline bool isVariable(std::string_view s) {
 }
 
 inline std::string quoted(std::string_view s) {
-  return "'" + std::string(s) + "'";
+  std::string q;
+  q.reserve(s.size() + 2);
+  q += '\'';
+  q += s;
+  q += '\'';
+  return q;
 }
 
 }  // namespace hatp::hddl

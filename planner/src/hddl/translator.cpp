@@ -1,14 +1,12 @@
-// HDDL front end: the domain and problem reader and the translation into the HATP syntax tree
-// (the lexer is hddl/lexer.cpp, the IPC plan writer hddl/ipc_writer.cpp). See hatp/hddl.hpp
-// for the mapping.
-#include "hatp/hddl.hpp"
+// The HDDL translator: reads the domain and the problem into the intermediate form (ir.hpp)
+// and translates them into the HATP syntax tree, running the transformations (pullup.cpp,
+// binding_order.cpp, reverse_index.cpp) as passes. See hatp/hddl.hpp for the mapping.
+#include "hddl/translator.hpp"
 
 #include <algorithm>
 #include <cctype>
 #include <charconv>
 #include <cstdio>
-#include <cstdlib>
-#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -16,149 +14,15 @@
 #include <unordered_map>
 #include <unordered_set>
 
-#include "hddl/sexpr.hpp"
+#include "hddl/binding_order.hpp"
+#include "hddl/ir.hpp"
+#include "hddl/pullup.hpp"
+#include "hddl/reverse_index.hpp"
+#include "hddl/syntax.hpp"
 
-namespace hatp {
+namespace hatp::hddl {
 
 namespace {
-
-constexpr uint32_t kMaxNesting = 150;  // formula nesting (the compiler recurses over it)
-
-using hddl::ieq;
-using hddl::isVariable;
-using hddl::lexSexprs;
-using hddl::quoted;
-using hddl::SExprs;
-
-// ------------------------------------------------------------------ syntax tree builders
-
-ast::ExprPtr mkExpr(ast::Expr::Kind kind, SourceLoc loc) {
-  auto e = std::make_unique<ast::Expr>();
-  e->kind = kind;
-  e->loc = loc;
-  return e;
-}
-ast::ExprPtr nameExpr(std::string text, SourceLoc loc) {
-  auto e = mkExpr(ast::Expr::Kind::Name, loc);
-  e->text = std::move(text);
-  return e;
-}
-ast::ExprPtr boolExpr(bool v, SourceLoc loc) {
-  auto e = mkExpr(ast::Expr::Kind::Bool, loc);
-  e->ival = v ? 1 : 0;
-  return e;
-}
-ast::ExprPtr intExpr(int64_t v, SourceLoc loc) {
-  auto e = mkExpr(ast::Expr::Kind::Int, loc);
-  e->ival = v;
-  return e;
-}
-ast::ExprPtr attrExpr(ast::ExprPtr base, std::string attr, SourceLoc loc) {
-  auto e = mkExpr(ast::Expr::Kind::Attr, loc);
-  e->text = std::move(attr);
-  e->args.push_back(std::move(base));
-  return e;
-}
-ast::ExprPtr binaryExpr(std::string op, ast::ExprPtr l, ast::ExprPtr r, SourceLoc loc) {
-  auto e = mkExpr(ast::Expr::Kind::Binary, loc);
-  e->op = std::move(op);
-  e->args.push_back(std::move(l));
-  e->args.push_back(std::move(r));
-  return e;
-}
-ast::ExprPtr notExpr(ast::ExprPtr a, SourceLoc loc) {
-  auto e = mkExpr(ast::Expr::Kind::Unary, loc);
-  e->op = "!";
-  e->args.push_back(std::move(a));
-  return e;
-}
-
-// Hash maps keyed by std::string that accept std::string_view look-ups without a copy.
-struct StringHash {
-  using is_transparent = void;
-  size_t operator()(std::string_view s) const { return std::hash<std::string_view>()(s); }
-};
-template <class V>
-using NameMap = std::unordered_map<std::string, V, StringHash, std::equal_to<>>;
-
-const std::string kWorldType = "__World";
-const std::string kWorld = "__world";
-const std::string kPack = "__pack";
-const std::string kGoalAction = "__goal";
-const std::string kTopTask = "__top";
-const std::string kInversePrefix = "__inv_";  // reverse index of a binary predicate
-
-// ------------------------------------------------------------------ the translator
-
-struct TypedName {
-  std::string name;
-  std::string type;  // "" when not given
-  SourceLoc loc;
-};
-
-struct TypeRec {
-  std::string name;
-  std::string parent;  // "" : none given
-  SourceLoc loc, parentLoc;
-  std::string internal;
-  uint32_t parentIndex = kNone;
-};
-
-struct PredRec {
-  std::string name;
-  std::vector<std::string> argTypes;  // HDDL type names
-  SourceLoc loc;
-  bool written = false;
-};
-
-struct Signature {
-  std::string name;
-  std::vector<TypedName> params;
-  SourceLoc loc;
-};
-
-struct EntityRec {
-  std::string name;
-  std::string type;
-  SourceLoc loc;
-};
-
-struct Var {
-  std::string name;
-  std::string type;  // HDDL type name
-};
-using Scope = std::vector<Var>;
-
-// A condition of a method or of an initial task network: a formula of `s`, with the variables
-// renamed by `rename` (an action's parameters to the subtask's arguments) when it is pulled up
-// from a subtask's action; `vars` are its free variables after renaming.
-struct Cond {
-  const SExprs* s = nullptr;
-  uint32_t node = 0;
-  std::shared_ptr<const std::unordered_map<std::string, std::string>> rename;
-  std::set<std::string> vars;
-};
-
-// A literal an action may write: its predicate and the static types of its arguments (""
-// unknown). Two literals of one predicate can only be the same fact when the types at each
-// position overlap, so `(at ?v ?l)` with ?v a vehicle never changes `(at ?p ?l)` with ?p a
-// package (HyperTensioN's "typredicate" split, as a test instead of new predicates).
-struct WritePattern {
-  std::string pred;
-  std::vector<std::string> types;
-  std::string key() const {
-    std::string k = pred;
-    for (const auto& t : types) k += ' ' + t;
-    return k;
-  }
-};
-
-// What a method body needs of an action: its parameters, precondition and what it writes.
-struct ActionInfo {
-  std::vector<std::string> params;
-  uint32_t precondition = kNone;
-  std::vector<WritePattern> writes;
-};
 
 // What one action's effects read in `when` conditions and write.
 struct EffectContext {
@@ -168,29 +32,10 @@ struct EffectContext {
   int64_t cost = 0;  // the sum of `(increase (total-cost) N)` (action costs)
 };
 
-// A method read from the domain, kept until every method is read: the pullup through compound
-// subtasks needs the entry conditions and writes of the tasks they call.
-struct PendingMethod {
-  ast::MethodDecl md;
-  ast::Decomposition dd;
-  std::string task;
-  std::vector<Cond> own;              // the method's own preconditions
-  std::vector<std::string> headVars;  // per task parameter: the method's variable ("" : none)
-  std::vector<Var> extra;             // variables bound by the method
-  std::set<std::string> used;
-  Scope scope, body;
-  SourceLoc loc;
-  bool total = false;
-};
-
 class Translator {
  public:
   Translator(HddlTranslation& out, DiagnosticSink& sink, const HddlOptions& options)
-      : out_(out), sink_(sink), opt_(options) {
-    pullup_ = options.pullup;
-    orderBindings_ = options.orderBindings;
-    reverseIndex_ = options.reverseIndex;
-  }
+      : out_(out), sink_(sink), opt_(options), pullup_(decl_), order_(decl_), index_(decl_) {}
 
   void readDomain(const SExprs& s) {
     uint32_t root;
@@ -269,19 +114,21 @@ class Translator {
   }
 
   void build(const SExprs& dom, const SExprs& prob) {
-    domain_ = &dom;
+    decl_.domain = &dom;
     finishTypes();
-    entities_.push_back({kWorld, kWorldType, {}});
-    entityIndex_[kWorld] = static_cast<uint32_t>(entities_.size() - 1);
+    decl_.entities.push_back({kWorld, kWorldType, {}});
+    decl_.entityIndex[kWorld] = static_cast<uint32_t>(decl_.entities.size() - 1);
     for (uint32_t a : actions_) action(dom, a);
     for (uint32_t m : methods_) method(dom, m);
     finishMethods();
     placeholderMethods();
     if (htn_ != kNone) htn(prob, htn_);
     if (init_ != kNone) init(prob, init_);
+    index_.mirrorFacts(out_.program.facts);
     if (goal_ != kNone) stateGoal(prob, goal_);
-    for (auto& a : out_.program.actions) mirrorEffects(a.effects);
+    for (auto& a : out_.program.actions) index_.mirrorEffects(a.effects);
     emitDeclarations();
+    out_.stats = {pullup_.stats(), order_.stats(), index_.stats()};
   }
 
  private:
@@ -413,11 +260,11 @@ class Translator {
 
   // ---------------------------------------------------------------- declarations
   TypeRec* declareType(const std::string& name, SourceLoc loc) {
-    auto it = typeIndex_.find(name);
-    if (it != typeIndex_.end()) return &types_[it->second];
-    typeIndex_[name] = static_cast<uint32_t>(types_.size());
-    types_.push_back({name, "", loc, {}, {}});
-    return &types_.back();
+    auto it = decl_.typeIndex.find(name);
+    if (it != decl_.typeIndex.end()) return &decl_.types[it->second];
+    decl_.typeIndex[name] = static_cast<uint32_t>(decl_.types.size());
+    decl_.types.push_back({name, "", loc, {}, {}});
+    return &decl_.types.back();
   }
 
   void typesSection(const SExprs& s, uint32_t sec) {
@@ -429,7 +276,7 @@ class Translator {
       declareType(t.name, t.loc);
       if (t.type.empty()) continue;
       declareType(t.type, t.loc);
-      TypeRec& rec = types_[typeIndex_[t.name]];
+      TypeRec& rec = decl_.types[decl_.typeIndex[t.name]];
       if (rec.parent.empty()) {
         rec.parent = t.type;
         rec.parentLoc = t.loc;
@@ -448,16 +295,16 @@ class Translator {
         continue;
       }
       std::string type = e.type.empty() ? "object" : e.type;
-      auto it = entityIndex_.find(e.name);
-      if (it != entityIndex_.end()) {
-        if (entities_[it->second].type != type)
+      auto it = decl_.entityIndex.find(e.name);
+      if (it != decl_.entityIndex.end()) {
+        if (decl_.entities[it->second].type != type)
           sink_.error(e.loc, std::string(what) + " " + quoted(e.name) +
                                  " is already declared with type " +
-                                 quoted(entities_[it->second].type));
+                                 quoted(decl_.entities[it->second].type));
         continue;  // a problem may repeat the domain's constants
       }
-      entityIndex_[e.name] = static_cast<uint32_t>(entities_.size());
-      entities_.push_back({e.name, type, e.loc});
+      decl_.entityIndex[e.name] = static_cast<uint32_t>(decl_.entities.size());
+      decl_.entities.push_back({e.name, type, e.loc});
     }
   }
 
@@ -476,12 +323,12 @@ class Translator {
       rec.loc = s.loc(p);
       for (const auto& a : typedList(s, p, 1, true))
         rec.argTypes.push_back(a.type.empty() ? "object" : a.type);
-      if (predIndex_.count(rec.name)) {
+      if (decl_.predIndex.count(rec.name)) {
         sink_.error(rec.loc, "predicate " + quoted(name) + " is declared twice");
         continue;
       }
-      predIndex_[rec.name] = static_cast<uint32_t>(preds_.size());
-      preds_.push_back(std::move(rec));
+      decl_.predIndex[rec.name] = static_cast<uint32_t>(decl_.preds.size());
+      decl_.preds.push_back(std::move(rec));
     }
   }
 
@@ -527,12 +374,12 @@ class Translator {
       else
         sink_.error(s.loc(value), "unknown task field " + quoted(key));
     }
-    if (tasks_.count(sig.name)) {
+    if (decl_.tasks.count(sig.name)) {
       sink_.error(sig.loc, "task " + quoted(sig.name) + " is declared twice");
       return;
     }
-    taskOrder_.push_back(sig.name);
-    tasks_[sig.name] = std::move(sig);
+    decl_.taskOrder.push_back(sig.name);
+    decl_.tasks[sig.name] = std::move(sig);
   }
 
   void actionSignature(const SExprs& s, uint32_t sec) {
@@ -541,11 +388,11 @@ class Translator {
     sig.loc = s.loc(sec);
     for (const auto& [key, value] : fields(s, sec, 2, "action"))
       if (key == ":parameters") sig.params = typedList(s, value, 0, true);
-    if (actionSigs_.count(sig.name)) {
+    if (decl_.actionSigs.count(sig.name)) {
       sink_.error(sig.loc, "action " + quoted(sig.name) + " is declared twice");
       return;
     }
-    actionSigs_[sig.name] = std::move(sig);
+    decl_.actionSigs[sig.name] = std::move(sig);
     actions_.push_back(sec);
   }
 
@@ -554,26 +401,26 @@ class Translator {
   void finishTypes() {
     declareType("object", {});
     std::vector<std::string> objectAncestors;
-    for (std::string cur = "object"; objectAncestors.size() <= types_.size();) {
-      const TypeRec& r = types_[typeIndex_[cur]];
-      if (r.parent.empty() || !typeIndex_.count(r.parent)) break;
+    for (std::string cur = "object"; objectAncestors.size() <= decl_.types.size();) {
+      const TypeRec& r = decl_.types[decl_.typeIndex[cur]];
+      if (r.parent.empty() || !decl_.typeIndex.count(r.parent)) break;
       cur = r.parent;
       objectAncestors.push_back(cur);
     }
-    for (auto& t : types_) {
+    for (auto& t : decl_.types) {
       if (t.name == "object" || !t.parent.empty()) continue;
       if (std::find(objectAncestors.begin(), objectAncestors.end(), t.name) !=
           objectAncestors.end())
         continue;
       t.parent = "object";
     }
-    for (auto& t : types_) {
-      auto it = typeIndex_.find(t.parent);
-      t.parentIndex = it == typeIndex_.end() ? kNone : it->second;
+    for (auto& t : decl_.types) {
+      auto it = decl_.typeIndex.find(t.parent);
+      t.parentIndex = it == decl_.typeIndex.end() ? kNone : it->second;
     }
     std::unordered_set<std::string> entityNames;
-    for (const auto& e : entities_) entityNames.insert(e.name);
-    for (auto& t : types_) {
+    for (const auto& e : decl_.entities) entityNames.insert(e.name);
+    for (auto& t : decl_.types) {
       bool clash = t.name == "int" || t.name == "bool" || t.name == "string" || t.name == "Agent" ||
                    entityNames.count(t.name);
       t.internal = clash ? "__type_" + t.name : t.name;
@@ -582,25 +429,12 @@ class Translator {
 
   // The internal name of a type used in the domain or problem ("" and an error if unknown).
   std::string typeRef(const std::string& name, SourceLoc loc) {
-    auto it = typeIndex_.find(name);
-    if (it == typeIndex_.end()) {
+    auto it = decl_.typeIndex.find(name);
+    if (it == decl_.typeIndex.end()) {
       if (unknownTypes_.insert(name).second) sink_.error(loc, "unknown type " + quoted(name));
       return "";
     }
-    return types_[it->second].internal;
-  }
-
-  bool isSubtype(std::string_view t, std::string_view ancestor) const {
-    if (t == ancestor) return true;
-    auto it = typeIndex_.find(t);
-    auto at = typeIndex_.find(ancestor);
-    if (it == typeIndex_.end() || at == typeIndex_.end()) return false;
-    uint32_t cur = it->second;
-    for (size_t steps = 0; steps <= types_.size() && cur != kNone; ++steps) {
-      if (cur == at->second) return true;
-      cur = types_[cur].parentIndex;
-    }
-    return false;
+    return decl_.types[it->second].internal;
   }
 
   Scope scopeOf(const std::vector<TypedName>& params) {
@@ -614,12 +448,6 @@ class Translator {
       scope.push_back({p.name, type});
     }
     return scope;
-  }
-
-  static const Var* findVar(const Scope& scope, std::string_view name) {
-    for (auto it = scope.rbegin(); it != scope.rend(); ++it)
-      if (it->name == name) return &*it;
-    return nullptr;
   }
 
   // ---------------------------------------------------------------- terms and formulas
@@ -640,7 +468,7 @@ class Translator {
     std::string_view a = renamed(s.atom(n));
     if (isVariable(a)) {
       if (!findVar(scope, a)) sink_.error(s.loc(n), "unknown variable " + quoted(a));
-    } else if (!entityIndex_.count(a)) {
+    } else if (!decl_.entityIndex.count(a)) {
       sink_.error(s.loc(n), "unknown constant or object " + quoted(a));
     }
     return nameExpr(std::string(a), s.loc(n));
@@ -654,14 +482,14 @@ class Translator {
       const Var* v = findVar(scope, a);
       return v ? v->type : "";
     }
-    auto it = entityIndex_.find(a);
-    return it == entityIndex_.end() ? "" : entities_[it->second].type;
+    auto it = decl_.entityIndex.find(a);
+    return it == decl_.entityIndex.end() ? "" : decl_.entities[it->second].type;
   }
 
   const PredRec* predicate(const SExprs& s, uint32_t n) {
     std::string_view name = s.head(n);
-    auto it = predIndex_.find(name);
-    if (it == predIndex_.end()) {
+    auto it = decl_.predIndex.find(name);
+    if (it == decl_.predIndex.end()) {
       static const char* const kNumeric[] = {"<", ">", "<=", ">=", "+", "-", "*", "/"};
       for (const char* k : kNumeric)
         if (name == k) {
@@ -671,7 +499,7 @@ class Translator {
       sink_.error(s.loc(n), "unknown predicate " + quoted(name));
       return nullptr;
     }
-    const PredRec& p = preds_[it->second];
+    const PredRec& p = decl_.preds[it->second];
     if (s.size(n) - 1 != p.argTypes.size()) {
       sink_.error(s.loc(n), "predicate " + quoted(name) + " takes " +
                                 std::to_string(p.argTypes.size()) + " arguments, " +
@@ -686,7 +514,7 @@ class Translator {
   void checkArgType(const SExprs& s, uint32_t arg, const Scope& scope, const std::string& expected,
                     const std::string& what) {
     std::string t = termType(s, arg, scope);
-    if (t.empty() || isSubtype(t, expected)) return;
+    if (t.empty() || decl_.isSubtype(t, expected)) return;
     sink_.error(s.loc(arg), quoted(s.atom(arg)) + " has type " + quoted(t) + ", " + what +
                                 " expects " + quoted(expected) + " (or a subtype)");
   }
@@ -715,16 +543,6 @@ class Translator {
     if (k == 1) return attrExpr(std::move(first), p->name, loc);
     ast::ExprPtr elem = k == 2 ? term(s, s.child(n, 2), scope) : packCall(s, n, scope);
     return binaryExpr(">>", std::move(elem), attrExpr(std::move(first), p->name, loc), loc);
-  }
-
-  // `(and a (and b c))` as [a, b, c]; `()` as [].
-  void conjuncts(const SExprs& s, uint32_t n, std::vector<uint32_t>& out, uint32_t depth = 0) {
-    if (s.isList(n) && s.size(n) == 0) return;
-    if (depth < kMaxNesting && ieq(s.head(n), "and")) {
-      for (uint32_t i = 1; i < s.size(n); ++i) conjuncts(s, s.child(n, i), out, depth + 1);
-      return;
-    }
-    out.push_back(n);
   }
 
   // Variables of a quantifier's list, with their types.
@@ -821,43 +639,12 @@ class Translator {
     return atomCondition(s, n, scope);
   }
 
-  void freeVars(const SExprs& s, uint32_t n, std::vector<std::string_view>& bound,
-                std::set<std::string>& out, uint32_t depth = 0) const {
-    if (depth > kMaxNesting) return;
-    if (!s.isList(n)) {
-      std::string_view a = s.atom(n);
-      if (isVariable(a) && std::find(bound.begin(), bound.end(), a) == bound.end())
-        out.insert(std::string(a));
-      return;
-    }
-    std::string_view h = s.head(n);
-    if ((ieq(h, "forall") || ieq(h, "exists")) && s.size(n) == 3 && s.isList(s.child(n, 1))) {
-      size_t mark = bound.size();
-      uint32_t vars = s.child(n, 1);
-      for (uint32_t i = 0; i < s.size(vars); ++i) {
-        std::string_view v = s.atom(s.child(vars, i));
-        if (isVariable(v)) bound.push_back(v);
-      }
-      freeVars(s, s.child(n, 2), bound, out, depth + 1);
-      bound.resize(mark);
-      return;
-    }
-    for (uint32_t i = 0; i < s.size(n); ++i) freeVars(s, s.child(n, i), bound, out, depth + 1);
-  }
-
-  std::set<std::string> freeVars(const SExprs& s, uint32_t n) const {
-    std::vector<std::string_view> bound;
-    std::set<std::string> out;
-    freeVars(s, n, bound, out);
-    return out;
-  }
-
   // Predicates a formula reads.
   void predicatesRead(const SExprs& s, uint32_t n, std::set<std::string>& out,
                       uint32_t depth = 0) const {
     if (!s.isList(n) || depth > kMaxNesting) return;
     std::string_view h = s.head(n);
-    if (!h.empty() && predIndex_.count(h)) out.insert(std::string(h));
+    if (!h.empty() && decl_.predIndex.count(h)) out.insert(std::string(h));
     for (uint32_t i = 0; i < s.size(n); ++i) predicatesRead(s, s.child(n, i), out, depth + 1);
   }
 
@@ -1000,8 +787,8 @@ class Translator {
     ast::ActionDecl a;
     if (!nameOf(s, n, "action", a.name)) return;
     a.loc = s.loc(n);
-    Scope scope = scopeOf(actionSigs_[a.name].params);
-    for (const auto& p : actionSigs_[a.name].params)
+    Scope scope = scopeOf(decl_.actionSigs[a.name].params);
+    for (const auto& p : decl_.actionSigs[a.name].params)
       a.params.push_back({p.loc, typeRef(p.type.empty() ? "object" : p.type, p.loc), p.name});
     uint32_t pre = kNone, eff = kNone;
     for (const auto& [key, value] : fields(s, n, 2, "action")) {
@@ -1015,8 +802,8 @@ class Translator {
         sink_.error(s.loc(value), "unknown or unsupported action field " + quoted(key));
       }
     }
-    ActionInfo& info = actionInfo_[a.name];
-    for (const auto& p : actionSigs_[a.name].params) info.params.push_back(p.name);
+    ActionInfo& info = decl_.actionInfo[a.name];
+    for (const auto& p : decl_.actionSigs[a.name].params) info.params.push_back(p.name);
     info.precondition = pre;
     if (pre != kNone) {
       std::vector<uint32_t> cs;
@@ -1034,7 +821,7 @@ class Translator {
                                             ", which the action also changes: not supported");
           break;
         }
-      for (const auto& p : ctx.written) preds_[predIndex_[p]].written = true;
+      for (const auto& p : ctx.written) decl_.preds[decl_.predIndex[p]].written = true;
       info.writes = std::move(ctx.writes);
       for (auto& e : dels) a.effects.push_back(std::move(e));
       for (auto& e : adds) a.effects.push_back(std::move(e));
@@ -1182,9 +969,9 @@ class Translator {
         for (size_t j : preds[i]) tc.after.push_back({label(j), tc.loc});
       }
       const Signature* sig = nullptr;
-      if (auto it = tasks_.find(tc.name); it != tasks_.end())
+      if (auto it = decl_.tasks.find(tc.name); it != decl_.tasks.end())
         sig = &it->second;
-      else if (auto at = actionSigs_.find(tc.name); at != actionSigs_.end())
+      else if (auto at = decl_.actionSigs.find(tc.name); at != decl_.actionSigs.end())
         sig = &at->second;
       if (!sig) {
         sink_.error(tc.loc, "unknown task or action " + quoted(tc.name));
@@ -1207,324 +994,11 @@ class Translator {
   }
 
   // ---------------------------------------------------------------- conditions and bindings
-  // A variable's name under a condition's renaming.
-  static std::string_view renamedBy(const Cond& c, std::string_view a) {
-    if (!c.rename || !isVariable(a)) return a;
-    auto it = c.rename->find(std::string(a));
-    return it == c.rename->end() ? a : std::string_view(it->second);
-  }
-
-  Cond ownCondition(const SExprs& s, uint32_t n) const { return {&s, n, nullptr, freeVars(s, n)}; }
-
   ast::ExprPtr translate(const Cond& c, Scope& scope) {
     rename_ = c.rename.get();
     ast::ExprPtr e = formula(*c.s, c.node, scope, 1);
     rename_ = nullptr;
     return e;
-  }
-
-  // The condition's text after renaming, to leave out a conjunct already there.
-  void condText(const Cond& c, uint32_t n, std::string& out, uint32_t depth = 0) const {
-    const SExprs& s = *c.s;
-    if (!s.isList(n)) {
-      out += renamedBy(c, s.atom(n));
-      out += ' ';
-      return;
-    }
-    out += '(';
-    if (depth < kMaxNesting)
-      for (uint32_t i = 0; i < s.size(n); ++i) condText(c, s.child(n, i), out, depth + 1);
-    out += ')';
-  }
-
-  // A literal that can be pulled up: a predicate atom or an equality of terms, or its negation.
-  // `pred` is the predicate's name, "=" for an equality.
-  bool simpleLiteral(const SExprs& s, uint32_t n, std::string& pred) const {
-    if (ieq(s.head(n), "not") && s.size(n) == 2) n = s.child(n, 1);
-    std::string_view h = s.head(n);
-    if (h.empty()) return false;
-    if (h != "=" && !predIndex_.count(h)) return false;
-    if (h == "=" && s.size(n) != 3) return false;
-    for (uint32_t i = 1; i < s.size(n); ++i)
-      if (s.isList(s.child(n, i))) return false;
-    pred = std::string(h);
-    return true;
-  }
-
-  // Pullup (HddlOptions::pullup): the literals a totally ordered body's subtasks need when they
-  // start that hold when the method is tried exactly when they hold when the subtask starts,
-  // added to the method's own conditions `own`, renamed to the subtask's arguments. A subtask
-  // needs its action's precondition literals, or its compound task's entry conditions. A
-  // literal qualifies when it is static or an equality, or when no earlier subtask may write it
-  // (typed: `literalTypes` against the earlier subtasks' WritePatterns). The subtask still
-  // checks them; what changes is that the method's free variables are bound against the state
-  // (and a failing method is cut) before anything is decomposed.
-  std::vector<Cond> pulledConditions(const std::vector<ast::TaskCall>& calls,
-                                     const std::vector<Cond>& own, const Scope& scope) {
-    std::vector<Cond> conds = own;
-    std::set<std::string> seen;
-    for (const Cond& c : conds) {
-      std::string text;
-      condText(c, c.node, text);
-      seen.insert(std::move(text));
-    }
-    std::vector<WritePattern> writtenBefore;
-    bool unknownBefore = false;
-    for (const auto& call : calls) {
-      for (Cond& cond : subtaskNeeds(call)) {
-        std::string pred;
-        if (!simpleLiteral(*cond.s, cond.node, pred)) continue;
-        std::vector<std::string> types = literalTypes(cond, scope);
-        const PredRec* p = pred == "=" ? nullptr : &preds_[predIndex_.find(pred)->second];
-        // An entry condition of a method that narrows a parameter's type may name a predicate
-        // the caller's wider variable does not have.
-        if (p && !fitsPredicate(types, *p)) continue;
-        // Terms of unrelated types are never equal: such an equality says nothing worth a test.
-        if (!p && types.size() == 2 && !typesOverlap(types[0], types[1])) continue;
-        bool fixed = !p || !p->written;
-        if (!fixed && (unknownBefore || mayWrite(writtenBefore, pred, types))) continue;
-        for (const auto& v : freeVars(*cond.s, cond.node)) {
-          std::string_view r = renamedBy(cond, v);
-          if (isVariable(r)) cond.vars.insert(std::string(r));
-        }
-        std::string text;
-        condText(cond, cond.node, text);
-        if (seen.insert(std::move(text)).second) conds.push_back(std::move(cond));
-      }
-      if (const std::vector<WritePattern>* w = writesOf(call.name))
-        writtenBefore.insert(writtenBefore.end(), w->begin(), w->end());
-      else
-        unknownBefore = true;
-    }
-    return conds;
-  }
-
-  // The literals a subtask needs when it starts, with its parameters renamed to the call's
-  // arguments: an action's precondition literals, a compound task's entry conditions.
-  std::vector<Cond> subtaskNeeds(const ast::TaskCall& call) {
-    std::vector<Cond> out;
-    auto a = actionInfo_.find(call.name);
-    if (a != actionInfo_.end()) {
-      const ActionInfo& info = a->second;
-      if (info.precondition == kNone || info.params.size() != call.args.size()) return out;
-      auto rename = std::make_shared<std::unordered_map<std::string, std::string>>();
-      for (size_t i = 0; i < info.params.size(); ++i)
-        (*rename)[info.params[i]] = call.args[i]->text;
-      std::vector<uint32_t> cs;
-      conjuncts(*domain_, info.precondition, cs);
-      std::string pred;
-      for (uint32_t c : cs)
-        if (simpleLiteral(*domain_, c, pred)) out.push_back({domain_, c, rename, {}});
-      return out;
-    }
-    auto e = entryConditions_.find(call.name);
-    if (e == entryConditions_.end()) return out;
-    for (const Cond& c : e->second) {
-      auto rename = std::make_shared<std::unordered_map<std::string, std::string>>();
-      bool ok = true;
-      for (const auto& [from, to] : *c.rename) {
-        size_t i = taskParamIndex(to);
-        if (i == kNoParam)
-          (*rename)[from] = to;
-        else if (i < call.args.size())
-          (*rename)[from] = call.args[i]->text;
-        else
-          ok = false;
-      }
-      if (ok) out.push_back({c.s, c.node, rename, {}});
-    }
-    return out;
-  }
-
-  // Entry conditions name the task's parameters `?__p0`, `?__p1`... ("__" names are reserved).
-  static constexpr size_t kNoParam = static_cast<size_t>(-1);
-  static std::string taskParamName(size_t i) { return "?__p" + std::to_string(i); }
-  static size_t taskParamIndex(std::string_view name) {
-    if (name.substr(0, 4) != "?__p" || name.size() == 4) return kNoParam;
-    size_t i = 0;
-    for (char ch : name.substr(4)) {
-      if (ch < '0' || ch > '9') return kNoParam;
-      i = i * 10 + static_cast<size_t>(ch - '0');
-    }
-    return i;
-  }
-
-  // What a subtask may write; null when it is neither an action nor a task (an error).
-  const std::vector<WritePattern>* writesOf(const std::string& name) const {
-    static const std::vector<WritePattern> kNothing;
-    if (auto a = actionInfo_.find(name); a != actionInfo_.end()) return &a->second.writes;
-    if (!tasks_.count(name)) return nullptr;
-    auto w = taskWrites_.find(name);
-    return w == taskWrites_.end() ? &kNothing : &w->second;
-  }
-
-  // The static types of a literal's arguments in `scope`, after its renaming ("" unknown).
-  std::vector<std::string> literalTypes(const Cond& c, const Scope& scope) const {
-    const SExprs& s = *c.s;
-    uint32_t n = c.node;
-    if (ieq(s.head(n), "not") && s.size(n) == 2) n = s.child(n, 1);
-    std::vector<std::string> types;
-    for (uint32_t i = 1; i < s.size(n); ++i) {
-      std::string_view a = renamedBy(c, s.atom(s.child(n, i)));
-      if (isVariable(a)) {
-        const Var* v = findVar(scope, a);
-        types.push_back(v ? v->type : "");
-      } else {
-        auto it = entityIndex_.find(a);
-        types.push_back(it == entityIndex_.end() ? "" : entities_[it->second].type);
-      }
-    }
-    return types;
-  }
-
-  bool fitsPredicate(const std::vector<std::string>& types, const PredRec& p) const {
-    if (types.size() != p.argTypes.size()) return false;
-    for (size_t i = 0; i < types.size(); ++i)
-      if (types[i].empty() || !isSubtype(types[i], p.argTypes[i])) return false;
-    return true;
-  }
-
-  // Types form a tree, so two types have an object in common only when one contains the other.
-  bool typesOverlap(const std::string& a, const std::string& b) const {
-    return a.empty() || b.empty() || isSubtype(a, b) || isSubtype(b, a);
-  }
-
-  bool mayWrite(const std::vector<WritePattern>& written, const std::string& pred,
-                const std::vector<std::string>& types) const {
-    for (const auto& w : written) {
-      if (w.pred != pred) continue;
-      if (w.types.size() != types.size()) return true;
-      bool overlap = true;
-      for (size_t i = 0; overlap && i < types.size(); ++i)
-        overlap = typesOverlap(w.types[i], types[i]);
-      if (overlap) return true;
-    }
-    return false;
-  }
-
-  // What each compound task's decompositions may write: its methods' subtasks' writes, to a
-  // fixpoint (tasks call each other recursively).
-  void computeTaskWrites() {
-    std::unordered_map<std::string, std::set<std::string>> keys;
-    for (bool changed = true; changed;) {
-      changed = false;
-      for (const auto& pm : pending_)
-        for (const auto& call : pm.dd.tasks) {
-          const std::vector<WritePattern>* w = writesOf(call.name);
-          if (!w) continue;
-          std::vector<WritePattern> copy = *w;  // may be this task's own list
-          for (auto& p : copy)
-            if (keys[pm.task].insert(p.key()).second) {
-              taskWrites_[pm.task].push_back(std::move(p));
-              changed = true;
-            }
-        }
-    }
-  }
-
-  // A method condition as an entry condition of its task: a simple literal whose variables are
-  // all the task's parameters, renamed to `?__pI`; nothing when it names another variable.
-  std::optional<Cond> asEntryCondition(const Cond& c, const std::vector<std::string>& headVars) {
-    std::string pred;
-    if (!simpleLiteral(*c.s, c.node, pred)) return std::nullopt;
-    auto rename = std::make_shared<std::unordered_map<std::string, std::string>>();
-    for (const auto& v : freeVars(*c.s, c.node)) {
-      std::string_view r = renamedBy(c, v);
-      if (!isVariable(r)) {
-        (*rename)[v] = std::string(r);
-        continue;
-      }
-      auto it = std::find(headVars.begin(), headVars.end(), r);
-      if (it == headVars.end()) return std::nullopt;
-      (*rename)[v] = taskParamName(static_cast<size_t>(it - headVars.begin()));
-    }
-    return Cond{c.s, c.node, rename, {}};
-  }
-
-  // Entry conditions: the literals over a task's parameters that every method of the task
-  // requires when it is tried (its own conditions and what the pullup adds), so that they hold
-  // whenever the task is decomposed at all. A least fixpoint from none, rounds capped: every
-  // round's sets are sound, a later round only adds literals.
-  void computeEntryConditions() {
-    std::map<std::string, std::vector<size_t>> methodsOf;
-    for (size_t i = 0; i < pending_.size(); ++i) methodsOf[pending_[i].task].push_back(i);
-    for (int round = 0; round < 32; ++round) {
-      bool changed = false;
-      for (const auto& [task, ms] : methodsOf) {
-        std::vector<Cond> common;
-        std::vector<std::string> commonKeys;
-        for (size_t k = 0; k < ms.size(); ++k) {
-          const PendingMethod& pm = pending_[ms[k]];
-          std::vector<Cond> conds =
-              pm.total ? pulledConditions(pm.dd.tasks, pm.own, pm.body) : pm.own;
-          std::vector<Cond> entry;
-          std::vector<std::string> keys;
-          for (const Cond& c : conds) {
-            std::optional<Cond> e = asEntryCondition(c, pm.headVars);
-            if (!e) continue;
-            std::string text;
-            condText(*e, e->node, text);
-            bool keep =
-                k == 0 || std::find(commonKeys.begin(), commonKeys.end(), text) != commonKeys.end();
-            if (keep && std::find(keys.begin(), keys.end(), text) == keys.end()) {
-              keys.push_back(std::move(text));
-              entry.push_back(std::move(*e));
-            }
-          }
-          common = std::move(entry);
-          commonKeys = std::move(keys);
-          if (common.empty()) break;
-        }
-        std::vector<Cond>& old = entryConditions_[task];
-        if (old.size() != common.size()) {
-          old = std::move(common);
-          changed = true;
-        }
-      }
-      if (!changed) break;
-    }
-  }
-
-  // True when a conjunct `(p A ?x)` (p binary, A a constant or a variable of `bound`) gives
-  // ?x's candidates: the search takes them from A's set (SearchOptions::indexedBindings).
-  // A conjunct `(p ?x A)` read through the reverse index is not counted: the order (and so
-  // the first plan) stays the one without the index (counted, it changed no node count on
-  // Towers, Blocksworld, Transport, Hiking, Depots, Logistics; docs/planner.md).
-  bool generated(const std::vector<Cond>& conds, const std::string& x,
-                 const std::set<std::string>& bound) const {
-    for (const Cond& c : conds) {
-      std::string_view first, second;
-      if (!binaryAtom(c, first, second) || second != x || first == x) continue;
-      if (!isVariable(first) || bound.count(std::string(first))) return true;
-    }
-    return false;
-  }
-
-  // A positive binary atom `(p T1 T2)` of variables and constants: p's record and the two terms
-  // after renaming (null when `c` is something else).
-  const PredRec* binaryAtom(const Cond& c, std::string_view& first,
-                            std::string_view& second) const {
-    const SExprs& s = *c.s;
-    uint32_t n = c.node;
-    if (!s.isList(n) || s.size(n) != 3 || s.isList(s.child(n, 1)) || s.isList(s.child(n, 2)))
-      return nullptr;
-    auto p = predIndex_.find(s.head(n));
-    if (p == predIndex_.end() || preds_[p->second].argTypes.size() != 2) return nullptr;
-    first = renamedBy(c, s.atom(s.child(n, 1)));
-    second = renamedBy(c, s.atom(s.child(n, 2)));
-    return &preds_[p->second];
-  }
-
-  // The reverse index (HddlOptions::reverseIndex): among the conjuncts bound with ?x (every
-  // other variable of theirs is bound before it), the first `(p ?x A)`, A not ?x; null if none.
-  // A `(q B ?x)` that gives ?x's candidates from B's set does not stop it: the search then reads
-  // the smaller of the two sets (BindGen::attr2), the same candidates in the same order.
-  const Cond* inverseGenerator(const std::vector<const Cond*>& conds, const std::string& x) const {
-    for (const Cond* c : conds) {
-      std::string_view a, b;
-      if (binaryAtom(*c, a, b) && a == x && b != x) return c;
-    }
-    return nullptr;
   }
 
   // `(p ?x A)` as `?x >> A.__inv_p`; p gets its reverse index.
@@ -1537,61 +1011,13 @@ class Translator {
     ast::ExprPtr e = boolExpr(false, loc);
     if (p) {
       checkAtomArgs(s, n, *p, scope);
-      inverse_.insert(p->name);
+      index_.use(p->name);
       e = binaryExpr(">>", term(s, s.child(n, 1), scope),
-                     attrExpr(term(s, s.child(n, 2), scope), kInversePrefix + p->name, loc), loc);
+                     attrExpr(term(s, s.child(n, 2), scope), ReverseIndex::attribute(p->name), loc),
+                     loc);
     }
     rename_ = nullptr;
     return e;
-  }
-
-  // The effects on a reverse-indexed predicate p get their mirror on `__inv_p` right after them,
-  // in the same list (deletes stay before adds, inside the same forall or when).
-  void mirrorEffects(ast::EffectList& list) {
-    if (inverse_.empty()) return;
-    ast::EffectList out;
-    out.reserve(list.size());
-    for (auto& e : list) {
-      mirrorEffects(e.thenEffects);
-      mirrorEffects(e.elseEffects);
-      bool mirror = (e.kind == ast::Effect::Kind::Add || e.kind == ast::Effect::Kind::Remove) &&
-                    e.target && e.target->kind == ast::Expr::Kind::Attr &&
-                    inverse_.count(e.target->text) && e.target->args.size() == 1 &&
-                    e.target->args[0]->kind == ast::Expr::Kind::Name && e.value &&
-                    e.value->kind == ast::Expr::Kind::Name;
-      ast::Effect m;
-      if (mirror) {
-        m.kind = e.kind;
-        m.loc = e.loc;
-        m.target = attrExpr(nameExpr(e.value->text, e.value->loc), kInversePrefix + e.target->text,
-                            e.target->loc);
-        m.value = nameExpr(e.target->args[0]->text, e.target->args[0]->loc);
-      }
-      out.push_back(std::move(e));
-      if (mirror) out.push_back(std::move(m));
-    }
-    list = std::move(out);
-  }
-
-  // The binding order (HddlOptions::orderBindings): declaration order, except that a variable
-  // generated by a set of a bound term is taken first.
-  std::vector<Var> bindingOrder(const std::vector<Cond>& conds, const std::vector<Var>& vars,
-                                const Scope& scope) const {
-    std::set<std::string> bound;
-    for (const auto& v : scope) bound.insert(v.name);
-    std::vector<char> done(vars.size(), 0);
-    std::vector<Var> order;
-    while (order.size() < vars.size()) {
-      size_t pick = vars.size();
-      for (size_t i = 0; i < vars.size() && pick == vars.size(); ++i)
-        if (!done[i] && generated(conds, vars[i].name, bound)) pick = i;
-      for (size_t i = 0; i < vars.size() && pick == vars.size(); ++i)
-        if (!done[i]) pick = i;
-      done[pick] = 1;
-      bound.insert(vars[pick].name);
-      order.push_back(vars[pick]);
-    }
-    return order;
   }
 
   // Binds `vars` with SELECTs whose conditions hold the conjuncts bound at that point;
@@ -1599,7 +1025,7 @@ class Translator {
   void bindings(const std::vector<Cond>& conds, const std::vector<Var>& declared,
                 const std::set<std::string>& used, Scope& scope, ast::Block& pre,
                 std::vector<ast::Binding>& out, SourceLoc loc) {
-    std::vector<Var> vars = orderBindings_ ? bindingOrder(conds, declared, scope) : declared;
+    std::vector<Var> vars = opt_.orderBindings ? order_.order(conds, declared, scope) : declared;
     std::vector<std::vector<const Cond*>> at(vars.size() + 1);
     for (const Cond& c : conds) {
       size_t pos = 0;
@@ -1615,7 +1041,7 @@ class Translator {
       b.var = vars[i].name;
       b.typeName = typeRef(vars[i].type, loc);
       scope.push_back(vars[i]);
-      const Cond* inverse = reverseIndex_ ? inverseGenerator(at[i + 1], vars[i].name) : nullptr;
+      const Cond* inverse = opt_.reverseIndex ? index_.generator(at[i + 1], vars[i].name) : nullptr;
       for (const Cond* c : at[i + 1])
         b.condition.push_back(c == inverse ? translateInverse(*c, scope) : translate(*c, scope));
       // A parameter nothing mentions only needs to exist: its first candidate will do.
@@ -1663,10 +1089,10 @@ class Translator {
       return;
     }
     std::string taskName(s.head(head));
-    auto ti = tasks_.find(taskName);
-    if (ti == tasks_.end()) {
+    auto ti = decl_.tasks.find(taskName);
+    if (ti == decl_.tasks.end()) {
       sink_.error(s.loc(head),
-                  actionSigs_.count(taskName)
+                  decl_.actionSigs.count(taskName)
                       ? quoted(taskName) + " is an action: a method decomposes an abstract task"
                       : "unknown task " + quoted(taskName) + " (declare it with (:task ...))");
       return;
@@ -1750,13 +1176,10 @@ class Translator {
 
   // The methods' conditions (with the pullup), bindings and declarations, in file order.
   void finishMethods() {
-    if (pullup_) {
-      computeTaskWrites();
-      computeEntryConditions();
-    }
+    if (opt_.pullup) pullup_.prepare(pending_);
     for (auto& pm : pending_) {
       std::vector<Cond> conds =
-          pullup_ && pm.total ? pulledConditions(pm.dd.tasks, pm.own, pm.body) : pm.own;
+          opt_.pullup && pm.total ? pullup_.conditions(pm.dd.tasks, pm.own, pm.body) : pm.own;
       bindings(conds, pm.extra, pm.used, pm.scope, pm.dd.preconditions, pm.dd.bindings, pm.loc);
       pm.md.decompositions.push_back(std::move(pm.dd));
       methodTasks_.insert(pm.task);
@@ -1788,27 +1211,27 @@ class Translator {
   void placeholderMethods() {
     std::set<std::string> narrowed;
     for (const auto& md : out_.program.methods) {
-      const Signature& sig = tasks_[md.name];
+      const Signature& sig = decl_.tasks[md.name];
       for (size_t i = 0; i < md.params.size() && i < sig.params.size(); ++i) {
         std::string taskType = sig.params[i].type.empty() ? "object" : sig.params[i].type;
-        if (!isSubtype(taskType, hddlType(md.params[i].typeName))) narrowed.insert(md.name);
+        if (!decl_.isSubtype(taskType, hddlType(md.params[i].typeName))) narrowed.insert(md.name);
       }
     }
     std::vector<ast::MethodDecl> methods;
     std::set<std::string> placed;
     for (auto& md : out_.program.methods) {
       if (narrowed.count(md.name) && placed.insert(md.name).second)
-        methods.push_back(placeholder(tasks_[md.name]));
+        methods.push_back(placeholder(decl_.tasks[md.name]));
       methods.push_back(std::move(md));
     }
-    for (const auto& name : taskOrder_)
-      if (!methodTasks_.count(name)) methods.push_back(placeholder(tasks_[name]));
+    for (const auto& name : decl_.taskOrder)
+      if (!methodTasks_.count(name)) methods.push_back(placeholder(decl_.tasks[name]));
     out_.program.methods = std::move(methods);
   }
 
   // The HDDL name of an internal type name.
   std::string hddlType(const std::string& internal) const {
-    for (const auto& t : types_)
+    for (const auto& t : decl_.types)
       if (t.internal == internal) return t.name;
     return internal;
   }
@@ -1864,7 +1287,7 @@ class Translator {
         taskNetwork(s, subs, ordering, ordered, all, dd.tasks, "the initial task network", loc);
     std::vector<Cond> condList;
     for (uint32_t c : conds) condList.push_back(ownCondition(s, c));
-    if (pullup_ && total) condList = pulledConditions(dd.tasks, condList, all);
+    if (opt_.pullup && total) condList = pullup_.conditions(dd.tasks, condList, all);
     Scope scope;
     bindings(condList, all, used, scope, dd.preconditions, dd.bindings, loc);
     md.decompositions.push_back(std::move(dd));
@@ -1873,12 +1296,12 @@ class Translator {
   }
 
   int64_t entityId(std::string_view name) const {
-    auto it = entityIndex_.find(name);
-    return it == entityIndex_.end() ? -1 : static_cast<int64_t>(it->second);
+    auto it = decl_.entityIndex.find(name);
+    return it == decl_.entityIndex.end() ? -1 : static_cast<int64_t>(it->second);
   }
 
   void init(const SExprs& s, uint32_t n) {
-    const double radix = static_cast<double>(entities_.size());
+    const double radix = static_cast<double>(decl_.entities.size());
     for (uint32_t i = 1; i < s.size(n); ++i) {
       uint32_t f = s.child(n, i);
       SourceLoc loc = s.loc(f);
@@ -1916,8 +1339,8 @@ class Translator {
           ok = false;
           continue;
         }
-        if (!isSubtype(entities_[id].type, p->argTypes[a - 1])) {
-          sink_.error(s.loc(arg), quoted(name) + " has type " + quoted(entities_[id].type) +
+        if (!decl_.isSubtype(decl_.entities[id].type, p->argTypes[a - 1])) {
+          sink_.error(s.loc(arg), quoted(name) + " has type " + quoted(decl_.entities[id].type) +
                                       ", predicate " + quoted(p->name) + " expects " +
                                       quoted(p->argTypes[a - 1]));
           ok = false;
@@ -1929,21 +1352,12 @@ class Translator {
       fact.loc = loc;
       fact.attr = p->name;
       size_t k = ids.size();
-      fact.entity = k == 0 ? kWorld : entities_[ids[0]].name;
+      fact.entity = k == 0 ? kWorld : decl_.entities[ids[0]].name;
       if (k <= 1) {
         fact.value = boolExpr(true, loc);
       } else if (k == 2) {
         fact.add = true;
-        fact.value = nameExpr(entities_[ids[1]].name, loc);
-        if (inverse_.count(p->name)) {
-          ast::FactAssign mirror;
-          mirror.loc = loc;
-          mirror.attr = kInversePrefix + p->name;
-          mirror.entity = entities_[ids[1]].name;
-          mirror.add = true;
-          mirror.value = nameExpr(entities_[ids[0]].name, loc);
-          out_.program.facts.push_back(std::move(mirror));
-        }
+        fact.value = nameExpr(decl_.entities[ids[1]].name, loc);
       } else {
         fact.add = true;
         double packed = 0;
@@ -1974,26 +1388,26 @@ class Translator {
   void emitDeclarations() {
     ast::Program& p = out_.program;
     p.types.push_back({{}, kWorldType, ""});
-    for (const auto& t : types_) {
+    for (const auto& t : decl_.types) {
       std::string parent;
       if (!t.parent.empty()) {
-        auto it = typeIndex_.find(t.parent);
-        parent = it == typeIndex_.end() ? t.parent : types_[it->second].internal;
+        auto it = decl_.typeIndex.find(t.parent);
+        parent = it == decl_.typeIndex.end() ? t.parent : decl_.types[it->second].internal;
       }
       p.types.push_back({t.loc, t.internal, parent});
     }
-    for (const auto& e : entities_) {
-      auto it = typeIndex_.find(e.type);
-      if (it == typeIndex_.end() && e.type != kWorldType) {
+    for (const auto& e : decl_.entities) {
+      auto it = decl_.typeIndex.find(e.type);
+      if (it == decl_.typeIndex.end() && e.type != kWorldType) {
         sink_.error(e.loc, "unknown type " + quoted(e.type) + " for " + quoted(e.name));
         continue;
       }
       p.entities.push_back(
-          {e.loc, e.name, e.type == kWorldType ? kWorldType : types_[it->second].internal});
+          {e.loc, e.name, e.type == kWorldType ? kWorldType : decl_.types[it->second].internal});
     }
     // The packing radix is the entity count; k-ary predicates need radix^(k-1) < 2^53.
-    const double radix = static_cast<double>(entities_.size());
-    for (const auto& pr : preds_) {
+    const double radix = static_cast<double>(decl_.entities.size());
+    for (const auto& pr : decl_.preds) {
       ast::AttrDecl a;
       a.loc = pr.loc;
       a.name = pr.name;
@@ -2007,49 +1421,24 @@ class Translator {
         for (size_t i = 1; i < k; ++i) range *= radix;
         if (range > 9007199254740992.0)
           sink_.error(pr.loc, "predicate " + quoted(pr.name) + " has too many arguments for " +
-                                  std::to_string(entities_.size()) +
+                                  std::to_string(decl_.entities.size()) +
                                   " objects (its tuples do not fit 53 bits)");
       }
       p.attributes.push_back(std::move(a));
     }
-    for (const auto& pr : preds_) {
-      if (!inverse_.count(pr.name)) continue;
-      ast::AttrDecl a;
-      a.loc = pr.loc;
-      a.name = kInversePrefix + pr.name;
-      a.isStatic = !pr.written;
-      a.owner = typeRef(pr.argTypes[1], pr.loc);
-      a.isSet = true;
-      a.derived = true;
-      a.typeName = typeRef(pr.argTypes[0], pr.loc);
-      p.attributes.push_back(std::move(a));
-    }
+    index_.declareAttributes(p.attributes);
   }
 
   HddlTranslation& out_;
   DiagnosticSink& sink_;
   const HddlOptions& opt_;
-  bool pullup_ = true, orderBindings_ = true, reverseIndex_ = true;
-  // The binary predicates a binding reads through their reverse index `__inv_p`.
-  std::set<std::string> inverse_;
-  const SExprs* domain_ = nullptr;
+  Declarations decl_;
+  Pullup pullup_;
+  BindingOrder order_;
+  ReverseIndex index_;
   // The renaming of the pulled-up condition being translated (null: none).
   const std::unordered_map<std::string, std::string>* rename_ = nullptr;
-  std::unordered_map<std::string, ActionInfo> actionInfo_;
   std::vector<PendingMethod> pending_;
-  // Per compound task: what any of its decompositions may write, and its entry conditions.
-  std::unordered_map<std::string, std::vector<WritePattern>> taskWrites_;
-  std::unordered_map<std::string, std::vector<Cond>> entryConditions_;
-
-  std::vector<TypeRec> types_;
-  NameMap<uint32_t> typeIndex_;
-  std::vector<PredRec> preds_;
-  NameMap<uint32_t> predIndex_;
-  std::unordered_map<std::string, Signature> tasks_;
-  std::vector<std::string> taskOrder_;
-  std::unordered_map<std::string, Signature> actionSigs_;
-  std::vector<EntityRec> entities_;
-  NameMap<uint32_t> entityIndex_;
   std::vector<uint32_t> actions_, methods_;
   std::set<std::string> methodTasks_;
   std::set<std::string> unknownTypes_;  // reported once each
@@ -2057,103 +1446,15 @@ class Translator {
   uint32_t htn_ = kNone, init_ = kNone, goal_ = kNone;
 };
 
-// `__pack(x2, ..., xk)`: the arguments' entity ids as one integer, mixed radix over the entity
-// count (the translator packs `:init` facts the same way).
-class PackFunction : public ExternalFunction {
- public:
-  BaseKind resultKind() const override { return BaseKind::Int; }
-  FunctionResult call(const FunctionCall& c) const override {
-    const auto radix = static_cast<int64_t>(c.model.entities.size());
-    int64_t v = 0;
-    FunctionResult r;
-    for (Value a : c.args) {
-      if (a == kNull) {
-        r.number = -1;
-        return r;
-      }
-      v = v * radix + a;
-    }
-    r.number = static_cast<double>(v);
-    return r;
-  }
-};
-
 }  // namespace
 
-HddlTranslation translateHddl(const HddlInput& input, const HddlOptions& options) {
-  HddlTranslation out;
-  uint32_t domainFile = out.sources.add(input.domainName, input.domainText);
-  uint32_t problemFile = out.sources.add(input.problemName, input.problemText);
-  DiagnosticSink sink(&out.sources);
-  SExprs dom, prob;
-  bool okDomain = lexSexprs(out.sources.texts[domainFile], domainFile, dom, sink);
-  bool okProblem = lexSexprs(out.sources.texts[problemFile], problemFile, prob, sink);
-  sink.throwIfErrors();
-  (void)okDomain;
-  (void)okProblem;
+void translate(const SExprs& domain, const SExprs& problem, const HddlOptions& options,
+               HddlTranslation& out, DiagnosticSink& sink) {
   Translator t(out, sink, options);
-  t.readDomain(dom);
-  t.readProblem(prob);
+  t.readDomain(domain);
+  t.readProblem(problem);
   sink.throwIfErrors();
-  t.build(dom, prob);
-  sink.throwIfErrors();
-  for (const auto& d : sink.all())
-    if (d.severity == Severity::Warning) out.warnings.push_back(d);
-  return out;
+  t.build(domain, problem);
 }
 
-HddlProblem compileHddl(const HddlInput& input, const FunctionRegistry& registry,
-                        const HddlOptions& options) {
-  HddlTranslation t = translateHddl(input, options);
-  FunctionRegistry withPack = registry;
-  withPack.add(kPack, std::make_shared<PackFunction>());
-  HddlProblem out;
-  out.domainName = t.domainName;
-  out.problemName = t.problemName;
-  out.warnings = t.warnings;
-  out.model = compileProgram(std::move(t.program), std::move(t.sources), withPack);
-  const Model& m = *out.model;
-  for (const auto& w : m.warnings) out.warnings.push_back(w);
-  DiagnosticSink sink(&m.sources);
-  for (const auto& g : t.goal) {
-    GoalTask task;
-    uint32_t action = m.findAction(g.name);
-    uint32_t compound = m.findCompound(g.name, static_cast<uint32_t>(g.args.size()));
-    if (action != kNone) {
-      task.primitive = true;
-      task.id = action;
-    } else if (compound != kNone) {
-      task.id = compound;
-    } else {
-      sink.error(g.loc, "unknown task " + quoted(g.name));
-      continue;
-    }
-    task.text = g.name + "(";
-    for (size_t i = 0; i < g.args.size(); ++i) {
-      EntityId e = m.findEntity(g.args[i]);
-      if (e == kNone) sink.error(g.loc, "unknown object " + quoted(g.args[i]));
-      task.args.push_back(e == kNone ? kNull : static_cast<Value>(e));
-      task.text += (i ? ", " : "") + g.args[i];
-    }
-    task.text += ")";
-    out.goal.push_back(std::move(task));
-  }
-  sink.throwIfErrors();
-  return out;
-}
-
-void applyHddlSearchDefaults(SearchOptions& options) {
-  options.mode = SearchMode::First;
-  options.loopCheck = true;
-  options.pruneRepeatedAncestors = true;
-  options.failureCacheEntries = 1u << 22;
-  options.indexedBindings = true;
-  // Restarts stay off (restartNodes 0): measured on the IPC set, they cost more than they gain.
-  options.deferBindings = true;
-  options.pruneUnreachableGoal = true;
-  options.pruneFailedTasks = true;
-  // Towers' plans nest one tail call per move (pfile_18: 262143 moves).
-  options.tailCallsNest = false;
-}
-
-}  // namespace hatp
+}  // namespace hatp::hddl
