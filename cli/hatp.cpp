@@ -599,6 +599,17 @@ int main(int argc, char** argv) {
               << " types, " << m.entities.size() << " entities, " << m.actions.size()
               << " actions, " << m.methods.size() << " methods, " << problem.warnings.size()
               << " warnings)\n";
+    hatp::HddlOptions transforms;
+    hatp::setHddlTransforms(transforms, checkLoad.transforms);
+    const hatp::HddlTransformStats& st = problem.stats;
+    std::cout << "transformations " << hatp::hddlTransformsText(transforms) << ": pullup "
+              << st.pullup.literals << " literals in " << st.pullup.methods << " methods ("
+              << st.pullup.entryConditions << " entry conditions, " << st.pullup.rounds
+              << " rounds); binding order " << st.bindingOrder.moved
+              << " variables moved; reverse index " << st.reverseIndex.predicates
+              << " predicates, " << st.reverseIndex.conjuncts << " conjuncts ("
+              << st.reverseIndex.mirrorEffects << " mirror effects, "
+              << st.reverseIndex.mirrorFacts << " mirror facts)\n";
     return 0;
   }
   if (check->parsed()) {
