@@ -12,6 +12,8 @@ add_library(hatp_planner
   src/hddl/lexer.cpp
   src/hddl/ir.cpp
   src/hddl/translator.cpp
+  src/hddl/formulas.cpp
+  src/hddl/methods.cpp
   src/hddl/pullup.cpp
   src/hddl/binding_order.cpp
   src/hddl/reverse_index.cpp
