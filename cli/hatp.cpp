@@ -606,10 +606,9 @@ int main(int argc, char** argv) {
               << st.pullup.literals << " literals in " << st.pullup.methods << " methods ("
               << st.pullup.entryConditions << " entry conditions, " << st.pullup.rounds
               << " rounds); binding order " << st.bindingOrder.moved
-              << " variables moved; reverse index " << st.reverseIndex.predicates
-              << " predicates, " << st.reverseIndex.conjuncts << " conjuncts ("
-              << st.reverseIndex.mirrorEffects << " mirror effects, "
-              << st.reverseIndex.mirrorFacts << " mirror facts)\n";
+              << " variables moved; reverse index " << st.reverseIndex.predicates << " predicates, "
+              << st.reverseIndex.conjuncts << " conjuncts (" << st.reverseIndex.mirrorEffects
+              << " mirror effects, " << st.reverseIndex.mirrorFacts << " mirror facts)\n";
     return 0;
   }
   if (check->parsed()) {
