@@ -10,12 +10,10 @@
 
 namespace hatp::hddltest {
 
-// Every compile-time transformation on, or every one off.
+// Every compile-time transformation on, or every one off (as `--transform all|none`).
 inline HddlOptions transforms(bool on) {
   HddlOptions o;
-  o.pullup = on;
-  o.orderBindings = on;
-  o.reverseIndex = on;
+  setHddlTransforms(o, on ? "all" : "none");
   return o;
 }
 
