@@ -64,6 +64,8 @@ struct Config {
   uint32_t depthLimit = 100000;
   int64_t restartNodes = -1;  // -1: the HDDL default
   uint64_t nodeLimit = 0;     // 0: none
+  std::string planDir;        // when set, each plan's IPC text is written there
+  hatp::HddlOptions hddl;     // the compile-time transformations (--transform)
 };
 
 std::string readFile(const fs::path& p) {
@@ -107,6 +109,14 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
 
 // ------------------------------------------------------------------ the child
 
+// `DIR/domain-folder/problem.plan`, so that two runs' plans compare with `diff -r`.
+void writePlan(const fs::path& dir, const Problem& p, const std::string& ipc) {
+  fs::path folder = dir / p.problemFile.parent_path().filename();
+  std::error_code ec;
+  fs::create_directories(folder, ec);
+  std::ofstream(folder / (p.problemFile.stem().string() + ".plan"), std::ios::binary) << ipc;
+}
+
 // Runs one problem and writes one line to `fd`:
 // "status\tms\tsearch_ms\tverify_ms\tactions\tnodes\tcounters\tmessage".
 [[noreturn]] void child(const Problem& p, const Config& c, int fd) {
@@ -141,7 +151,7 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
     in.domainText = readFile(p.domainFile);
     in.problemName = p.problemFile.string();
     in.problemText = readFile(p.problemFile);
-    hatp::HddlProblem problem = hatp::compileHddl(in);
+    hatp::HddlProblem problem = hatp::compileHddl(in, hatp::FunctionRegistry(), c.hddl);
     hatp::State state(*problem.model);
     hatp::SearchOptions o;
     hatp::applyHddlSearchDefaults(o);
@@ -168,6 +178,7 @@ std::vector<Problem> listProblems(const fs::path& root, const std::vector<std::s
       // The plan as the community reads it, checked by the project's verifier.
       std::string ipc = hatp::planToIpc(*problem.model, *r.plan);
       plannerMs = cpuMs() - cpuStart;
+      if (!c.planDir.empty()) writePlan(c.planDir, p, ipc);
       // Verifying is not planning (the IPC verifies plans apart): the plan counts if it was
       // written within the limit; the verifier gets the rest of the hard limit.
       rlimit verifyLimit{verifyCpu, verifyCpu};
@@ -266,29 +277,34 @@ Outcome finish(Running& r, int waitStatus, bool killed, double wallMs, long peak
 // The child runs as a fresh process (this program again), so that nothing of the parent's
 // memory is copied on write into its measured time.
 std::vector<std::string> childArgs(const Problem& p, const Config& c) {
-  return {"--child-domain",
-          p.domainFile.string(),
-          "--child-problem",
-          p.problemFile.string(),
-          "--limit-ms",
-          std::to_string(c.limitMs),
-          "--memory-mb",
-          std::to_string(c.memoryMb),
-          "--failure-cache",
-          std::to_string(c.failureCache),
-          "--depth-limit",
-          std::to_string(c.depthLimit),
-          c.loopCheck ? "--loop-check=1" : "--loop-check=0",
-          c.ancestors ? "--ancestor-pruning=1" : "--ancestor-pruning=0",
-          c.indexedBindings ? "--indexed-bindings=1" : "--indexed-bindings=0",
-          c.deferBindings ? "--defer-bindings=1" : "--defer-bindings=0",
-          c.goalPrune ? "--goal-prune=1" : "--goal-prune=0",
-          c.failedTasks ? "--failed-tasks=1" : "--failed-tasks=0",
-          c.tailCallsNest ? "--tail-calls-nest=1" : "--tail-calls-nest=0",
-          "--restart-nodes",
-          std::to_string(c.restartNodes),
-          "--node-limit",
-          std::to_string(c.nodeLimit)};
+  std::vector<std::string> args = {
+      "--child-domain",
+      p.domainFile.string(),
+      "--child-problem",
+      p.problemFile.string(),
+      "--limit-ms",
+      std::to_string(c.limitMs),
+      "--memory-mb",
+      std::to_string(c.memoryMb),
+      "--failure-cache",
+      std::to_string(c.failureCache),
+      "--depth-limit",
+      std::to_string(c.depthLimit),
+      c.loopCheck ? "--loop-check=1" : "--loop-check=0",
+      c.ancestors ? "--ancestor-pruning=1" : "--ancestor-pruning=0",
+      c.indexedBindings ? "--indexed-bindings=1" : "--indexed-bindings=0",
+      c.deferBindings ? "--defer-bindings=1" : "--defer-bindings=0",
+      c.goalPrune ? "--goal-prune=1" : "--goal-prune=0",
+      c.failedTasks ? "--failed-tasks=1" : "--failed-tasks=0",
+      c.tailCallsNest ? "--tail-calls-nest=1" : "--tail-calls-nest=0",
+      "--restart-nodes",
+      std::to_string(c.restartNodes),
+      "--node-limit",
+      std::to_string(c.nodeLimit),
+      "--transform",
+      hatp::hddlTransformsText(c.hddl)};
+  if (!c.planDir.empty()) args.insert(args.end(), {"--plan-dir", c.planDir});
+  return args;
 }
 
 std::vector<Outcome> runAll(const std::vector<Problem>& problems, const Config& c, int jobs,
@@ -421,6 +437,8 @@ int main(int argc, char** argv) {
   app.add_option("--restart-nodes", c.restartNodes,
                  "first restart round's node budget (0: no restarts; default: the HDDL default)");
   app.add_option("--node-limit", c.nodeLimit, "stop each search after this many nodes (profiling)");
+  app.add_option("--plan-dir", c.planDir,
+                 "write each plan (IPC text) to DIR/domain/problem.plan, to compare runs");
   std::string onlyUnsolved;
   app.add_option("--only-unsolved", onlyUnsolved,
                  "only the problems this earlier CSV (--csv) does not mark solved");
@@ -433,9 +451,9 @@ int main(int argc, char** argv) {
   app.add_flag("--no-goal-prune", noGoalPrune,
                "do not prune tasks after which the state goal cannot hold");
   std::string transforms;
-  app.add_option("--transforms", transforms,
-                 "HDDL compile-time transformations: off, no-pullup, no-order-bindings (sets "
-                 "HATP_HDDL_TRANSFORMS for the children; default: all on)");
+  app.add_option("--transform,--transforms", transforms,
+                 "HDDL compile-time transformations: all (the default), none, a comma list of "
+                 "pullup, order-bindings, reverse-index (only those) or no-NAME (all but those)");
   bool noFailedTasks = false;
   app.add_flag("--no-failed-tasks", noFailedTasks,
                "do not remember tasks that failed before completing (pruneFailedTasks)");
@@ -446,6 +464,10 @@ int main(int argc, char** argv) {
   bool requireSolved = false;
   app.add_flag("--require-solved", requireSolved, "exit 1 unless every problem is solved (tests)");
   CLI11_PARSE(app, argc, argv);
+  if (std::string error = hatp::setHddlTransforms(c.hddl, transforms); !error.empty()) {
+    std::cerr << "hatp_ipc_bench: --transform: " << error << "\n";
+    return 2;
+  }
   if (!childDomain.empty()) child({"", childDomain, childProblem}, c, 1);
   if (noLoop) c.loopCheck = false;
   if (noAncestors) c.ancestors = false;
@@ -453,7 +475,6 @@ int main(int argc, char** argv) {
   if (noDefer) c.deferBindings = false;
   if (noGoalPrune) c.goalPrune = false;
   if (noFailedTasks) c.failedTasks = false;
-  if (!transforms.empty()) setenv("HATP_HDDL_TRANSFORMS", transforms.c_str(), 1);
   if (tailNest) c.tailCallsNest = true;
   if (!fs::is_directory(root)) {
     std::cerr << "hatp_ipc_bench: no benchmark folder '" << root << "' (use --root)\n";
@@ -541,13 +562,13 @@ int main(int argc, char** argv) {
   std::printf(
       "limit %lld ms, memory %lld MB, %d jobs; loop check %s, ancestor pruning %s, "
       "failure cache %u, indexed bindings %s, deferred bindings %s, goal prune %s, failed-task "
-      "prune "
-      "%s, restart nodes %s\n\n",
+      "prune %s, restart nodes %s; HDDL transformations %s\n\n",
       static_cast<long long>(c.limitMs), static_cast<long long>(c.memoryMb), jobs,
       c.loopCheck ? "on" : "off", c.ancestors ? "on" : "off", c.failureCache,
       c.indexedBindings ? "on" : "off", c.deferBindings ? "on" : "off", c.goalPrune ? "on" : "off",
       c.failedTasks ? "on" : "off",
-      c.restartNodes < 0 ? "default" : std::to_string(c.restartNodes).c_str());
+      c.restartNodes < 0 ? "default" : std::to_string(c.restartNodes).c_str(),
+      hatp::hddlTransformsText(c.hddl).c_str());
   std::printf(
       "| domain | problems | solved | failed | timed out | median ms (solved) | agile score |\n");
   std::printf("|:--|--:|--:|--:|--:|--:|--:|\n");

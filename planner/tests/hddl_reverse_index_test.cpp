@@ -136,11 +136,22 @@ TEST(HddlReverseIndex, BindingsReadTheReverseIndexKeptInStepByInitAndMirrorEffec
   EXPECT_EQ(effects(t, "to-table"), "-on ?x ?y -__inv_on ?y ?x +on ?x table +__inv_on table ?x");
   EXPECT_EQ(effects(t, "stack-marked"),
             "-on ?z table -__inv_on table ?z +on ?z ?y +__inv_on ?y ?z");
+  // The pass's counters: two indexed predicates, the four mirror effects above, a mirror per
+  // fact of `on` and `fits`; the compiled problem carries them too.
+  const HddlReverseIndexStats& stats = t.stats.reverseIndex;
+  EXPECT_EQ(stats.predicates, 2u);
+  EXPECT_GE(stats.conjuncts, 2u);
+  EXPECT_EQ(stats.mirrorEffects, 4u);
+  EXPECT_EQ(stats.mirrorFacts, facts(t, "on") + facts(t, "fits"));
+  EXPECT_EQ(compileHddl(input(kStack, kStackProblem)).stats.reverseIndex.mirrorFacts,
+            stats.mirrorFacts);
 
   auto plain = translateHddl(input(kStack, kStackProblem), reverseIndex(false));
   EXPECT_EQ(texts(binding(plain, "m-unstack", "?x").condition), "(on ?x ?b)");
   EXPECT_EQ(attribute(plain, "__inv_on"), nullptr);
   EXPECT_EQ(effects(plain, "to-table"), "-on ?x ?y +on ?x table");
+  EXPECT_EQ(plain.stats.reverseIndex.predicates, 0u);
+  EXPECT_EQ(plain.stats.reverseIndex.mirrorEffects, 0u);
 }
 
 TEST(HddlReverseIndex, SamePlanAsWithoutTheTransformationsAndValid) {
@@ -175,18 +186,28 @@ TEST(HddlReverseIndex, SamePlanAsWithoutTheTransformationsAndValid) {
               linkAttributeText(*noIndex.model, tc.links[i]));
 }
 
-TEST(HddlReverseIndex, TheEnvironmentTurnsItOff) {
+TEST(HddlReverseIndex, TheTransformListTurnsItOff) {
+  HddlOptions o;
+  ASSERT_EQ(setHddlTransforms(o, "no-reverse-index"), "");
+  auto t = translateHddl(input(kStack, kStackProblem), o);
+  EXPECT_EQ(texts(binding(t, "m-unstack", "?x").condition), "(on ?x ?b)");
+  EXPECT_EQ(attribute(t, "__inv_on"), nullptr);
+}
+
+// The library reads no environment variable: the variable that once turned the
+// transformations off changes nothing.
+TEST(HddlReverseIndex, TheEnvironmentChangesNothing) {
   const char* old = std::getenv("HATP_HDDL_TRANSFORMS");
   std::optional<std::string> saved;
   if (old) saved = old;
-  setenv("HATP_HDDL_TRANSFORMS", "no-reverse-index", 1);
+  setenv("HATP_HDDL_TRANSFORMS", "off", 1);
   auto t = translateHddl(input(kStack, kStackProblem));
   if (saved)
     setenv("HATP_HDDL_TRANSFORMS", saved->c_str(), 1);
   else
     unsetenv("HATP_HDDL_TRANSFORMS");
-  EXPECT_EQ(texts(binding(t, "m-unstack", "?x").condition), "(on ?x ?b)");
-  EXPECT_EQ(attribute(t, "__inv_on"), nullptr);
+  EXPECT_EQ(texts(binding(t, "m-unstack", "?x").condition), "(__inv_on ?b ?x)");
+  EXPECT_NE(attribute(t, "__inv_on"), nullptr);
 }
 
 }  // namespace

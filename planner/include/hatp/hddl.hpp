@@ -18,6 +18,7 @@
 // - the problem's `:htn` is the goal (a hidden `__top` task when it has parameters or
 //   constraints), and a state `:goal` is checked by a final hidden action `__goal`.
 // Names starting with `__` are reserved and never appear in IPC output.
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -43,10 +44,8 @@ struct HddlOptions {
   // subtasks are not totally ordered; when true, they are kept as HATP partial orders.
   bool allowPartialOrder = false;
   // Compile-time method transformations (docs/planner.md, "Search techniques"); each keeps the
-  // plans valid and can be turned off to measure it. The environment variable
-  // HATP_HDDL_TRANSFORMS=off (or a comma list of no-pullup, no-order-bindings,
-  // no-reverse-index) turns them off in every caller, for measurements with programs that use
-  // the defaults.
+  // plans valid and can be turned off to measure it (`hatp plan --hddl ... --transform LIST`,
+  // `hatp_ipc_bench --transform LIST`; setHddlTransforms below).
   // - pullup: a method also checks the preconditions of its leading actions (those no earlier
   //   subtask can change; conjuncts over static predicates and equalities of any action of the
   //   body), so that its free variables are bound against the state when the method is tried;
@@ -60,6 +59,37 @@ struct HddlOptions {
   //   so the indexed bindings take ?x's candidates from A's set (or from the set of a
   //   `(q B ?x)` of the same SELECT when that one is smaller) instead of scanning ?x's type.
   bool reverseIndex = true;
+};
+
+// Sets the transformations from a comma list, as the CLI's and the benchmark's `--transform`
+// take it: `all` (the default), `none` (or `off`), transformation names (`pullup`,
+// `order-bindings`, `reverse-index`: only those on) and `no-NAME` (all but that one), applied
+// in order. Returns "" or, leaving `options` as they were, an error naming the unknown item.
+std::string setHddlTransforms(HddlOptions& options, std::string_view list);
+
+// The transformations on, as setHddlTransforms reads them back: `all`, `none` or a list.
+std::string hddlTransformsText(const HddlOptions& options);
+
+// What each compile-time transformation did (all zero when it is off; HddlOptions).
+struct HddlPullupStats {
+  uint32_t methods = 0;          // methods (and the hidden `__top`) given pulled-up literals
+  uint32_t literals = 0;         // literals pulled up, over all of them
+  uint32_t entryConditions = 0;  // entry conditions, over all compound tasks
+  uint32_t rounds = 0;           // rounds of the entry-condition fixpoint
+};
+struct HddlBindingOrderStats {
+  uint32_t moved = 0;  // variables bound before a variable declared ahead of them
+};
+struct HddlReverseIndexStats {
+  uint32_t predicates = 0;     // predicates given a reverse index `__inv_p`
+  uint32_t conjuncts = 0;      // binding conjuncts read through one
+  uint32_t mirrorEffects = 0;  // action effects added to keep the indexes in step
+  uint32_t mirrorFacts = 0;    // :init facts added
+};
+struct HddlTransformStats {
+  HddlPullupStats pullup;
+  HddlBindingOrderStats bindingOrder;
+  HddlReverseIndexStats reverseIndex;
 };
 
 // A goal task as names: the task (or action) and its arguments' entity names.
@@ -76,6 +106,7 @@ struct HddlTranslation {
   std::vector<HddlGoalTask> goal;
   std::string domainName, problemName;  // as declared in `(define (domain ...))`
   std::vector<Diagnostic> warnings;
+  HddlTransformStats stats;
 };
 
 // Parses both files and translates them. Throws DiagnosticError with every error found, each
@@ -87,6 +118,7 @@ struct HddlProblem {
   Goal goal;
   std::string domainName, problemName;
   std::vector<Diagnostic> warnings;  // the translator's and the compiler's
+  HddlTransformStats stats;
 };
 
 // translateHddl, then compileProgram with `registry` plus the built-in `__pack`.
