@@ -580,7 +580,13 @@ int main(int argc, char** argv) {
   exportCmd->add_option("--out-domain", exportOpts.outDomain, "domain file (default: stdout)");
   exportCmd->add_option("--out-problem", exportOpts.outProblem, "problem file (default: stdout)");
 
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // --help is a "parse error" that exits 0; every other one is a usage error: exit code 2,
+    // whatever number CLI11 gives it (README, "Exit codes").
+    return app.exit(e) == 0 ? 0 : 2;
+  }
   if (exportCmd->parsed()) return runExport(exportLoad, exportOpts);
 
   for (const auto* o : {&checkLoad, &planLoad})

@@ -75,6 +75,14 @@ sed 's/-> go-step/-> go-there/' "$TMP/tour.ipc" > "$TMP/tour-bad.ipc"
 "$HATP" verify --hddl "$HD" "$HP" --plan "$TMP/tour-bad.ipc" > "$TMP/tour-bad.verify"; check "verify --hddl rejects a wrong method" 1 $?
 contains "verify --hddl says why" "$TMP/tour-bad.verify" "invalid:"
 
+# --transform: the HDDL transformations named on the command line (the library reads no
+# environment variable); an unknown name is a usage error.
+"$HATP" check --hddl "$HD" "$HP" --transform none > "$TMP/tnone"; check "check --hddl --transform none" 0 $?
+contains "check --hddl names the transformations" "$TMP/tnone" "transformations none: pullup 0 literals"
+"$HATP" plan --hddl "$HD" "$HP" --transform pulup > "$TMP/tbad" 2>&1; check "unknown transformation refused" 2 $?
+contains "the unknown transformation is named" "$TMP/tbad" "pulup"
+"$HATP" plan --no-such-flag > /dev/null 2>&1; check "an unknown flag is a usage error" 2 $?
+
 # export --hddl: DWR as HDDL, planned (same cost as the HATP original, 21) and verified.
 "$HATP" export --hddl "$D" -s "$P" -g 'Transport(C1,P21); Transport(C2,P22)' \
   --out-domain "$TMP/dwr-domain.hddl" --out-problem "$TMP/dwr-problem.hddl"; check "export --hddl DWR" 0 $?
