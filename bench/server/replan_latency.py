@@ -2,7 +2,7 @@
 """Time from an invalidating update to the `replanned` event (standard library only).
 
 Usage: replan_latency.py --port PORT --session ID [--fresh --state FILE] [--trials 200]
-                         [--warmup 5] [--token TOKEN]
+                         [--warmup 5] [--token TOKEN] [--execute]
 
 The session must be a DWR session (examples/dwr) whose robot R1 stands at L1. With --fresh, a
 new session of the same domain is created from FILE (examples/dwr/problem.hatp) and used
@@ -16,7 +16,10 @@ for the `replanned` event that replaces the current plan. Prints one JSON line: 
 milliseconds of update -> replanned, update -> plan_invalidated and of the update's own HTTP
 round trip. If the `replanned` event does not come (hatpd can lose it: see README.md), the
 arrival of the replacement plan's `plan_found` event, which the server publishes just before,
-counts instead, and `replanned_missing` says how often that happened."""
+counts instead, and `replanned_missing` says how often that happened. With --execute the plan
+is requested in execute mode and each trial also waits for the first `dispatch` event of the
+new version (its `execution` event or a `dispatch`, whichever comes first: update -> dispatch,
+what the agents wait for), reported as `dispatch_*`."""
 import argparse
 import http.client
 import json
@@ -115,6 +118,7 @@ def main():
     ap.add_argument("--trials", type=int, default=200)
     ap.add_argument("--warmup", type=int, default=5)
     ap.add_argument("--token")
+    ap.add_argument("--execute", action="store_true")
     args = ap.parse_args()
 
     conn = http.client.HTTPConnection(args.host, args.port, timeout=30)
@@ -143,7 +147,8 @@ def main():
         session = body["id"]
 
     events = Events(args.host, args.port, session, args.token)
-    st, job = call("POST", "/v1/sessions/%s/plans" % session, {"goal": GOAL})
+    route = "execute" if args.execute else "plans"
+    st, job = call("POST", "/v1/sessions/%s/%s" % (session, route), {"goal": GOAL})
     if st != 202:
         sys.exit("replan_latency: plan refused: %s %s" % (st, job))
     st, plan = call("GET", "/v1/plans/%s?wait_ms=10000" % job["id"])
@@ -151,7 +156,7 @@ def main():
         sys.exit("replan_latency: the first plan did not succeed: %s" % plan)
     current = job["id"]
 
-    total, invalidated, round_trip = [], [], []
+    total, invalidated, round_trip, dispatched = [], [], [], []
     missing = 0
     for i in range(args.warmup + args.trials):
         while not events.q.empty():
@@ -164,6 +169,7 @@ def main():
             sys.exit("replan_latency: update refused: %s %s" % (st, res))
         t_inv = t_found = t_rep = None
         new_plan = None
+        executed = {}  # plan -> when the executor first spoke of it (may precede `replanned`)
         while t_rep is None:
             try:
                 t, etype, data = events.q.get(timeout=10 if t_found is None else 0.05)
@@ -171,6 +177,8 @@ def main():
                 if t_found is None:
                     sys.exit("replan_latency: trial %d: no new plan within 10 s" % i)
                 break  # the plan is there but no `replanned` event came: counted as missing
+            if etype in ("dispatch", "execution"):
+                executed.setdefault(data.get("plan"), t)
             if etype == "plan_invalidated" and data.get("plan") == current:
                 t_inv = t
             elif etype == "plan_found" and t_inv is not None and data.get("plan") != current:
@@ -180,8 +188,20 @@ def main():
                 t_found = t_found or t
             elif etype in ("replan_failed", "plan_failed", "plan_cancelled", "__eof__", "closed"):
                 sys.exit("replan_latency: trial %d: %s %s" % (i, etype, data))
+        t_disp = executed.get(new_plan)
+        while args.execute and t_disp is None:
+            try:
+                t, etype, data = events.q.get(timeout=10)
+            except queue.Empty:
+                sys.exit("replan_latency: trial %d: no dispatch of %s within 10 s" % (i, new_plan))
+            # The executor's first word on the new version: its `execution` event (a `dispatch`
+            # to an agent follows only when that agent's work changed).
+            if etype in ("dispatch", "execution") and data.get("plan") == new_plan:
+                t_disp = t
         current = new_plan
         if i >= args.warmup:
+            if t_disp is not None:
+                dispatched.append((t_disp - t0) * 1e3)
             # The replanned event follows plan_found at once (same server call); when it is
             # missing, the time of the replacement's plan_found stands in for it.
             total.append(((t_rep or t_found) - t0) * 1e3)
@@ -192,7 +212,9 @@ def main():
     events.close()
     out = {"session": session, "trials": len(total), "warmup": args.warmup, "replanned_missing": missing}
     for name, vals in (("replanned", total), ("invalidated", invalidated),
-                       ("update_rtt", round_trip)):
+                       ("update_rtt", round_trip), ("dispatch", dispatched)):
+        if not vals:
+            continue
         out[name + "_p50_ms"] = pct(vals, 50)
         out[name + "_p99_ms"] = pct(vals, 99)
         out[name + "_max_ms"] = max(vals) if vals else None
