@@ -168,6 +168,10 @@ static std::shared_ptr<const std::string> sseFrame(const Event& e) {
 uint64_t EventLog::publish(std::string type, json data) {
   std::vector<std::shared_ptr<const std::function<void(const Event&)>>> targets;
   Event ev;
+  // Numbered and delivered under one lock, so every listener receives the events in id order
+  // even when threads publish at once (the executor's and the workers' events crossed; a
+  // client resuming with Last-Event-ID could then skip one). Recursive: a listener may publish.
+  std::lock_guard delivering(deliverMutex_);
   {
     std::lock_guard lock(mutex_);
     if (closed_) return 0;

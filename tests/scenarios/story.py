@@ -51,11 +51,17 @@ def example(*parts):
 class EventStream:
     """A session's server-sent events (type, id, data), read on a thread."""
 
-    def __init__(self, port, session):
+    def __init__(self, port, session, last_event_id=None, keep=None):
+        """`last_event_id`: resume after that event; `keep`: hang up after that many events."""
         self.events = []
         self.lock = threading.Lock()
+        self.keep = keep
+        self.done = threading.Event()
         self.sock = socket.create_connection(("127.0.0.1", port), timeout=60)
-        self.sock.sendall(("GET /v1/sessions/%s/events HTTP/1.1\r\nHost: x\r\n\r\n" % session).encode())
+        head = "GET /v1/sessions/%s/events HTTP/1.1\r\nHost: x\r\n" % session
+        if last_event_id is not None:
+            head += "Last-Event-ID: %d\r\n" % last_event_id
+        self.sock.sendall((head + "\r\n").encode())
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self):
@@ -79,8 +85,13 @@ class EventStream:
                     if kind:
                         with self.lock:
                             self.events.append((kind, ident, data))
+                            if self.keep is not None and len(self.events) >= self.keep:
+                                self.done.set()
+                                return
         except OSError:
             return
+        finally:
+            self.done.set()
 
     def of(self, kind):
         with self.lock:

@@ -71,6 +71,7 @@ class EventLog {
 
  private:
   std::mutex mutex_;
+  std::recursive_mutex deliverMutex_;  // held from numbering to the end of delivery
   size_t keep_;
   uint64_t nextId_ = 1;
   std::deque<Event> events_;
