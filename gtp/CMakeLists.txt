@@ -39,6 +39,7 @@ add_library(hatp_gtp STATIC
   src/ompl_solve.cpp
   src/motion.cpp
   src/manipulation.cpp
+  src/recheck.cpp
 )
 target_include_directories(hatp_gtp PUBLIC include)
 # SYSTEM: no -Wextra noise from the libraries' headers. None of them is in a public header

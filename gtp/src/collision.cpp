@@ -156,8 +156,9 @@ struct CollisionWorld::Impl {
       return impl->selected(self, selfInfo, obj->getUserIndex(), *query);
     }
 
-    btScalar addSingleResult(btManifoldPoint& cp, const btCollisionObjectWrapper* w0, int, int,
-                             const btCollisionObjectWrapper* w1, int, int) override {
+    btScalar addSingleResult(btManifoldPoint& cp, const btCollisionObjectWrapper* w0, int,
+                             int index0, const btCollisionObjectWrapper* w1, int,
+                             int index1) override {
       if (cp.getDistance() >= -tolerance) return 0;
       if (found && !query->allContacts) return 0;
       found = true;
@@ -165,10 +166,12 @@ struct CollisionWorld::Impl {
         BodyId id0 = w0->getCollisionObject()->getUserIndex();
         BodyId id1 = w1->getCollisionObject()->getUserIndex();
         BodyId other = id0 == self ? id1 : id0;
+        // The occupancy compound's child: which voxel (one contact per voxel).
+        const int voxel = other == impl->occupancyBody ? (id0 == self ? index1 : index0) : -1;
         btVector3 p = cp.getPositionWorldOnB();
         // Several manifold points per pair: keep the deepest only.
         for (auto& c : report->contacts) {
-          if (c.a == self && c.b == other) {
+          if (c.a == self && c.b == other && c.voxel == voxel) {
             if (cp.getDistance() < c.distance) {
               c.distance = cp.getDistance();
               c.point = Eigen::Vector3d(p.x(), p.y(), p.z());
@@ -177,7 +180,7 @@ struct CollisionWorld::Impl {
           }
         }
         report->contacts.push_back(
-            {self, other, cp.getDistance(), Eigen::Vector3d(p.x(), p.y(), p.z())});
+            {self, other, cp.getDistance(), Eigen::Vector3d(p.x(), p.y(), p.z()), voxel});
       }
       return 0;
     }
@@ -308,6 +311,24 @@ BodyId CollisionWorld::occupancyBody() const {
 size_t CollisionWorld::occupancyBoxCount() const {
   return impl_->occupancyBoxes;
 }
+std::pair<Eigen::Vector3d, double> CollisionWorld::voxel(int index) const {
+  const auto* compound =
+      static_cast<const btCompoundShape*>(impl_->bodies[size_t(impl_->occupancyBody)].shape.get());
+  if (index < 0 || index >= compound->getNumChildShapes())
+    throw std::out_of_range("collision world: no voxel " + std::to_string(index));
+  const btVector3& c = compound->getChildTransform(index).getOrigin();
+  const auto* box = static_cast<const btBoxShape*>(compound->getChildShape(index));
+  return {Eigen::Vector3d(c.x(), c.y(), c.z()), 2 * double(box->getHalfExtentsWithoutMargin().x())};
+}
+
+Eigen::AlignedBox3d CollisionWorld::bounds(BodyId body) const {
+  const Impl::Body& b = impl_->bodies.at(size_t(body));
+  btVector3 lo, hi;
+  b.shape->getAabb(b.object->getWorldTransform(), lo, hi);
+  return Eigen::AlignedBox3d(Eigen::Vector3d(lo.x(), lo.y(), lo.z()),
+                             Eigen::Vector3d(hi.x(), hi.y(), hi.z()));
+}
+
 double CollisionWorld::lastOccupancyRebuildSeconds() const {
   return impl_->rebuildSeconds;
 }

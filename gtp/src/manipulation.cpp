@@ -103,10 +103,72 @@ class Scratch {
   ~Scratch() { world_.restore(saved_); }
   void reset() { world_.restore(saved_); }
 
- private:
+ protected:
   GeometricWorld& world_;
   GeometricSnapshot saved_;
 };
+
+// A task's guard: restores the world when the task returns, and is what the motions' contexts
+// (ArmPath::context) are taken against: the changes from the task's starting world to the world
+// in which a motion is checked.
+class TaskGuard : public Scratch {
+ public:
+  explicit TaskGuard(GeometricWorld& world) : Scratch(world), outer_(current) {
+    if (!outer_) current = this;  // nested tasks (makeAccessible's checks) share the outer's
+  }
+  ~TaskGuard() {
+    if (!outer_) current = nullptr;
+  }
+  static std::vector<WorldChange> context(const GeometricWorld& world) {
+    return current ? diffChanges(world, current->saved_) : std::vector<WorldChange>{};
+  }
+
+ private:
+  // The changes that turn `from` into the world's state.
+  static std::vector<WorldChange> diffChanges(const GeometricWorld& world,
+                                              const GeometricSnapshot& from) {
+    std::vector<WorldChange> out;
+    for (size_t a = 0; a < world.agents().size(); ++a) {
+      const Agent& agent = world.agents()[a];
+      if (!(agent.base == from.bases[a])) {
+        WorldChange c;
+        c.kind = WorldChange::Kind::Base;
+        c.agent = int(a);
+        c.base = agent.base;
+        out.push_back(c);
+      }
+      if (agent.joints.size() != from.joints[a].size() || agent.joints != from.joints[a]) {
+        WorldChange c;
+        c.kind = WorldChange::Kind::Joints;
+        c.agent = int(a);
+        c.joints = agent.joints;
+        out.push_back(c);
+      }
+    }
+    for (size_t o = 0; o < world.objects().size(); ++o) {
+      const Object& obj = world.objects()[o];
+      WorldChange c;
+      c.object = int(o);
+      if (obj.heldBy) {
+        if (from.holds[o] && *from.holds[o] == *obj.heldBy) continue;
+        c.kind = WorldChange::Kind::Hold;
+        c.agent = obj.heldBy->agent;
+        c.link = obj.heldBy->link;
+        c.pose = obj.heldBy->linkToObject;
+      } else {
+        if (!from.holds[o] && from.objectPoses[o].matrix() == obj.pose.matrix()) continue;
+        c.kind = WorldChange::Kind::Place;
+        c.pose = obj.pose;
+      }
+      out.push_back(c);
+    }
+    return out;
+  }
+
+  TaskGuard* outer_;
+  static thread_local TaskGuard* current;
+};
+thread_local TaskGuard* TaskGuard::current = nullptr;
 
 struct IkTry {
   bool ok = false;
@@ -243,6 +305,7 @@ bool motion(GeometricWorld& world, int agent, int effector, const Eigen::VectorX
     return false;
   }
   m.path.label = label;
+  m.path.context = TaskGuard::context(world);
   r.motions.push_back(std::move(m.path));
   return true;
 }
@@ -260,6 +323,8 @@ bool segment(GeometricWorld& world, int agent, int effector, const Eigen::Vector
   p.effector = effector;
   p.label = label;
   p.waypoints = {a, b};
+  p.ignoreObject = ignoreObject;
+  p.context = TaskGuard::context(world);
   r.motions.push_back(std::move(p));
   return true;
 }
@@ -651,7 +716,7 @@ nlohmann::json TaskResult::toJson(const GeometricWorld& world) const {
 TaskResult pickTask(GeometricWorld& world, int agent, int object, const TaskOptions& o) {
   const auto t0 = Clock::now();
   // Bit for bit: checks move the arms and what they hold (FK rounds held poses).
-  Scratch guard(world);
+  TaskGuard guard(world);
   TaskResult r = begin("pick");
   const Agent& a = world.agent(agent);
   const Object& obj = world.object(object);
@@ -739,7 +804,7 @@ TaskResult placeTask(GeometricWorld& world, int agent, int object, int support,
                      const TaskOptions& o) {
   const auto t0 = Clock::now();
   // Bit for bit: checks move the arms and what they hold (FK rounds held poses).
-  Scratch guard(world);
+  TaskGuard guard(world);
   TaskResult r = begin("place");
   const Agent& a = world.agent(agent);
   const Object& obj = world.object(object);
@@ -771,7 +836,7 @@ TaskResult makeAccessibleTask(GeometricWorld& world, int agent, int object, int 
                               const TaskOptions& o) {
   const auto t0 = Clock::now();
   // Bit for bit: checks move the arms and what they hold (FK rounds held poses).
-  Scratch guard(world);
+  TaskGuard guard(world);
   TaskResult r = begin("makeAccessible");
   const Agent& a = world.agent(agent);
   const Agent& t = world.agent(target);
@@ -821,7 +886,7 @@ TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
                     const TaskOptions& o) {
   const auto t0 = Clock::now();
   // Bit for bit: checks move the arms and what they hold (FK rounds held poses).
-  Scratch guard(world);
+  TaskGuard guard(world);
   TaskResult r = begin("give");
   const Agent& a = world.agent(giver);
   const Agent& b = world.agent(receiver);
@@ -984,7 +1049,7 @@ TaskResult showTask(GeometricWorld& world, int agent, int object, int viewer,
                     const TaskOptions& o) {
   const auto t0 = Clock::now();
   // Bit for bit: checks move the arms and what they hold (FK rounds held poses).
-  Scratch guard(world);
+  TaskGuard guard(world);
   TaskResult r = begin("show");
   const Agent& a = world.agent(agent);
   const Agent& v = world.agent(viewer);
@@ -1051,7 +1116,7 @@ TaskResult showTask(GeometricWorld& world, int agent, int object, int viewer,
 TaskResult reachTask(GeometricWorld& world, int agent, int object, const TaskOptions& o) {
   const auto t0 = Clock::now();
   // Bit for bit: checks move the arms and what they hold (FK rounds held poses).
-  Scratch guard(world);
+  TaskGuard guard(world);
   TaskResult r = begin("reach");
   const Object& obj = world.object(object);
   if (obj.heldBy && obj.heldBy->agent == agent) {

@@ -81,6 +81,18 @@ class ArmChecker {
     if (hit && why) *why = world_.collision().describe(report);
     return !hit;
   }
+  // Every contact of the state (for reports of what broke a stored motion).
+  bool validAll(const Eigen::VectorXd& chainQ, CollisionReport& report) {
+    ++checks;
+    chain_.insert(chainQ, full_);
+    world_.setJoints(agent_, full_);
+    CollisionQuery q = query_, h = handQuery_, t = tipQuery_;
+    q.allContacts = h.allContacts = t.allContacts = true;
+    bool hit = world_.collision().check(arm_, q, &report);
+    if (!hand_.empty()) hit = world_.collision().check(hand_, h, &report) || hit;
+    if (!tip_.empty()) hit = world_.collision().check(tip_, t, &report) || hit;
+    return !hit;
+  }
   size_t checks = 0;
 
  private:
@@ -149,6 +161,26 @@ bool armSegmentValid(GeometricWorld& world, int agent, int effector, const Eigen
   bool ok = segmentValid(checker, a, b, resolution, why);
   if (checks) *checks += checker.checks;
   return ok;
+}
+
+bool armPathValid(GeometricWorld& world, const ArmPath& path, double resolution,
+                  CollisionReport* report) {
+  if (path.waypoints.empty()) return true;
+  ArmChecker checker(world, path.agent, path.effector, path.ignoreObject);
+  auto state = [&](const Eigen::VectorXd& q) {
+    if (checker.valid(q)) return true;
+    if (report) checker.validAll(q, *report);
+    return false;
+  };
+  if (!state(path.waypoints.front())) return false;
+  for (size_t i = 1; i < path.waypoints.size(); ++i) {
+    const Eigen::VectorXd& a = path.waypoints[i - 1];
+    const Eigen::VectorXd& b = path.waypoints[i];
+    const int steps = std::max(1, int(std::ceil(jointDistance(a, b) / resolution)));
+    for (int k = 1; k <= steps; ++k)
+      if (!state(a + (double(k) / steps) * (b - a))) return false;
+  }
+  return true;
 }
 
 ArmMotionResult planArmMotion(GeometricWorld& world, int agent, int effector,

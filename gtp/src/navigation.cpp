@@ -85,12 +85,15 @@ class BaseChecker {
   ~BaseChecker() {
     for (size_t i = 0; i < bodies_.size(); ++i) collision_.setPose(bodies_[i], saved_[i], true);
   }
-  bool valid(const Pose2& base, CollisionReport* report = nullptr) {
+  bool valid(const Pose2& base, CollisionReport* report = nullptr, bool allContacts = false) {
     ++checks;
     const Eigen::Isometry3d b = base.toIsometry();
     for (size_t i = 0; i < bodies_.size(); ++i)
       collision_.setPose(bodies_[i], b * relative_[i], /*updateBroadphase=*/false);
-    return !collision_.check(bodies_, query_, report);
+    if (!allContacts) return !collision_.check(bodies_, query_, report);
+    CollisionQuery all = query_;
+    all.allContacts = true;
+    return !collision_.check(bodies_, all, report);
   }
   std::string why(const Pose2& base) {
     CollisionReport r;
@@ -136,6 +139,34 @@ bool baseValid(GeometricWorld& world, int agent, const Pose2& base, std::string*
     return why->empty();
   }
   return checker.valid(base);
+}
+
+bool basePathValid(GeometricWorld& world, int agent, const std::vector<Pose2>& path,
+                   double resolution, CollisionReport* report, Pose2* where, bool usePosture) {
+  if (path.empty()) return true;
+  world.collision().syncOccupancy();
+  BaseChecker checker(world, agent, usePosture);
+  auto state = [&](const Pose2& p) {
+    if (checker.valid(p)) return true;
+    if (report) checker.valid(p, report, /*allContacts=*/true);
+    if (where) *where = p;
+    return false;
+  };
+  if (!state(path.front())) return false;
+  for (size_t i = 1; i < path.size(); ++i) {
+    const Pose2& a = path[i - 1];
+    const Pose2& b = path[i];
+    const double turn = wrapAngle(b.theta - a.theta);
+    const int steps =
+        std::max(1, int(std::ceil(std::max(std::hypot(b.x - a.x, b.y - a.y) / resolution,
+                                           std::abs(turn) / 0.05))));
+    for (int k = 1; k <= steps; ++k) {
+      const double t = double(k) / steps;
+      if (!state({a.x + t * (b.x - a.x), a.y + t * (b.y - a.y), wrapAngle(a.theta + t * turn)}))
+        return false;
+    }
+  }
+  return true;
 }
 
 NavigateResult navigate(GeometricWorld& world, int agent, const Pose2& goal,

@@ -257,7 +257,8 @@ void PlannerAdapter::bind(const hatp::Model& model) {
 }
 
 uint64_t PlannerAdapter::worldHash() const {
-  return world_->snapshot().hash();
+  // The occupancy map is not in snapshots (sensors change it, not actions): its version is.
+  return world_->snapshot().hash() ^ (world_->occupancy().version() * 0x9E3779B97F4A7C15ull);
 }
 
 uint64_t PlannerAdapter::stateHash() const {
@@ -719,6 +720,32 @@ void PlannerAdapter::finish(hatp::SearchResult& result) {
     action.attachments.clear();
     for (const auto& s : captured_[i]) action.attachments.push_back(attach(s));
   }
+}
+
+StoredPlan PlannerAdapter::storedPlan(const hatp::Plan& plan) {
+  StoredPlan out;
+  if (!hasCapture_ || captured_.size() != plan.actions.size()) return out;
+  for (size_t i = 0; i < captured_.size(); ++i)
+    for (const auto& sol : captured_[i]) {
+      StoredSolution s;
+      s.action = i;
+      s.task = sol->task;
+      std::string args;
+      for (size_t k = 0; k < sol->args.size(); ++k) {
+        const std::string& name = sol->args[k];
+        args += (k ? ", " : "") + name;
+        if (const int a = world_->agentIndex(name); a >= 0) s.agents.push_back(a);
+        if (const int o = world_->objectIndex(name); o >= 0) {
+          s.objects.push_back(o);
+        } else if (const int sp = world_->supportIndex(name); sp >= 0) {
+          s.objects.push_back(world_->supports()[size_t(sp)].furniture);
+        }
+      }
+      s.label = std::string(predicateName(sol->predicate)) + "(" + args + ")";
+      out.steps.push_back(std::move(s));
+    }
+  prepareStoredPlan(*world_, out);
+  return out;
 }
 
 void PlannerAdapter::prepare(hatp::SearchOptions& options, const hatp::State& initial) {

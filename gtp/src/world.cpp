@@ -263,6 +263,11 @@ GeometricWorld::GeometricWorld(const SceneDesc& scene, Options options)
 
 GeometricWorld::~GeometricWorld() = default;
 
+Eigen::AlignedBox3d GeometricWorld::occupancyLimits() const {
+  return Eigen::AlignedBox3d(Eigen::Vector3d(bounds_.min().x() - 2, bounds_.min().y() - 2, -1),
+                             Eigen::Vector3d(bounds_.max().x() + 2, bounds_.max().y() + 2, 10));
+}
+
 template <typename T>
 static int findByName(const std::vector<T>& v, std::string_view name) {
   for (size_t i = 0; i < v.size(); ++i)

@@ -45,6 +45,7 @@ struct Contact {
   BodyId a = -1, b = -1;
   double distance = 0;  // < 0: penetration depth
   Eigen::Vector3d point = Eigen::Vector3d::Zero();
+  int voxel = -1;  // b is the occupancy body: the voxel's index (CollisionWorld::voxel)
 };
 
 struct CollisionReport {
@@ -90,6 +91,10 @@ class CollisionWorld {
   void syncOccupancy();
   BodyId occupancyBody() const;      // -1 while the map is empty
   size_t occupancyBoxCount() const;  // boxes in the current compound
+  // Voxel i of the current compound (Contact::voxel): centre and edge length.
+  std::pair<Eigen::Vector3d, double> voxel(int index) const;
+  // The body's axis-aligned bounds in the world (its current pose, margins included).
+  Eigen::AlignedBox3d bounds(BodyId body) const;
   double lastOccupancyRebuildSeconds() const;
 
   // Whether any of `bodies` collides with what the query selects; contacts go to `report`.

@@ -44,17 +44,7 @@ std::vector<Grasp> sampleGrasps(const Shape& shape, double maxOpening);
 std::vector<Eigen::Isometry3d> samplePlacements(const GeometricWorld& world, int object,
                                                 int support, int count, uint64_t seed);
 
-// One change a task makes to the world, applied in order by applyChanges.
-struct WorldChange {
-  enum class Kind { Base, Joints, Hold, Place };
-  Kind kind = Kind::Joints;
-  int agent = -1;
-  int object = -1;
-  int link = -1;                                           // Hold
-  Pose2 base;                                              // Base
-  Eigen::VectorXd joints;                                  // Joints: the agent's whole joint vector
-  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();  // Hold: link -> object; Place: world
-};
+// WorldChange (one change a task makes to the world) is in motion.hpp.
 void applyChanges(GeometricWorld& world, const std::vector<WorldChange>& changes);
 
 struct TaskOptions {

@@ -3,15 +3,30 @@
 // RRTConnect over the chain's joints (a RealVectorStateSpace within the joint limits) and
 // shortened by OMPL's path simplifier. What the agent holds moves with it and is checked too.
 // Seeded: the same query in the same world gives the same path.
-#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
+
+#include "hatp/gtp/geometry.hpp"
 
 namespace hatp::gtp {
 
 class GeometricWorld;
 struct CollisionQuery;
+struct CollisionReport;
+
+// One change a task makes to the world, applied in order by applyChanges (manipulation.hpp).
+struct WorldChange {
+  enum class Kind { Base, Joints, Hold, Place };
+  Kind kind = Kind::Joints;
+  int agent = -1;
+  int object = -1;
+  int link = -1;                                           // Hold
+  Pose2 base;                                              // Base
+  Eigen::VectorXd joints;                                  // Joints: the agent's whole joint vector
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();  // Hold: link -> object; Place: world
+};
 
 struct ArmMotionOptions {
   double timeLimit = 0.5;           // s, for RRTConnect
@@ -28,6 +43,11 @@ struct ArmPath {
   std::string label;  // "reach", "approach", "lift", "retreat", ...
   std::vector<Eigen::VectorXd> waypoints;
   bool planned = false;  // true: from RRTConnect; false: a checked straight segment
+  // For re-checking the stored motion later (recheck.hpp): the object the hand was allowed to
+  // touch, and the world as the task had changed it when this motion was checked (changes on
+  // top of the world before the task: the other arm moved, the object held or released...).
+  int ignoreObject = -1;
+  std::vector<WorldChange> context;
   nlohmann::json toJson(const GeometricWorld& world) const;
 };
 
@@ -53,6 +73,12 @@ bool armStateValid(GeometricWorld& world, int agent, int effector, const Eigen::
 bool armSegmentValid(GeometricWorld& world, int agent, int effector, const Eigen::VectorXd& a,
                      const Eigen::VectorXd& b, double resolution = 0.03, int ignoreObject = -1,
                      std::string* why = nullptr, size_t* checks = nullptr);
+
+// The stored path in the world as it is (what it holds, other agents, the occupancy map),
+// every `resolution` between waypoints (its own context is not applied: recheck.hpp does that).
+// On a collision, `report` gets every contact of the first colliding state.
+bool armPathValid(GeometricWorld& world, const ArmPath& path, double resolution,
+                  CollisionReport* report = nullptr);
 
 // A collision-free path from the chain's current joints to `goal`.
 ArmMotionResult planArmMotion(GeometricWorld& world, int agent, int effector,

@@ -12,6 +12,7 @@
 namespace hatp::gtp {
 
 class GeometricWorld;
+struct CollisionReport;
 
 struct NavigateOptions {
   double timeLimit = 1.0;          // s, for RRTConnect
@@ -42,6 +43,13 @@ NavigateResult navigate(GeometricWorld& world, int agent, const std::vector<Pose
 // To a named location of the scene.
 NavigateResult navigateTo(GeometricWorld& world, int agent, int location,
                           const NavigateOptions& options = {});
+
+// Whether the stored base path is still collision-free for the agent in its navigation posture
+// (with what it holds), every `resolution` m (and 0.05 rad of turn) along its segments. On a
+// collision, `report` gets every contact of the first colliding state and `where` that state.
+bool basePathValid(GeometricWorld& world, int agent, const std::vector<Pose2>& path,
+                   double resolution = 0.02, CollisionReport* report = nullptr,
+                   Pose2* where = nullptr, bool usePosture = true);
 
 // Whether the agent, at this base pose in its navigation posture, is collision-free.
 bool baseValid(GeometricWorld& world, int agent, const Pose2& base, std::string* why = nullptr,

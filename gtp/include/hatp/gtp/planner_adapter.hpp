@@ -46,6 +46,7 @@
 
 #include "hatp/functions.hpp"
 #include "hatp/gtp/manipulation.hpp"
+#include "hatp/gtp/recheck.hpp"
 #include "hatp/gtp/world.hpp"
 #include "hatp/model.hpp"
 #include "hatp/planning.hpp"
@@ -136,6 +137,11 @@ class PlannerAdapter : public hatp::ActionHook,
   // The same for the plan's JSON (resultToJson's object): actions[i].attachments, and
   // "geometry": the strategy and the statistics.
   void annotate(const hatp::SearchResult& result, nlohmann::json& out) override;
+  // The geometric solutions of the plan finish() attached (the plan last reported by this
+  // adapter's search; empty when it has none), in plan order with their swept volumes and
+  // anchors computed in the world as it is now (call it right after the search, while the world
+  // is the one the plan starts from). recheckPlan (recheck.hpp) re-checks them after updates.
+  StoredPlan storedPlan(const hatp::Plan& plan);
   // PlanningExtension (hatp::planForTeam): bind to the state's model, then prepare.
   void prepare(hatp::SearchOptions& options, const hatp::State& initial) override;
 

@@ -129,6 +129,9 @@ class GeometricWorld {
 
   // The floor area agents navigate in: the scene's bounds, or everything's extent plus 1 m.
   const Eigen::AlignedBox2d& bounds() const { return bounds_; }
+  // Where sensed occupancy may be (OccupancyMap::validate...): the floor bounds plus 2 m on
+  // every side, from 1 m below the floor to 10 m above it.
+  Eigen::AlignedBox3d occupancyLimits() const;
 
   // State changes; the collision world follows.
   void setBase(int agent, const Pose2& base);
@@ -170,6 +173,7 @@ class GeometricWorld {
   const CollisionWorld& collision() const { return *collision_; }
   // The shared occupancy map (every agent's view of the unmodelled world).
   OccupancyMap& occupancy() { return *occupancy_; }
+  const OccupancyMap& occupancy() const { return *occupancy_; }
   std::shared_ptr<OccupancyMap> sharedOccupancy() { return occupancy_; }
   // Replaces the map (e.g. loaded from a file); the collision world follows.
   void setOccupancy(std::shared_ptr<OccupancyMap> map);
