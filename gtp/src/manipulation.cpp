@@ -811,7 +811,18 @@ TaskResult placeTask(GeometricWorld& world, int agent, int object, int support,
   const int eff = heldOrFail(world, agent, object, r, t0);
   if (eff < 0) return r;
   world.collision().syncOccupancy();
-  std::vector<std::pair<int, Eigen::Isometry3d>> candidates = placements(world, object, support, o);
+  // Twice the samples, without those the hand would have to reach from below (a book held
+  // from the top cannot be put down upside down).
+  TaskOptions more = o;
+  more.placementSamples = 2 * o.placementSamples;
+  std::vector<std::pair<int, Eigen::Isometry3d>> candidates;
+  {
+    const Eigen::Matrix3d toolInObject = heldObjectToTool(world, agent, eff, object).linear();
+    for (const auto& c : placements(world, object, support, more))
+      if ((c.second.linear() * toolInObject.col(0)).z() <= 0.5) candidates.push_back(c);
+    if (candidates.size() > size_t(o.placementSamples))
+      candidates.resize(size_t(o.placementSamples));
+  }
   // Nearest to the arm and most stable first (a flat book before one on its edge).
   const Eigen::Vector3d center = reachCenter(world, agent, eff);
   auto key = [&](const std::pair<int, Eigen::Isometry3d>& c) {
@@ -907,6 +918,46 @@ TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
                     " m apart, out of each other's reach");
   const Eigen::Vector2d dir =
       distance > 1e-9 ? Eigen::Vector2d((gb - ga) / distance) : Eigen::Vector2d(1, 0);
+  // A robot giver that does not face the receiver turns on the spot first (when it can): with
+  // the receiver behind or beside it, no hand-over point is in both arms' reach.
+  std::optional<Pose2> turned;
+  {
+    // Facing it, or nearly (the arm may hit something on the way): the short way round, then
+    // the long way; where it stands, or a step or two towards the receiver (a square base
+    // turning next to a wall hits it with its corners).
+    const Pose2 from = a.base;
+    const double facing = std::atan2(dir.y(), dir.x());
+    // Farther than 1.1 m: it steps closer too (the region it stopped in may be large).
+    const double need = std::clamp(distance - 1.1, 0.0, 0.4);
+    // (Humans are left as they stand: the shipped human holds things close to its torso, which
+    // turning would not keep clear, and people turn by themselves.)
+    bool done = a.kind == "human" || (need == 0 && std::abs(wrapAngle(facing - from.theta)) <= 0.6);
+    for (double step : {need, need + 0.1, need + 0.2}) {
+      if (done) break;
+      const Pose2 moved{from.x + step * dir.x(), from.y + step * dir.y(), from.theta};
+      for (double offset : {0.0, 0.35, -0.35, 0.7, -0.7}) {
+        double delta = wrapAngle(facing + offset - from.theta);
+        if (std::abs(delta) <= 0.6) delta = 0;  // facing it well enough: no turn
+        const Pose2 to{moved.x, moved.y, wrapAngle(from.theta + delta)};
+        const double back = delta > 0 ? delta - 2 * kPi : delta + 2 * kPi;
+        const Pose2 via{moved.x, moved.y, wrapAngle(from.theta + back / 2)};
+        std::vector<Pose2> start = {from};
+        if (step > 0) start.push_back(moved);
+        for (const auto& turn : {std::vector<Pose2>{to}, std::vector<Pose2>{via, to}}) {
+          std::vector<Pose2> path = start;
+          path.insert(path.end(), turn.begin(), turn.end());
+          if (!basePathValid(world, giver, path, 0.02, nullptr, nullptr, /*usePosture=*/false))
+            continue;
+          world.setBase(giver, to);
+          turned = to;
+          r.basePath = path;
+          done = true;
+          break;
+        }
+        if (done) break;
+      }
+    }
+  }
   // Hand-over poses: points in both arms' reach (the giver's arm and any of the receiver's),
   // at 0.8 to 1.4 m, the object as it is held now turned about the vertical by a little; the
   // nearest to the middle of the two reach centres first.
@@ -1040,9 +1091,19 @@ TaskResult giveTask(GeometricWorld& world, int giver, int object, int receiver,
     failures.add("hand-over poses the receiver cannot take from", why);
     return false;
   };
-  return tryCandidates(r, t0, o, attempt,
-                       cannot("'" + a.name + "' cannot give '" + obj.name + "' to '" + b.name + "'",
-                              "hand-over pose"));
+  tryCandidates(r, t0, o, attempt,
+                cannot("'" + a.name + "' cannot give '" + obj.name + "' to '" + b.name + "'",
+                       "hand-over pose"));
+  if (!r.ok) {
+    r.basePath.clear();
+  } else if (turned) {
+    WorldChange turn;
+    turn.kind = WorldChange::Kind::Base;
+    turn.agent = giver;
+    turn.base = *turned;
+    r.changes.insert(r.changes.begin(), turn);
+  }
+  return r;
 }
 
 TaskResult showTask(GeometricWorld& world, int agent, int object, int viewer,

@@ -222,7 +222,9 @@ bool checkStep(GeometricWorld& world, const StoredSolution& s, const RecheckOpti
     CollisionReport report;
     Pose2 where;
     const int agent = s.agents.front();
-    if (!basePathValid(world, agent, t.basePath, o.pathResolution, &report, &where))
+    // A navigation holds the navigation posture; a give turns the giver as it stands.
+    if (!basePathValid(world, agent, t.basePath, o.pathResolution, &report, &where,
+                       /*usePosture=*/t.task == "navigate"))
       return broken("base path",
                     "at (" + fmt(where.x) + ", " + fmt(where.y) + ", " + fmt(where.theta) +
                         ") is in collision",
