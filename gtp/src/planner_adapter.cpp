@@ -291,6 +291,37 @@ void PlannerAdapter::badArgument(Predicate p, int32_t entity, const char* what) 
                                                " of the scene '" + world_->name() + "'");
 }
 
+TaskResult PlannerAdapter::runTask(const Query& q, const TaskOptions& o) {
+  auto need = [&](int i, char kind, const char* what) {
+    int v = scene(q.args[i], kind);
+    if (v < 0) badArgument(q.predicate, q.args[i], what);
+    return v;
+  };
+  GeometricWorld& w = *world_;
+  switch (q.predicate) {
+    case Predicate::Pick:
+      return pickTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"), o);
+    case Predicate::Place:
+      return placeTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                       need(2, 's', "a support"), o);
+    case Predicate::Give:
+      return giveTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                      need(2, 'a', "an agent"), o);
+    case Predicate::Show:
+      return showTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                      need(2, 'a', "an agent"), o);
+    case Predicate::MakeAccessible:
+      if (q.argc == 3)
+        return makeAccessibleTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                                  need(2, 'a', "an agent"), -1, o);
+      return makeAccessibleTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                                need(3, 'a', "an agent"), need(2, 's', "a support"), o);
+    default:
+      break;
+  }
+  return {};
+}
+
 std::shared_ptr<GeometricSolution> PlannerAdapter::compute(const Query& q, int firstCandidate) {
   auto s = std::make_shared<GeometricSolution>();
   s->predicate = q.predicate;
@@ -304,6 +335,24 @@ std::shared_ptr<GeometricSolution> PlannerAdapter::compute(const Query& q, int f
   o.firstCandidate = firstCandidate;
   GeometricWorld& w = *world_;
   const auto t0 = Clock::now();
+  // Manipulation first without arm motions (poses and IK only, a few ms): when no candidate
+  // passes that, none passes with motions either, and the answer is false without a planner
+  // run; otherwise the full task starts at the first candidate that did.
+  const bool manipulation = q.predicate == Predicate::Pick || q.predicate == Predicate::Place ||
+                            q.predicate == Predicate::Give || q.predicate == Predicate::Show ||
+                            q.predicate == Predicate::MakeAccessible;
+  if (manipulation && o.planMotions) {
+    o.planMotions = false;
+    TaskResult quick = runTask(q, o);
+    o.planMotions = true;
+    if (!quick.ok) {
+      s->task = std::move(quick);
+      stats_.geometrySeconds += std::chrono::duration<double>(Clock::now() - t0).count();
+      ++stats_.computed;
+      return s;
+    }
+    o.firstCandidate = quick.candidate;
+  }
   switch (q.predicate) {
     case Predicate::Navigate:
       s->task = navigateTask(w, need(0, 'a', "an agent"), need(2, 'l', "a location"), o);

@@ -221,6 +221,7 @@ class PlannerAdapter : public hatp::ActionHook,
   const std::shared_ptr<const GeometricSolution>* solutionAt(const Query& q, uint32_t alternative,
                                                              std::string* failure);
   std::shared_ptr<GeometricSolution> compute(const Query& q, int firstCandidate);
+  TaskResult runTask(const Query& q, const TaskOptions& o);  // the manipulation tasks
   std::shared_ptr<const GeometricSolution> repair(const Query& q);
   bool resolveFrom(size_t j, uint32_t minAlternative, size_t n, const Query& failing,
                    std::shared_ptr<const GeometricSolution>& out, uint32_t& budget);
