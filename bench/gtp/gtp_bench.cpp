@@ -10,6 +10,7 @@
 #include "hatp/gtp/manipulation.hpp"
 #include "hatp/gtp/motion.hpp"
 #include "hatp/gtp/planner_adapter.hpp"
+#include "hatp/gtp/recheck.hpp"
 #include "table.hpp"
 
 using namespace hatp;
@@ -262,6 +263,112 @@ int main(int argc, char** argv) {
                      {"geometry ms", true},
                      {"again, cached ms", true}},
                     srows);
+
+  // ---------------------------------------------------------------- live updates
+  {
+    std::vector<std::vector<std::string>> lrows;
+    // Point clouds: a simulated depth sensor in the library (rays to the walls of a 9 x 6 m
+    // room and its furniture tops), 20k points per cloud, inserted with ray casting.
+    {
+      auto w = library();
+      Rng rng(7);
+      const int clouds = quick ? 2 : 10;
+      double seconds = 0;
+      size_t points = 0;
+      for (int c = 0; c < clouds; ++c) {
+        std::vector<float> xyz;
+        const Eigen::Vector3d origin(rng.uniform(0, 6), rng.uniform(-2, 2), 1.2);
+        for (int i = 0; i < 20000; ++i) {
+          // A point on the room's walls or floor, up to 4 m away.
+          Eigen::Vector3d d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-0.6, 0.2));
+          d.normalize();
+          const double t = rng.uniform(0.5, 4.0);
+          Eigen::Vector3d p = origin + t * d;
+          if (p.z() < 0) p.z() = 0;
+          if (!w->occupancyLimits().contains(p)) continue;  // a sensor driver crops to the map
+          xyz.insert(xyz.end(), {float(p.x()), float(p.y()), float(p.z())});
+        }
+        const std::string wire = encodePointsBase64(xyz);
+        auto t = Clock::now();
+        std::vector<float> decoded = decodePointsBase64(wire);
+        OccupancyMap::validatePointCloud(decoded, origin, w->occupancyLimits());
+        w->occupancy().insertPointCloud(std::span<const float>(decoded), origin);
+        seconds += ms(t) / 1000;
+        points += decoded.size() / 3;
+      }
+      lrows.push_back(
+          {"point cloud insertion (20k points, 0.05 m, rays up to 4 m; decode + "
+           "validate + ray casting)",
+           fmt(double(points) / seconds / 1000, 1) + "k points/s",
+           fmt(seconds * 1000 / clouds, 1) + " ms per cloud"});
+      auto t = Clock::now();
+      const std::string snap = w->occupancy().serialize();
+      const double ser = ms(t);
+      t = Clock::now();
+      auto back = OccupancyMap::deserialize(snap);
+      const double de = ms(t);
+      lrows.push_back({"octree snapshot (" + std::to_string(w->occupancy().occupiedCount()) +
+                           " occupied leaves, full stream " + fmt(snap.size() / 1024.0, 0) +
+                           " KiB)",
+                       fmt(ser, 2) + " ms write", fmt(de, 2) + " ms read"});
+    }
+    // Geonav: the plan through the north corridor, a cloud closing it, re-check, replan.
+    {
+      Sample recheck, replan;
+      int broken = 0, south = 0;
+      const int n = quick ? 3 : 20;
+      for (int s = 1; s <= n; ++s) {
+        AdapterOptions o;
+        o.task.seed = uint32_t(s);
+        Planned p = load("examples/geonav/geonav.hatp", "examples/geonav/problem.hatp",
+                         "examples/geonav/scene.json", o);
+        // The corridor open (the scene's obstacle forgotten).
+        p.world->occupancy().clearBox(
+            Eigen::AlignedBox3d(Eigen::Vector3d(5.4, 0.9, -0.1), Eigen::Vector3d(6.1, 3.6, 1.6)));
+        State state(*p.model);
+        SearchOptions so;
+        so.mode = SearchMode::Optimal;
+        SearchResult r =
+            planWithGeometry(*p.model, state, compileGoal(*p.model, "Reach(L3)"), so, *p.adapter);
+        if (!r.plan) continue;
+        StoredPlan stored = p.adapter->storedPlan(*r.plan);
+        std::vector<float> xyz;
+        for (double y = 1.0; y <= 3.4; y += 0.05)
+          for (double z = 0.0; z <= 1.5; z += 0.05)
+            xyz.insert(xyz.end(), {5.6f, float(y), float(z)});
+        OccupancyChange c = p.world->occupancy().insertPointCloud(std::span<const float>(xyz),
+                                                                  Eigen::Vector3d(4, 2.3, 1.2));
+        auto t = Clock::now();
+        RecheckReport rep = recheckPlan(*p.world, stored, ChangedRegion::fromOccupancy(c));
+        recheck.add(ms(t), true);
+        broken += !rep.ok();
+        t = Clock::now();
+        State again(*p.model);
+        SearchResult r2 =
+            planWithGeometry(*p.model, again, compileGoal(*p.model, "Reach(L3)"), so, *p.adapter);
+        replan.add(ms(t), r2.plan.has_value());
+        if (r2.plan) {
+          bool s2 = false;
+          for (const auto& st : p.adapter->storedPlan(*r2.plan).steps)
+            for (const auto& b : st.task.basePath) s2 = s2 || b.y < -2.0;
+          south += s2;
+        }
+      }
+      lrows.push_back({"geonav: re-check of the stored plan after a cloud closes the corridor (" +
+                           std::to_string(broken) + "/" + std::to_string(recheck.times.size()) +
+                           " broken)",
+                       fmt(recheck.quantile(0.5), 2) + " ms median",
+                       fmt(recheck.quantile(0.99), 2) + " ms p99"});
+      lrows.push_back({"geonav: replan after the blocking update (" + std::to_string(replan.ok) +
+                           "/" + std::to_string(replan.times.size()) + " plans, " +
+                           std::to_string(south) + " south of the warehouse)",
+                       fmt(replan.quantile(0.5), 2) + " ms median",
+                       fmt(replan.quantile(0.99), 2) + " ms p99"});
+    }
+    std::cout << "\n## Live updates\n\n";
+    bench::printTable(std::cout, {{"what", false}, {"rate / median", true}, {"per / p99", true}},
+                      lrows);
+  }
 
   // ---------------------------------------------------------------- one cached query
   {
