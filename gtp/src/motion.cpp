@@ -2,6 +2,7 @@
 
 #include <ompl/base/spaces/RealVectorStateSpace.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <nlohmann/json.hpp>
@@ -46,7 +47,18 @@ class ArmChecker {
     full_ = a.joints;
     const int tip = chain_.tipLink();
     const bool human = a.kind == "human";
+    // Only the links the chain moves are checked: the others stay where they are (the moving
+    // ones are still checked against them, as self-collisions).
+    std::vector<bool> moving(a.model->links().size(), false);
+    for (const JointInfo& j : a.model->joints()) {
+      if (j.childLink < 0 || j.parentLink < 0) continue;
+      const bool own =
+          j.variable >= 0 && std::find(chain_.variables().begin(), chain_.variables().end(),
+                                       j.variable) != chain_.variables().end();
+      moving[size_t(j.childLink)] = moving[size_t(j.parentLink)] || own;
+    }
     for (const auto& b : a.bodies) {
+      if (!moving[size_t(b.link)]) continue;
       if (ignoreObject >= 0 && human && b.link == tip)
         tip_.push_back(b.body);
       else if (ignoreObject >= 0 && world.nearHoldLink(agent, tip, b.link))
