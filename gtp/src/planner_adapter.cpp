@@ -261,6 +261,117 @@ uint64_t PlannerAdapter::worldHash() const {
   return world_->snapshot().hash() ^ (world_->occupancy().version() * 0x9E3779B97F4A7C15ull);
 }
 
+namespace {
+void mix(uint64_t& h, const void* data, size_t n) {
+  auto* p = static_cast<const unsigned char*>(data);
+  for (size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+}
+void mix(uint64_t& h, double v) {
+  if (v == 0) v = 0;  // -0 == 0
+  mix(h, &v, sizeof v);
+}
+void mixAgent(uint64_t& h, const GeometricWorld& w, int a) {
+  const Agent& agent = w.agent(a);
+  mix(h, &a, sizeof a);
+  mix(h, agent.base.x);
+  mix(h, agent.base.y);
+  mix(h, agent.base.theta);
+  for (Eigen::Index i = 0; i < agent.joints.size(); ++i) mix(h, agent.joints[i]);
+}
+void mixObject(uint64_t& h, const GeometricWorld& w, int o) {
+  const Object& obj = w.object(o);
+  mix(h, &o, sizeof o);
+  for (int i = 0; i < 12; ++i) mix(h, obj.pose.matrix().data()[i]);
+  const int holder = obj.heldBy ? obj.heldBy->agent : -1;
+  mix(h, &holder, sizeof holder);
+  if (obj.heldBy)
+    for (int i = 0; i < 12; ++i) mix(h, obj.heldBy->linkToObject.matrix().data()[i]);
+}
+Eigen::AlignedBox3d grown(Eigen::AlignedBox3d b, double by) {
+  b.min() -= Eigen::Vector3d::Constant(by);
+  b.max() += Eigen::Vector3d::Constant(by);
+  return b;
+}
+}  // namespace
+
+PlannerAdapter::Query PlannerAdapter::cacheKey(const Query& q) const {
+  Query key = q;
+  key.state = dependencyHash(q);
+  return key;
+}
+
+// What a query's answer depends on: the agents and objects it names, every other agent and
+// object whose bounds meet the region it works in (the named agents' reach and footprint, the
+// viewer's line of sight), and the occupancy map. Navigation (and making accessible on any
+// support) works everywhere: the whole state.
+uint64_t PlannerAdapter::dependencyHash(const Query& q) const {
+  const GeometricWorld& w = *world_;
+  const bool everywhere = q.predicate == Predicate::Navigate ||
+                          q.predicate == Predicate::PathLength ||
+                          (q.predicate == Predicate::MakeAccessible && q.argc == 3);
+  if (everywhere) return q.state;
+  std::vector<int> agents, objects;
+  for (int i = 0; i < q.argc; ++i) {
+    if (const int a = scene(q.args[i], 'a'); a >= 0) agents.push_back(a);
+    if (const int o = scene(q.args[i], 'o'); o >= 0) {
+      objects.push_back(o);
+    } else if (const int sp = scene(q.args[i], 's'); sp >= 0) {
+      objects.push_back(w.supports()[size_t(sp)].furniture);
+    }
+  }
+  // A giver may turn and step up to 0.4 m before the hand-over.
+  const double slack = q.predicate == Predicate::Give ? 0.6 : 0.15;
+  std::vector<Eigen::AlignedBox3d> region;
+  auto bodiesOf = [&](int a) {
+    Eigen::AlignedBox3d b;
+    for (const auto& lb : w.agent(a).bodies) b.extend(w.collision().bounds(lb.body));
+    for (const auto& o : w.objects())
+      if (o.heldBy && o.heldBy->agent == a) b.extend(w.collision().bounds(o.body));
+    return b;
+  };
+  for (int a : agents) {
+    region.push_back(grown(bodiesOf(a), slack));
+    for (size_t e = 0; e < w.agent(a).effectors.size(); ++e) {
+      const KinematicChain& chain = w.agent(a).effectors[e].chain;
+      const Eigen::Vector3d c = w.chainBasePose(a, int(e)) * chain.reachCenter();
+      const double r = chain.maxReach() + 0.15 + slack;
+      region.emplace_back(c - Eigen::Vector3d::Constant(r), c + Eigen::Vector3d::Constant(r));
+    }
+  }
+  for (int o : objects) region.push_back(grown(w.collision().bounds(w.object(o).body), 0.05));
+  // Lines of sight: from the viewer's eye over everything above.
+  if ((q.predicate == Predicate::See || q.predicate == Predicate::Show) && !agents.empty()) {
+    const int viewer = agents.back();
+    if (w.agent(viewer).eye) {
+      Eigen::AlignedBox3d sight;
+      for (const auto& b : region) sight.extend(b);
+      sight.extend(w.eyePosition(viewer));
+      region.push_back(sight);
+    }
+  }
+  auto meets = [&](const Eigen::AlignedBox3d& b) {
+    for (const auto& r : region)
+      if (r.intersects(b)) return true;
+    return false;
+  };
+  uint64_t h = 14695981039346656037ull;
+  const uint64_t occupancy = w.occupancy().version();
+  mix(h, &occupancy, sizeof occupancy);
+  for (int a = 0; a < int(w.agents().size()); ++a)
+    if (std::find(agents.begin(), agents.end(), a) != agents.end() || meets(bodiesOf(a)))
+      mixAgent(h, w, a);
+  for (int o = 0; o < int(w.objects().size()); ++o) {
+    const Object& obj = w.object(o);
+    const bool named = std::find(objects.begin(), objects.end(), o) != objects.end();
+    if (named ||
+        (obj.heldBy &&
+         std::find(agents.begin(), agents.end(), obj.heldBy->agent) != agents.end()) ||
+        meets(w.collision().bounds(obj.body)))
+      mixObject(h, w, o);
+  }
+  return h;
+}
+
 uint64_t PlannerAdapter::stateHash() const {
   return stack_.empty() ? baseHash_ : stack_.back().hashAfter;
 }
@@ -408,7 +519,7 @@ const std::shared_ptr<const GeometricSolution>* PlannerAdapter::solutionAt(const
                                                                            std::string* failure) {
   Entry local;
   Entry* e = &local;
-  if (options_.cache) e = &cache_[q];
+  if (options_.cache) e = &cache_[cacheKey(q)];
   const bool known = alternative < e->solutions.size() || e->exhausted;
   if (known) ++stats_.cacheHits;
   // Alternatives are found in order: the k-th resumes after the (k-1)-th's candidate.
@@ -543,7 +654,7 @@ hatp::FunctionResult PlannerAdapter::evaluate(Predicate predicate, const hatp::F
   result.number = 1;
   result.attachment = attach(s);
   if (alternatives && alt + 1 < options_.alternatives && options_.cache) {
-    const Entry& e = cache_[q];
+    const Entry& e = cache_[cacheKey(q)];
     result.moreAlternatives = e.solutions.size() > alt + 1 || !e.exhausted;
   } else if (alternatives && alt + 1 < options_.alternatives) {
     result.moreAlternatives = true;

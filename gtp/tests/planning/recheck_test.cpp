@@ -131,3 +131,44 @@ TEST(RecheckPlan, SomethingWhereTheBookIsHandedOverBreaksTheGiveAndAnotherIsChos
 
 }  // namespace
 }  // namespace hatp::gtp
+
+namespace hatp::gtp {
+namespace {
+
+// The cache keys a query by what it depends on: the librarian moving by the shelf does not
+// invalidate the robot's pick at the table; the librarian stepping up to the table does, and
+// so does a sensor update.
+TEST(CacheByDependency, AnotherAgentMovingFarAwayKeepsTheAnswerOneMovingCloseDoesNot) {
+  test::Geo g = test::load(test::source("examples/library/library.hatp"),
+                           test::source("examples/library/problem.hatp"),
+                           test::sceneFile("examples/library/scene.json"));
+  GeometricWorld& w = *g.world;
+  const int pr2 = w.requireAgent("PR2"), h2 = w.requireAgent("H2");
+  w.setBase(pr2, *w.locations()[size_t(w.requireLocation("table_side"))].pose);
+  State state(*g.model);
+  g.adapter->bind(*g.model);
+  const Value args[2] = {Value(g.model->findEntity("PR2")), Value(g.model->findEntity("book1"))};
+  FunctionCall call{*g.model, state, std::span<const Value>(args, 2), 0};
+  auto pick = [&] { return g.adapter->evaluate(Predicate::Pick, call).number; };
+  ASSERT_EQ(pick(), 1);
+  const uint64_t computed = g.adapter->stats().computed;
+  // H2 walks along the shelf, 3 m from the table.
+  w.setBase(h2, {5.6, -1.5, 0});
+  EXPECT_EQ(pick(), 1);
+  EXPECT_EQ(g.adapter->stats().computed, computed) << "answered from the cache";
+  // H2 comes to the table, next to the robot's arm: recomputed.
+  w.setBase(h2, {2.0, -0.9, 0});
+  pick();
+  EXPECT_GT(g.adapter->stats().computed, computed);
+  const uint64_t after = g.adapter->stats().computed;
+  // A sensor update is a new map: recomputed too.
+  w.setBase(h2, {5.6, -1.5, 0});
+  pick();  // (the key of the first answer again)
+  EXPECT_EQ(g.adapter->stats().computed, after);
+  w.occupancy().setBox(Eigen::AlignedBox3d(V(-1, 2, 0), V(-0.8, 2.2, 0.2)), true);
+  pick();
+  EXPECT_GT(g.adapter->stats().computed, after);
+}
+
+}  // namespace
+}  // namespace hatp::gtp

@@ -31,8 +31,10 @@
 //     offered more instances is retried with the next one (SearchOptions::maxAlternatives =
 //     `alternatives`) before other actions are tried.
 //
-// Caching: a query (predicate, arguments, alternative) in the same geometric state (the exact
-// hash of every base, joint vector, object pose and hold) is answered from the cache.
+// Caching: a query (predicate, arguments, alternative) is answered from the cache when what it
+// depends on is as it was: the agents and objects it names, every other agent and object whose
+// bounds meet the region it works in (the named agents' reach and footprint, the viewer's line
+// of sight; everything for canNavigate and pathLength), and the occupancy map's version.
 //
 // Not thread-safe: one search at a time per adapter (and per GeometricWorld).
 #include <chrono>
@@ -227,6 +229,10 @@ class PlannerAdapter : public hatp::ActionHook,
                    std::shared_ptr<const GeometricSolution>& out, uint32_t& budget);
   bool checksHold(Applied& rec);
   uint64_t worldHash() const;
+  // The cache's key: the query with, instead of the whole state's hash, the hash of what its
+  // answer depends on (dependencyHash), computed in the world as it is.
+  Query cacheKey(const Query& q) const;
+  uint64_t dependencyHash(const Query& q) const;
   std::string entityName(int32_t e) const;
   int scene(int32_t entity, char kind) const;  // 'a' agent, 'o' object, 'l' location, 's' support
   [[noreturn]] void badArgument(Predicate p, int32_t entity, const char* what) const;
