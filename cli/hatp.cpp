@@ -173,6 +173,7 @@ struct PlanOptions {
   bool noSocialRules = false;
   bool beliefAware = false;  // --belief-aware (beliefs/, docs/beliefs.md)
   std::string scene;          // --scene: the GTP's geometric predicates (gtp/, docs/gtp.md)
+  std::vector<std::string> sceneFiles;  // --scene's values: the JSON scene, then recorded maps
   int geometricStrategy = 2;
   uint32_t alternatives = 3;
 };
@@ -403,6 +404,19 @@ int runPlan(LoadOptions lo, const PlanOptions& po) {
       std::cerr << "hatp: " << po.scene << ": " << e.what() << "\n";
       return 2;
     }
+    // Recorded maps after the scene: OctoMap files and point clouds, added to its occupancy.
+    for (size_t i = 1; i < po.sceneFiles.size(); ++i) {
+      hatp::gtp::GeometricWorld& world = geometry->world();
+      try {
+        world.occupancy().addFile(po.sceneFiles[i], world.occupancyLimits());
+      } catch (const hatp::gtp::OccupancyInputError& e) {
+        std::cerr << "hatp: " << e.what() << "\n";  // names file:line:column
+        return 2;
+      } catch (const std::exception& e) {
+        std::cerr << "hatp: " << po.sceneFiles[i] << ": " << e.what() << "\n";
+        return 2;
+      }
+    }
     geometry->registerFunctions(registry);
   }
   int code = 0;
@@ -531,10 +545,15 @@ int main(int argc, char** argv) {
   plan->add_flag("--belief-aware", planOpts.beliefAware,
                  "plan with each agent's beliefs: the domain's observability block, inform "
                  "actions where a false belief blocks an agent (docs/beliefs.md)");
-  plan->add_option("--scene", planOpts.scene,
+  plan->add_option("--scene", planOpts.sceneFiles,
                    "GTP scene (JSON, schemas/scene.schema.json): geometric predicates canNavigate, "
                    "canPick, canPlace, canGive, canShow, canMakeAccessible, canSee, canReach, "
-                   "pathLength (docs/gtp.md)");
+                   "pathLength (docs/gtp.md); then recorded maps added to its occupancy: OctoMap "
+                   "files (.bt, .ot) and point clouds ('x y z' lines, 'origin x y z' for ray "
+                   "casting; docs/gtp.md)")
+      ->each([&](const std::string& f) {
+        if (planOpts.scene.empty()) planOpts.scene = f;
+      });
   plan->add_option("--geometric-strategy", planOpts.geometricStrategy,
                    "with --scene: 1 backtracks over earlier geometric choices first, 2 lets the "
                    "planner retry actions with other geometric instances (default 2)")

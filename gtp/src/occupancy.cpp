@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <fstream>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -387,6 +389,83 @@ std::unique_ptr<OccupancyMap> OccupancyMap::deserialize(std::string_view bytes) 
   if (!tree) throw std::runtime_error("bad octomap stream (or not an OcTree)");
   any.release();
   return std::unique_ptr<OccupancyMap>(new OccupancyMap(std::unique_ptr<octomap::OcTree>(tree)));
+}
+
+OccupancyChange OccupancyMap::addOccupied(const OccupancyMap& other) {
+  OccupancyChange all;
+  for (const auto& v : other.occupiedVoxels()) {
+    const Eigen::Vector3d h = Eigen::Vector3d::Constant(v.size / 2);
+    all.merge(setBox(Eigen::AlignedBox3d(v.center - h, v.center + h), true));
+  }
+  return all;
+}
+
+OccupancyChange OccupancyMap::addFile(const std::filesystem::path& file,
+                                      const Eigen::AlignedBox3d& limits) {
+  const std::string ext = file.extension().string();
+  if (ext == ".bt" || ext == ".ot") return addOccupied(*load(file));
+  std::ifstream in(file);
+  if (!in) throw std::runtime_error("cannot read point cloud file '" + file.string() + "'");
+  OccupancyChange all;
+  std::vector<float> batch;
+  std::optional<Eigen::Vector3d> origin;
+  auto flush = [&] {
+    if (batch.empty()) return;
+    if (origin) {
+      all.merge(insertPointCloud(std::span<const float>(batch), *origin));
+    } else {
+      for (size_t i = 0; i + 2 < batch.size(); i += 3) {
+        const Eigen::Vector3d p(batch[i], batch[i + 1], batch[i + 2]);
+        const bool was = isOccupied(p);
+        setVoxel(p, true);
+        if (!was) {
+          OccupancyChange one;
+          const double h = resolution() / 2;
+          one.occupied.emplace_back(p - Eigen::Vector3d::Constant(h),
+                                    p + Eigen::Vector3d::Constant(h));
+          one.occupiedVoxels = 1;
+          all.merge(one);
+        }
+      }
+    }
+    batch.clear();
+  };
+  std::string line;
+  for (size_t n = 1; std::getline(in, line); ++n) {
+    const std::string where = file.string() + ":" + std::to_string(n);
+    size_t pos = line.find_first_not_of(" \t\r");
+    if (pos == std::string::npos || line[pos] == '#') continue;
+    const bool isOrigin = line.compare(pos, 6, "origin") == 0;
+    if (isOrigin) pos += 6;
+    double v[3];
+    for (int k = 0; k < 3; ++k) {
+      const size_t start = line.find_first_not_of(" \t\r", pos);
+      const std::string col =
+          where + ":" + std::to_string((start == std::string::npos ? line.size() : start) + 1);
+      if (start == std::string::npos)
+        throw OccupancyInputError(col,
+                                  std::string("expected ") + (isOrigin ? "origin x y z" : "x y z"));
+      char* end = nullptr;
+      v[k] = std::strtod(line.c_str() + start, &end);
+      if (end == line.c_str() + start) throw OccupancyInputError(col, "expected a number");
+      if (!std::isfinite(v[k])) throw OccupancyInputError(col, "not a finite number");
+      if (v[k] < limits.min()[k] || v[k] > limits.max()[k])
+        throw OccupancyInputError(col, "outside the map's limits");
+      pos = size_t(end - line.c_str());
+    }
+    const size_t rest = line.find_first_not_of(" \t\r", pos);
+    if (rest != std::string::npos && line[rest] != '#')
+      throw OccupancyInputError(where + ":" + std::to_string(rest + 1),
+                                "unexpected text after x y z");
+    if (isOrigin) {
+      flush();
+      origin = Eigen::Vector3d(v[0], v[1], v[2]);
+    } else {
+      batch.insert(batch.end(), {float(v[0]), float(v[1]), float(v[2])});
+    }
+  }
+  flush();
+  return all;
 }
 
 void OccupancyMap::assign(std::string_view bytes) {

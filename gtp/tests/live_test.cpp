@@ -4,6 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
 #include <limits>
 
 #include "gtp_test_util.hpp"
@@ -198,6 +201,35 @@ TEST(LiveOccupancy, SnapshotsRoundTripToTheSameOccupiedSetAndTheSameFuture) {
   EXPECT_THROW(OccupancyMap::deserialize("not a map"), std::runtime_error);
   EXPECT_THROW(OccupancyMap::deserialize("# Octomap OcTree file\nid OcTree\nsize 3\n"),
                std::runtime_error);
+}
+
+TEST(LiveOccupancy, RecordedMapsAreAddedFromOctomapFilesAndPointCloudText) {
+  const auto dir = std::filesystem::temp_directory_path() / "hatp_gtp_live_files";
+  std::filesystem::create_directories(dir);
+  OccupancyMap recorded(0.1);
+  recorded.setBox(Box(V(1, 1, 0), V(1.4, 1.2, 0.3)), true);
+  recorded.save(dir / "map.bt");
+  {
+    std::ofstream f(dir / "cloud.xyz");
+    f << "# two points without an origin, then a scan\n2.05 2.05 0.05\n2.15 2.05 0.05  # end\n"
+      << "origin 0 0 0.5\n3.05 0.05 0.55\n";
+  }
+  {
+    std::ofstream f(dir / "bad.xyz");
+    f << "1 2 3\n\n  4 5\n";
+  }
+  OccupancyMap map(0.1);
+  OccupancyChange fromBt = map.addFile(dir / "map.bt", kLimits);
+  EXPECT_EQ(fromBt.occupiedVoxels, recorded.occupiedKeys().size());
+  EXPECT_EQ(map.occupiedKeys(), recorded.occupiedKeys());
+  OccupancyChange fromText = map.addFile(dir / "cloud.xyz", kLimits);
+  EXPECT_EQ(fromText.occupiedVoxels, 3u);
+  EXPECT_TRUE(map.isOccupied(V(2.15, 2.05, 0.05)));
+  EXPECT_TRUE(map.isOccupied(V(3.05, 0.05, 0.55)));
+  EXPECT_EQ(fieldOf([&] { map.addFile(dir / "bad.xyz", kLimits); }),
+            (dir / "bad.xyz").string() + ":3:6");
+  EXPECT_THROW(map.addFile(dir / "missing.xyz", kLimits), std::runtime_error);
+  std::filesystem::remove_all(dir);
 }
 
 // ------------------------------------------------------------------ re-checking stored solutions

@@ -110,6 +110,16 @@ class OccupancyMap {
   enum class Format { Full, Binary };
   std::string serialize(Format format = Format::Full) const;
   static std::unique_ptr<OccupancyMap> deserialize(std::string_view bytes);
+  // Adds a recorded map: every occupied voxel of `other` becomes occupied here (any resolution).
+  OccupancyChange addOccupied(const OccupancyMap& other);
+  // Reads a recorded map into this one: an OctoMap file (.bt, .ot: addOccupied) or a point
+  // cloud in the text format below (.xyz, .txt, .pts). Throws OccupancyInputError with
+  // "file:line:column" as the field for a bad line, std::runtime_error for an unreadable file.
+  //   # comments and blank lines are skipped
+  //   origin 0.0 0.0 1.2     the sensor origin of the points that follow (ray casting)
+  //   1.25 -0.40 0.75        a point x y z (m); before any origin line: set occupied, no rays
+  // Every coordinate must be finite and inside `limits`.
+  OccupancyChange addFile(const std::filesystem::path& file, const Eigen::AlignedBox3d& limits);
   // Replaces this map's contents with a deserialized one (the version is bumped; what the
   // collision world shares stays the same object).
   void assign(std::string_view bytes);
