@@ -557,6 +557,30 @@ hatp::FunctionResult PlannerAdapter::evaluate(Predicate predicate, const hatp::F
   if (gate_ && !gate_()) {
     hatp::FunctionResult symbolic;
     symbolic.number = 1;
+    std::shared_ptr<const StoredAnswers> stored;
+    {
+      std::lock_guard<std::mutex> lock(storedMutex_);
+      stored = stored_;
+    }
+    if (stored) {
+      std::string label =
+          predicateName(predicate == Predicate::PathLength ? Predicate::Navigate : predicate);
+      label += "(";
+      for (size_t i = 0; i < call.args.size(); ++i) {
+        const hatp::Value v = call.args[i];
+        label += (i ? ", " : "") + (v >= 0 && size_t(v) < call.model.entities.size()
+                                        ? call.model.entities[size_t(v)].name
+                                        : std::string("NULL"));
+      }
+      label += ")";
+      if (auto it = stored->find(label); it != stored->end()) {
+        if (predicate == Predicate::PathLength)
+          symbolic.number = it->second.length;
+        else
+          symbolic.number = it->second.ok ? 1 : 0;
+        return symbolic;
+      }
+    }
     if (predicate != Predicate::PathLength) return symbolic;
     symbolic.number = 0;
     auto centre = [&](hatp::Value v) -> std::optional<Eigen::Vector2d> {
@@ -880,6 +904,27 @@ void PlannerAdapter::finish(hatp::SearchResult& result) {
     action.attachments.clear();
     for (const auto& s : captured_[i]) action.attachments.push_back(attach(s));
   }
+}
+
+void PlannerAdapter::setStoredAnswers(const StoredPlan& plan, const RecheckReport* report) {
+  auto answers = std::make_shared<StoredAnswers>();
+  for (size_t k = 0; k < plan.steps.size(); ++k) {
+    const StoredSolution& s = plan.steps[k];
+    StoredAnswer a;
+    for (size_t i = 1; i < s.task.basePath.size(); ++i)
+      a.length += std::hypot(s.task.basePath[i].x - s.task.basePath[i - 1].x,
+                             s.task.basePath[i].y - s.task.basePath[i - 1].y);
+    if (report)
+      for (const StepVerdict& v : report->broken) a.ok = a.ok && v.step != k;
+    (*answers)[s.label] = a;
+  }
+  std::lock_guard<std::mutex> lock(storedMutex_);
+  stored_ = std::move(answers);
+}
+
+void PlannerAdapter::clearStoredAnswers() {
+  std::lock_guard<std::mutex> lock(storedMutex_);
+  stored_.reset();
 }
 
 StoredPlan PlannerAdapter::storedPlan(const hatp::Plan& plan) {

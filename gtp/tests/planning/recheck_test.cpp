@@ -58,6 +58,29 @@ TEST(RecheckPlan, ACloudClosingTheNorthCorridorBreaksTheRouteAndTheReplanGoesSou
   for (const auto& voxel : v.obstacles[0].voxels) EXPECT_NEAR(voxel.center.x(), 5.6, 0.051);
   EXPECT_NE(v.reason.find("canNavigate(R1, WA, L3): base path at"), std::string::npos) << v.reason;
 
+  // The symbolic replay (gate closed) answers from the stored solutions: the broken step false.
+  g.adapter->setGate([] { return false; });
+  g.adapter->setStoredAnswers(stored, &report);
+  State replay(*g.model);
+  auto ask = [&](Predicate p, const char* r, const char* from, const char* to) {
+    const Value args[3] = {Value(g.model->findEntity(r)), Value(g.model->findEntity(from)),
+                           Value(g.model->findEntity(to))};
+    return g.adapter
+        ->evaluate(p, FunctionCall{*g.model, replay, std::span<const Value>(args, 3), 0})
+        .number;
+  };
+  EXPECT_EQ(ask(Predicate::Navigate, "R1", "WA", "L3"), 0);
+  EXPECT_EQ(ask(Predicate::Navigate, "R1", "L1", "WA"), 1);
+  EXPECT_EQ(ask(Predicate::Navigate, "R1", "L1", "WB"), 1);  // not stored: symbolic
+  double length = 0;
+  const auto& path = stored.steps[0].task.basePath;
+  for (size_t i = 1; i < path.size(); ++i)
+    length += std::hypot(path[i].x - path[i - 1].x, path[i].y - path[i - 1].y);
+  EXPECT_NEAR(ask(Predicate::PathLength, "R1", "L1", "WA"), length, 1e-9);
+  g.adapter->clearStoredAnswers();
+  EXPECT_EQ(ask(Predicate::Navigate, "R1", "WA", "L3"), 1);
+  g.adapter->setGate({});
+
   // Replanning from where R1 is (WA): not through the wall.
   ModelInput in;
   in.domainText = test::source("examples/geonav/geonav.hatp");

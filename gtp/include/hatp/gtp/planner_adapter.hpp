@@ -41,6 +41,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <unordered_map>
@@ -157,6 +158,13 @@ class PlannerAdapter : public hatp::ActionHook,
   // adapter's searches, e.g. on other threads), the predicates answer symbolically and touch
   // nothing: can* true, pathLength the straight-line distance between the two locations.
   void setGate(std::function<bool()> geometric) { gate_ = std::move(geometric); }
+  // What the symbolic answers (gate closed) say of the queries a stored plan has solutions for:
+  // true for a stored solution that `report` (recheckPlan's, if given) does not list as broken,
+  // false for a broken one (pathLength: its base path's length); other queries stay symbolic.
+  // So the replay that checks the current plan after updates sees the plan's geometry. Safe to
+  // call while other threads evaluate with the gate closed; clearStoredAnswers() forgets them.
+  void setStoredAnswers(const StoredPlan& plan, const RecheckReport* report = nullptr);
+  void clearStoredAnswers();
 
   // Outside a search: an action the execution layer reports done (`args`: its parameters, as
   // model entity ids). What afterApply does, for good: the solution of its predicate that moves
@@ -262,6 +270,13 @@ class PlannerAdapter : public hatp::ActionHook,
   std::vector<std::vector<std::shared_ptr<const GeometricSolution>>> captured_;
   bool hasCapture_ = false;
   std::function<bool()> gate_;
+  struct StoredAnswer {
+    bool ok = true;
+    double length = 0;
+  };
+  using StoredAnswers = std::unordered_map<std::string, StoredAnswer>;  // by label
+  std::shared_ptr<const StoredAnswers> stored_;
+  mutable std::mutex storedMutex_;
 };
 
 // An adapter on the world of a scene file (loadSceneFile's errors: SceneError with the JSON
