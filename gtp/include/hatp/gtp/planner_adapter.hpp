@@ -31,14 +31,17 @@
 //     offered more instances is retried with the next one (SearchOptions::maxAlternatives =
 //     `alternatives`) before other actions are tried.
 //
-// Caching: a query (predicate, arguments, alternative) in the same geometric state (the exact
-// hash of every base, joint vector, object pose and hold) is answered from the cache.
+// Caching: a query (predicate, arguments, alternative) is answered from the cache when what it
+// depends on is as it was: the agents and objects it names, every other agent and object whose
+// bounds meet the region it works in (the named agents' reach and footprint, the viewer's line
+// of sight; everything for canNavigate and pathLength), and the occupancy map's version.
 //
 // Not thread-safe: one search at a time per adapter (and per GeometricWorld).
 #include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <unordered_map>
@@ -46,6 +49,7 @@
 
 #include "hatp/functions.hpp"
 #include "hatp/gtp/manipulation.hpp"
+#include "hatp/gtp/recheck.hpp"
 #include "hatp/gtp/world.hpp"
 #include "hatp/model.hpp"
 #include "hatp/planning.hpp"
@@ -136,6 +140,11 @@ class PlannerAdapter : public hatp::ActionHook,
   // The same for the plan's JSON (resultToJson's object): actions[i].attachments, and
   // "geometry": the strategy and the statistics.
   void annotate(const hatp::SearchResult& result, nlohmann::json& out) override;
+  // The geometric solutions of the plan finish() attached (the plan last reported by this
+  // adapter's search; empty when it has none), in plan order with their swept volumes and
+  // anchors computed in the world as it is now (call it right after the search, while the world
+  // is the one the plan starts from). recheckPlan (recheck.hpp) re-checks them after updates.
+  StoredPlan storedPlan(const hatp::Plan& plan);
   // PlanningExtension (hatp::planForTeam): bind to the state's model, then prepare.
   void prepare(hatp::SearchOptions& options, const hatp::State& initial) override;
 
@@ -149,6 +158,13 @@ class PlannerAdapter : public hatp::ActionHook,
   // adapter's searches, e.g. on other threads), the predicates answer symbolically and touch
   // nothing: can* true, pathLength the straight-line distance between the two locations.
   void setGate(std::function<bool()> geometric) { gate_ = std::move(geometric); }
+  // What the symbolic answers (gate closed) say of the queries a stored plan has solutions for:
+  // true for a stored solution that `report` (recheckPlan's, if given) does not list as broken,
+  // false for a broken one (pathLength: its base path's length); other queries stay symbolic.
+  // So the replay that checks the current plan after updates sees the plan's geometry. Safe to
+  // call while other threads evaluate with the gate closed; clearStoredAnswers() forgets them.
+  void setStoredAnswers(const StoredPlan& plan, const RecheckReport* report = nullptr);
+  void clearStoredAnswers();
 
   // Outside a search: an action the execution layer reports done (`args`: its parameters, as
   // model entity ids). What afterApply does, for good: the solution of its predicate that moves
@@ -215,11 +231,16 @@ class PlannerAdapter : public hatp::ActionHook,
   const std::shared_ptr<const GeometricSolution>* solutionAt(const Query& q, uint32_t alternative,
                                                              std::string* failure);
   std::shared_ptr<GeometricSolution> compute(const Query& q, int firstCandidate);
+  TaskResult runTask(const Query& q, const TaskOptions& o);  // the manipulation tasks
   std::shared_ptr<const GeometricSolution> repair(const Query& q);
   bool resolveFrom(size_t j, uint32_t minAlternative, size_t n, const Query& failing,
                    std::shared_ptr<const GeometricSolution>& out, uint32_t& budget);
   bool checksHold(Applied& rec);
   uint64_t worldHash() const;
+  // The cache's key: the query with, instead of the whole state's hash, the hash of what its
+  // answer depends on (dependencyHash), computed in the world as it is.
+  Query cacheKey(const Query& q) const;
+  uint64_t dependencyHash(const Query& q) const;
   std::string entityName(int32_t e) const;
   int scene(int32_t entity, char kind) const;  // 'a' agent, 'o' object, 'l' location, 's' support
   [[noreturn]] void badArgument(Predicate p, int32_t entity, const char* what) const;
@@ -249,6 +270,13 @@ class PlannerAdapter : public hatp::ActionHook,
   std::vector<std::vector<std::shared_ptr<const GeometricSolution>>> captured_;
   bool hasCapture_ = false;
   std::function<bool()> gate_;
+  struct StoredAnswer {
+    bool ok = true;
+    double length = 0;
+  };
+  using StoredAnswers = std::unordered_map<std::string, StoredAnswer>;  // by label
+  std::shared_ptr<const StoredAnswers> stored_;
+  mutable std::mutex storedMutex_;
 };
 
 // An adapter on the world of a scene file (loadSceneFile's errors: SceneError with the JSON
