@@ -5,7 +5,7 @@ add_library(hatp_planner
   src/functions.cpp
   src/state.cpp
   src/eval.cpp
-  src/search.cpp
+  src/search/engine.cpp
   src/plan_io.cpp
   src/json_text.cpp
   src/verify.cpp

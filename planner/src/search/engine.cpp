@@ -1,12 +1,12 @@
 // The search engine. Everything it allocates lives in stacks that backtracking truncates:
 // agenda nodes, variable frames, candidate lists, plan steps and tree nodes; the world state is
 // restored through its trail. A choice point records the heights of these stacks.
-#include "hatp/search.hpp"
-
 #include <algorithm>
 #include <bit>
 
 #include "hatp/eval.hpp"
+#include "hatp/search.hpp"
+#include "remaining_subtasks.hpp"
 
 namespace hatp {
 
@@ -32,6 +32,8 @@ const char* statusName(PlanStatus s) {
 
 namespace {
 
+using engine::forEachRemainingSubtask;
+using engine::SubtaskOrder;
 using Clock = std::chrono::steady_clock;
 
 // The remaining work: an immutable linked list (through `next`) of partly done bodies.
@@ -1014,26 +1016,12 @@ class Engine {
   uint64_t bodyHash(const Agenda& a, uint64_t h) {
     if (!a.body) return combine(combine(h, 0x726f6f74ull), a.done);
     const DecompositionSchema& d = *a.body;
-    if (d.sequential) {
-      for (size_t i = a.done; i < d.tasks.size(); ++i) h = taskHash(a, d.tasks[i], h);
-      return h;
-    }
-    uint64_t open = d.allTasks & ~a.done;
-    if (!open) return h;
     // A partial order's remaining tasks are identified by the body and what is done.
-    if (!d.totallyOrdered && std::popcount(open) > 1)
+    if (!d.sequential && !d.totallyOrdered && std::popcount(d.allTasks & ~a.done) > 1)
       return combine(combine(combine(h, reinterpret_cast<uintptr_t>(&d)), a.done), frameHash(a));
-    // Total order: the ground tasks in execution order.
-    for (uint64_t done = a.done; open;) {
-      uint32_t i = 0;
-      for (uint64_t o = open; o; o &= o - 1) {
-        i = static_cast<uint32_t>(std::countr_zero(o));
-        if ((d.tasks[i].predecessors & ~done) == 0) break;
-      }
-      h = taskHash(a, d.tasks[i], h);
-      done |= uint64_t(1) << i;
-      open &= ~(uint64_t(1) << i);
-    }
+    // Otherwise the ground tasks in execution order.
+    forEachRemainingSubtask(d, a.done, SubtaskOrder::Execution,
+                            [&](uint32_t i) { h = taskHash(a, d.tasks[i], h); });
     return h;
   }
 
@@ -1585,13 +1573,9 @@ class Engine {
             return n.op == Op::Const ? n.imm : kNull;
           });
         };
-        if (a.body->sequential) {
-          for (size_t t = a.done; t < a.body->tasks.size(); ++t)
-            if (produces(a.body->tasks[t])) return true;
-        } else {
-          for (uint64_t open = a.body->allTasks & ~a.done; open; open &= open - 1)
-            if (produces(a.body->tasks[std::countr_zero(open)])) return true;
-        }
+        if (!forEachRemainingSubtask(*a.body, a.done, SubtaskOrder::Any,
+                                     [&](uint32_t t) { return !produces(a.body->tasks[t]); }))
+          return true;
       }
       return false;
     };
@@ -1691,11 +1675,9 @@ class Engine {
       Agenda& a = agenda_[hashChain_[k]];
       if (!a.body) {
         r |= root[std::min<size_t>(a.done, goal_.size())];
-      } else if (a.body->sequential) {
-        for (size_t t = a.done; t < a.body->tasks.size(); ++t) r |= ofTask(a, a.body->tasks[t]);
       } else {
-        for (uint64_t open = a.body->allTasks & ~a.done; open; open &= open - 1)
-          r |= ofTask(a, a.body->tasks[std::countr_zero(open)]);
+        forEachRemainingSubtask(*a.body, a.done, SubtaskOrder::Any,
+                                [&](uint32_t t) { r |= ofTask(a, a.body->tasks[t]); });
       }
       a.*memo = r;
       a.*known = true;
@@ -1711,7 +1693,8 @@ class Engine {
   // Before them, the keyed literals (argument-aware): one false now that neither the task (its
   // arguments `args`) nor the network may add fails at once, and the closures add only keyed
   // literals that some remaining ground task may add.
-  bool goalReachable(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont) {
+  [[gnu::always_inline]] bool goalReachable(uint32_t compound, uint32_t args, uint32_t argc,
+                                            uint32_t cont) {
     if (!overflow_.empty() && !overflowReachable(compound, args, argc, cont)) return false;
     Value none[1] = {kNull};
     uint64_t now = 0;
@@ -1750,33 +1733,26 @@ class Engine {
         continue;
       }
       const DecompositionSchema& d = *a.body;
-      if (d.sequential) {
-        for (size_t t = a.done; t < d.tasks.size() && steps < 64; ++t, ++steps)
-          if (add(refReach(d.tasks[t].primitive, d.tasks[t].id))) return true;
-        if (steps >= 64) return add(agendaReach(j));
-        continue;
-      }
-      uint64_t open = d.allTasks & ~a.done;
-      if (!d.totallyOrdered) {
+      if (!d.sequential && !d.totallyOrdered) {  // a partial order: its open tasks as one step
         uint64_t r = 0;
-        for (uint64_t o = open; o; o &= o - 1) {
-          const TaskRef& t = d.tasks[std::countr_zero(o)];
-          r |= refReach(t.primitive, t.id);
-        }
+        forEachRemainingSubtask(d, a.done, SubtaskOrder::Any, [&](uint32_t i) {
+          r |= refReach(d.tasks[i].primitive, d.tasks[i].id);
+        });
         ++steps;
         if (add(r)) return true;
         continue;
       }
-      for (uint64_t done = a.done; open; ++steps) {
-        uint32_t i = 0;
-        for (uint64_t o = open; o; o &= o - 1) {
-          i = static_cast<uint32_t>(std::countr_zero(o));
-          if ((d.tasks[i].predecessors & ~done) == 0) break;
-        }
-        if (add(refReach(d.tasks[i].primitive, d.tasks[i].id))) return true;
-        done |= uint64_t(1) << i;
-        open &= ~(uint64_t(1) << i);
-      }
+      // A sequential body counts against the 64 steps inside, a totally ordered one (at most
+      // 64 subtasks) as a whole.
+      bool reached = false;
+      forEachRemainingSubtask(d, a.done, SubtaskOrder::Execution, [&](uint32_t i) {
+        if (d.sequential && steps >= 64) return false;
+        ++steps;
+        reached = add(refReach(d.tasks[i].primitive, d.tasks[i].id));
+        return !reached;
+      });
+      if (reached) return true;
+      if (d.sequential && steps >= 64) return add(agendaReach(j));
     }
     return (goalLits_ & ~holds) == 0;
   }
@@ -1821,21 +1797,8 @@ class Engine {
     for (const auto& b : d.bindings)
       for (uint32_t e : {b.condition, b.relation})
         if (e != kNone) collectVars(e, readSlots, 0);
-    // The subtasks in execution order.
     std::vector<uint32_t> order;
-    if (d.sequential) {
-      for (uint32_t i = 0; i < d.tasks.size(); ++i) order.push_back(i);
-    } else {
-      uint64_t done = 0;
-      while (order.size() < d.tasks.size()) {
-        uint32_t next = kNone;
-        for (uint32_t i = 0; i < d.tasks.size() && next == kNone; ++i)
-          if (!(done >> i & 1) && (d.tasks[i].predecessors & ~done) == 0) next = i;
-        if (next == kNone) return;
-        order.push_back(next);
-        done |= uint64_t(1) << next;
-      }
-    }
+    forEachRemainingSubtask(d, 0, SubtaskOrder::Execution, [&](uint32_t i) { order.push_back(i); });
     out.deferred.assign(d.bindings.size(), 0);
     out.before.assign(d.tasks.size(), {});
     bool any = false;
