@@ -6,6 +6,8 @@ add_library(hatp_planner
   src/state.cpp
   src/eval.cpp
   src/search/engine.cpp
+  src/search/deferred_bindings.cpp
+  src/search/indexed_bindings.cpp
   src/plan_io.cpp
   src/json_text.cpp
   src/verify.cpp

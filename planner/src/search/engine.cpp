@@ -4,9 +4,12 @@
 #include <algorithm>
 #include <bit>
 
+#include "deferred_bindings.hpp"
 #include "hatp/eval.hpp"
 #include "hatp/search.hpp"
+#include "indexed_bindings.hpp"
 #include "remaining_subtasks.hpp"
+#include "stacks.hpp"
 
 namespace hatp {
 
@@ -32,49 +35,16 @@ const char* statusName(PlanStatus s) {
 
 namespace {
 
+using engine::Agenda;
+using engine::BindGen;
+using engine::DeferredBindings;
 using engine::forEachRemainingSubtask;
+using engine::IndexedBindings;
+using engine::LateBindings;
+using engine::StepRec;
 using engine::SubtaskOrder;
+using engine::TreeRec;
 using Clock = std::chrono::steady_clock;
-
-// The remaining work: an immutable linked list (through `next`) of partly done bodies.
-struct Agenda {
-  const DecompositionSchema* body;  // null: the root goal
-  uint64_t done;                    // subtasks started (root: index of the next goal task)
-  uint32_t env;                     // frame offset in values
-  uint32_t tree;                    // tree node of the task this body decomposes
-  uint32_t depth;
-  uint32_t next;            // continuation, kNone at the root
-  uint32_t method = kNone;  // the body's method (network hashing)
-  bool reachKnown = false, prodKnown = false;
-  uint64_t hash = 0;   // the remaining task network, computed on demand (0: not yet)
-  uint64_t reach = 0;  // pruneUnreachableGoal: achievers the network may still run
-  uint64_t prod = 0;   // pruneUnreachableGoal: keyed literals its ground tasks may add
-};
-static_assert(sizeof(Agenda) == 64);
-
-struct TreeRec {
-  uint32_t parent;
-  bool primitive;
-  uint32_t task;
-  uint32_t args, argc;  // in values
-  uint32_t method;
-  int32_t decomposition;
-  uint32_t env, envSize;
-  uint32_t step;
-  uint32_t path = kNone;  // compound: its expansion's entry in Engine::path_
-  uint64_t state = 0;     // compound: the state's fingerprint when it was decomposed
-};
-
-struct StepRec {
-  uint32_t action;
-  uint32_t args, argc;
-  uint32_t serial;  // a count of the steps applied (Engine::overflowReachable)
-  double cost, duration;
-  uint32_t tree;
-  uint32_t alternative;
-  uint32_t attachBegin;
-  bool inserted;
-};
 
 enum class ChoiceKind : uint8_t { Order, Method, Bind, LateBind, ActionAlt, Repair };
 
@@ -118,28 +88,16 @@ struct Choice {
   }
 };
 
-// Where a SELECT takes its candidates from: every entity of the type, or the set or the atom
-// one of its condition's conjuncts ties the variable to.
-struct BindGen {
-  enum Kind : uint8_t { All, Set, Atom } kind = All;
-  AttrId attr = kNone;
-  uint32_t object = kNone;  // expression
-  // Set: a second conjunct `x >> obj2.s2` (e.g. an HDDL reverse index): the smaller set is read.
-  AttrId attr2 = kNone;
-  uint32_t object2 = kNone;
-};
-
-// SearchOptions::deferBindings, per decomposition: the bindings bound just before a subtask
-// instead of at the decomposition.
-struct LateBindings {
-  std::vector<char> deferred;                 // per binding
-  std::vector<std::vector<uint32_t>> before;  // per subtask: bindings to bind first
-};
-
 class Engine {
  public:
   Engine(const Model& model, State& state, const Goal& goal, const SearchOptions& options)
-      : m_(model), state_(state), goal_(goal), opt_(options), eval_(model, state) {
+      : m_(model),
+        state_(state),
+        goal_(goal),
+        opt_(options),
+        eval_(model, state),
+        indexed_(model),
+        deferred_(model) {
     agenda_.reserve(256);
     values_.reserve(1024);
     choices_.reserve(256);
@@ -165,8 +123,8 @@ class Engine {
     if (loopCheck_) pathTable_.assign(256, kNone);
     restarts_ = options.restartNodes > 0 && options.mode == SearchMode::First;
     depthLimit_ = options.depthLimit;
-    if (options.indexedBindings) prepareBindings();
-    if (options.deferBindings) prepareLateBindings();
+    if (options.indexedBindings) indexed_.prepare();
+    if (options.deferBindings) deferred_.prepare();
     if (options.pruneUnreachableGoal && !options.judge && options.hooks.empty()) prepareGoalReach();
     for (ActionHook* hook : options.hooks) wantsWrites_ = wantsWrites_ || hook->wantsWrites();
   }
@@ -326,29 +284,22 @@ class Engine {
   }
 
   bool startSubtask(uint32_t agendaIndex, uint32_t i) {
-    if (!late_.empty()) {
-      const Agenda& a = agenda_[agendaIndex];
-      const LateBindings& l = lateOf(a);
+    if (deferred_.on()) {
+      const LateBindings& l = deferred_.of(agenda_[agendaIndex]);
       if (!l.before.empty() && !l.before[i].empty()) return bindLate(agendaIndex, i, 0);
     }
     return runSubtask(agendaIndex, i);
   }
 
-  const LateBindings& lateOf(const Agenda& a) const {
-    if (a.method == kNone) return noLate_;
-    auto di = static_cast<size_t>(a.body - m_.methods[a.method].decompositions.data());
-    return late_[a.method][di];
-  }
-
   // Binds subtask i's deferred bindings from position j of its list, then starts it.
   bool bindLate(uint32_t agendaIndex, uint32_t i, uint32_t j) {
     const Agenda a = agenda_[agendaIndex];
-    const auto& list = lateOf(a).before[i];
+    const auto& list = deferred_.of(a).before[i];
     auto di = static_cast<int32_t>(a.body - m_.methods[a.method].decompositions.data());
     for (; j < list.size(); ++j) {
       const BindingSpec& b = a.body->bindings[list[j]];
       uint32_t cands = static_cast<uint32_t>(values_.size());
-      uint32_t count = collectCandidates(b, bindGen(a.method, di, list[j]), a.env);
+      uint32_t count = collectCandidates(b, indexed_.generator(a.method, di, list[j]), a.env);
       if (count == 0) return false;
       // Trailed: an unbound deferred variable is null (the network hashes see it so).
       frameTrail_.push_back({a.env + b.slot, kNull});
@@ -473,7 +424,7 @@ class Engine {
         auto i = static_cast<uint32_t>(c.remaining);
         if (c.pos >= c.count) choices_.pop_back();
         const Agenda& a = agenda_[agenda];
-        values_[env + a.body->bindings[lateOf(a).before[i][j]].slot] = v;
+        values_[env + a.body->bindings[deferred_.of(a).before[i][j]].slot] = v;
         cur_ = agenda;
         return bindLate(agenda, i, j + 1);
       }
@@ -654,12 +605,12 @@ class Engine {
   bool bindFrom(uint32_t methodId, int32_t di, uint32_t env, uint32_t k, uint32_t cont,
                 uint32_t node, uint32_t depth) {
     const DecompositionSchema& d = m_.methods[methodId].decompositions[di];
-    const LateBindings* late = late_.empty() ? nullptr : &late_[methodId][static_cast<size_t>(di)];
+    const LateBindings* late = deferred_.of(methodId, di);
     for (; k < d.bindings.size(); ++k) {
       if (late && !late->deferred.empty() && late->deferred[k]) continue;
       const BindingSpec& b = d.bindings[k];
       uint32_t cands = static_cast<uint32_t>(values_.size());
-      uint32_t count = collectCandidates(b, bindGen(methodId, di, k), env);
+      uint32_t count = collectCandidates(b, indexed_.generator(methodId, di, k), env);
       if (count == 0) return false;
       values_[env + b.slot] = values_[cands];
       if (count == 1 || b.kind == BindKind::SelectOnce) {
@@ -1771,166 +1722,13 @@ class Engine {
     return holds;
   }
 
-  // ------------------------------------------------------------ deferred bindings
-  // A SELECT without condition (any entity of its type) in a totally ordered body whose
-  // subtasks take plain variables and constants is bound just before the first subtask that
-  // uses its variable, when no other binding's condition or key mentions it: the candidates are
-  // the same wherever it is bound, and the subtasks before it are not redone for each one.
-  void prepareLateBindings() {
-    late_.resize(m_.methods.size());
-    for (size_t mi = 0; mi < m_.methods.size(); ++mi)
-      for (const auto& d : m_.methods[mi].decompositions) {
-        late_[mi].emplace_back();
-        analyzeLate(d, late_[mi].back());
-      }
-  }
-
-  void analyzeLate(const DecompositionSchema& d, LateBindings& out) const {
-    if (!d.totallyOrdered || d.bindings.empty()) return;
-    for (const TaskRef& t : d.tasks)
-      for (uint32_t k = 0; k < t.argsCount; ++k) {
-        Op op = m_.exprs[m_.lists[t.argsBegin + k]].op;
-        if (op != Op::Var && op != Op::Const) return;
-      }
-    // Slots another binding's condition or key reads (conservatively: any variable in them).
-    std::vector<uint32_t> readSlots;
-    for (const auto& b : d.bindings)
-      for (uint32_t e : {b.condition, b.relation})
-        if (e != kNone) collectVars(e, readSlots, 0);
-    std::vector<uint32_t> order;
-    forEachRemainingSubtask(d, 0, SubtaskOrder::Execution, [&](uint32_t i) { order.push_back(i); });
-    out.deferred.assign(d.bindings.size(), 0);
-    out.before.assign(d.tasks.size(), {});
-    bool any = false;
-    for (uint32_t k = 0; k < d.bindings.size(); ++k) {
-      const BindingSpec& b = d.bindings[k];
-      if (b.kind != BindKind::Select || b.condition != kNone || b.relation != kNone) continue;
-      if (std::find(readSlots.begin(), readSlots.end(), b.slot) != readSlots.end()) continue;
-      uint32_t first = kNone;
-      for (uint32_t i : order) {
-        const TaskRef& t = d.tasks[i];
-        for (uint32_t a = 0; a < t.argsCount && first == kNone; ++a) {
-          const ExprNode& n = m_.exprs[m_.lists[t.argsBegin + a]];
-          if (n.op == Op::Var && n.a == b.slot) first = i;
-        }
-        if (first != kNone) break;
-      }
-      if (first == kNone) continue;
-      out.deferred[k] = 1;
-      out.before[first].push_back(k);
-      any = true;
-    }
-    if (!any) out = {};
-  }
-
-  // The slots of every Var node under expression e (Exist and Forall slots included).
-  void collectVars(uint32_t e, std::vector<uint32_t>& out, int depth) const {
-    if (e == kNone || depth > 1000) return;
-    const ExprNode& n = m_.exprs[e];
-    auto list = [&] {
-      for (uint32_t i = 0; i < n.b; ++i) collectVars(m_.lists[n.a + i], out, depth + 1);
-    };
-    switch (n.op) {
-      case Op::Const:
-        return;
-      case Op::Var:
-        out.push_back(n.a);
-        return;
-      case Op::AtomGet:
-      case Op::SetSize:
-      case Op::Neg:
-      case Op::Not:
-        collectVars(n.a, out, depth + 1);
-        return;
-      case Op::SetHas:
-      case Op::Eq:
-      case Op::Ne:
-      case Op::Lt:
-      case Op::Le:
-      case Op::Gt:
-      case Op::Ge:
-      case Op::Add:
-      case Op::Sub:
-      case Op::Mul:
-      case Op::Div:
-      case Op::Mod:
-        collectVars(n.a, out, depth + 1);
-        collectVars(n.b, out, depth + 1);
-        return;
-      case Op::And:
-      case Op::Or:
-      case Op::Call:
-        list();
-        return;
-      case Op::Exist:
-        out.push_back(n.a);
-        collectVars(n.b, out, depth + 1);
-        return;
-      case Op::Forall:
-        out.push_back(n.a);
-        collectVars(n.b, out, depth + 1);
-        collectVars(n.c, out, depth + 1);
-        return;
-    }
-  }
-
-  // ------------------------------------------------------------ indexed bindings
-  const BindGen& bindGen(uint32_t method, int32_t decomp, uint32_t k) const {
-    if (gens_.empty()) return allGen_;
-    return gens_[method][static_cast<size_t>(decomp)][k];
-  }
-
-  void prepareBindings() {
-    gens_.resize(m_.methods.size());
-    for (size_t mi = 0; mi < m_.methods.size(); ++mi)
-      for (const auto& d : m_.methods[mi].decompositions) {
-        gens_[mi].emplace_back();
-        for (const auto& b : d.bindings) gens_[mi].back().push_back(analyzeBinding(b));
-      }
-  }
-
-  // A conjunct `x >> obj.s` (candidates: the set) or `obj.a == x` (the atom), obj not x.
-  BindGen analyzeBinding(const BindingSpec& b) const {
-    BindGen g;
-    const auto& members = m_.types[b.type].members;
-    if (b.condition == kNone || !std::is_sorted(members.begin(), members.end())) return g;
-    auto isX = [&](uint32_t e) { return m_.exprs[e].op == Op::Var && m_.exprs[e].a == b.slot; };
-    auto fixed = [&](uint32_t e) {
-      const ExprNode& n = m_.exprs[e];
-      return (n.op == Op::Var && n.a != b.slot) || n.op == Op::Const;
-    };
-    auto entityTyped = [&](uint32_t e) { return m_.exprs[e].type.kind == BaseKind::Entity; };
-    const ExprNode& c = m_.exprs[b.condition];
-    uint32_t count = c.op == Op::And ? c.b : 1;
-    for (uint32_t i = 0; i < count; ++i) {
-      uint32_t e = c.op == Op::And ? m_.lists[c.a + i] : b.condition;
-      const ExprNode& n = m_.exprs[e];
-      if (n.op == Op::Eq) {
-        uint32_t x = n.a, other = n.b;
-        if (isX(other)) std::swap(x, other);
-        const ExprNode& o = m_.exprs[other];
-        if (isX(x) && o.op == Op::AtomGet && fixed(o.a) && entityTyped(x) && entityTyped(other))
-          return {BindGen::Atom, static_cast<AttrId>(o.imm), o.a};
-      } else if (n.op == Op::SetHas && g.attr2 == kNone && isX(n.a) && fixed(n.b) &&
-                 m_.attributes[static_cast<AttrId>(n.imm)].valueType.kind == BaseKind::Entity) {
-        if (g.kind == BindGen::All) {
-          g.kind = BindGen::Set;
-          g.attr = static_cast<AttrId>(n.imm);
-          g.object = n.b;
-        } else {
-          g.attr2 = static_cast<AttrId>(n.imm);
-          g.object2 = n.b;
-        }
-      }
-    }
-    return g;
-  }
-
   const Model& m_;
   State& state_;
   const Goal& goal_;
   const SearchOptions& opt_;
   Evaluator eval_;
+  IndexedBindings indexed_;
+  DeferredBindings deferred_;
 
   std::vector<Agenda> agenda_;
   std::vector<Value> values_;
@@ -1985,14 +1783,10 @@ class Engine {
   uint32_t stepSerial_ = 0;
   size_t permanent_ = 0, permSeen_ = 0;  // overflow_: literals nothing deletes, seen true
   uint32_t permAt_ = 0, permSerial_ = 0;
-  uint64_t overflowTests_ = 0, overflowPrunes_ = 0;  // literals tested, prunes
-  std::vector<OverflowLit> overflow_;                // keyed goal conjuncts past the 64 literals
-  std::vector<uint64_t> rootProd_;                   // goal tasks from i on -> keyed literals
-  std::vector<std::vector<std::vector<BindGen>>> gens_;  // method, decomposition, binding
-  std::vector<std::vector<LateBindings>> late_;          // method, decomposition
-  LateBindings noLate_;
+  uint64_t overflowTests_ = 0, overflowPrunes_ = 0;     // literals tested, prunes
+  std::vector<OverflowLit> overflow_;                   // keyed goal conjuncts past the 64 literals
+  std::vector<uint64_t> rootProd_;                      // goal tasks from i on -> keyed literals
   std::vector<std::pair<uint32_t, Value>> frameTrail_;  // (value index, old value) of late binds
-  BindGen allGen_;
   ActionInsertions insertions_;
   AccessLog effectLog_;
   bool wantsWrites_ = false;
