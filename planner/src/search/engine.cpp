@@ -4,12 +4,17 @@
 #include <algorithm>
 #include <bit>
 
+#include "ancestor_prune.hpp"
 #include "deferred_bindings.hpp"
+#include "failure_memory.hpp"
 #include "hatp/eval.hpp"
 #include "hatp/search.hpp"
 #include "indexed_bindings.hpp"
+#include "loop_check.hpp"
+#include "network_hash.hpp"
 #include "remaining_subtasks.hpp"
 #include "stacks.hpp"
+#include "verdict.hpp"
 
 namespace hatp {
 
@@ -36,14 +41,19 @@ const char* statusName(PlanStatus s) {
 namespace {
 
 using engine::Agenda;
+using engine::AncestorPrune;
 using engine::BindGen;
 using engine::DeferredBindings;
+using engine::FailureMemory;
 using engine::forEachRemainingSubtask;
 using engine::IndexedBindings;
 using engine::LateBindings;
+using engine::LoopCheck;
+using engine::NetworkHash;
 using engine::StepRec;
 using engine::SubtaskOrder;
 using engine::TreeRec;
+using engine::Verdict;
 using Clock = std::chrono::steady_clock;
 
 enum class ChoiceKind : uint8_t { Order, Method, Bind, LateBind, ActionAlt, Repair };
@@ -72,8 +82,8 @@ struct Choice {
   uint32_t treeNode;                // Bind: the decomposition's tree node
   uint32_t alternative;             // ActionAlt: next alternative; Repair: the action's alternative
   uint32_t depth;                   // Method/Bind: nesting depth of the body to push
-  uint32_t pathTop;                 // height of Engine::path_
-  uint32_t pathIndex;               // Method: the expansion's entry in Engine::path_, or kNone
+  uint32_t pathTop;                 // Engine::pathSize_
+  uint32_t pathIndex;               // Method: the expansion's index on the path, or kNone
   uint32_t repair;                  // Repair: the next proposal to try
 
   // ActionAlt and Repair: the action evaluated again when the choice is resumed.
@@ -97,7 +107,9 @@ class Engine {
         opt_(options),
         eval_(model, state),
         indexed_(model),
-        deferred_(model) {
+        deferred_(model),
+        hash_(model, state, agenda_, values_),
+        ancestors_(tree_, values_) {
     agenda_.reserve(256);
     values_.reserve(1024);
     choices_.reserve(256);
@@ -108,19 +120,12 @@ class Engine {
     // The loop check and the failure cache know the world state only (not a judge's or a
     // hook's), and mode All wants every plan, loops included.
     bool worldOnly = !options.judge && options.hooks.empty() && options.mode != SearchMode::All;
-    loopCheck_ = options.loopCheck && worldOnly;
+    if (options.loopCheck && worldOnly) loop_.prepare();
     // A failure under branch and bound depends on the cost so far: mode First only.
-    cache_ = options.failureCacheEntries > 0 && worldOnly && options.mode == SearchMode::First &&
-             options.costBound == std::numeric_limits<double>::infinity();
-    if (cache_) {
-      // Starts small and doubles while it fills, up to the size asked for: small problems do
-      // not pay for clearing a large table.
-      failuresMax_ = std::bit_ceil(std::clamp<uint32_t>(options.failureCacheEntries, 2, 1u << 30));
-      failures_.assign(std::min<size_t>(failuresMax_, 4096), 0);
-    }
-    failedTasks_ = cache_ && options.pruneFailedTasks;
-    taintedRecords_ = failedTasks_;
-    if (loopCheck_) pathTable_.assign(256, kNone);
+    if (options.failureCacheEntries > 0 && worldOnly && options.mode == SearchMode::First &&
+        options.costBound == std::numeric_limits<double>::infinity())
+      memory_.prepare(options.failureCacheEntries, options.pruneFailedTasks);
+    if (options.pruneRepeatedAncestors) ancestors_.prepare();
     restarts_ = options.restartNodes > 0 && options.mode == SearchMode::First;
     depthLimit_ = options.depthLimit;
     if (options.indexedBindings) indexed_.prepare();
@@ -135,11 +140,9 @@ class Engine {
     try {
       run(baseTrail);
       // Records that relied on the branch emptied the space: the sound search, from scratch.
-      if (taintedRecords_ && usedTainted_ && !stopped_ && !result_.plan) {
+      if (memory_.rerunWanted() && !stopped_ && !result_.plan) {
         clearSearch(baseTrail);
-        std::fill(failures_.begin(), failures_.end(), 0);
-        failureCount_ = 0;
-        taintedRecords_ = false;
+        memory_.startSoundRun();
         run(baseTrail);
       }
     } catch (const EvalError& e) {
@@ -148,12 +151,21 @@ class Engine {
       stopped_ = true;
     }
     state_.undoTo(baseTrail);
+    collectStats();
     result_.stats.milliseconds = elapsedMs();
     if (result_.status != PlanStatus::Error) result_.status = finalStatus();
     return std::move(result_);
   }
 
  private:
+  void collectStats() {
+    SearchStats& s = result_.stats;
+    s.loopPrunes = loop_.stats().prunes;
+    s.ancestorPrunes = ancestors_.stats().prunes;
+    s.cacheHits = memory_.stats().cacheHits;
+    s.failedTaskPrunes = memory_.stats().failedTaskPrunes;
+  }
+
   // ------------------------------------------------------------ main loop
   void run(size_t baseTrail) {
     if (restarts_)
@@ -166,16 +178,17 @@ class Engine {
   void clearSearch(size_t baseTrail) {
     state_.undoTo(baseTrail);
     agenda_.clear();
+    hash_.truncate(0);
     choices_.clear();
     steps_.clear();
     tree_.clear();
-    anc_.clear();
+    if (ancestors_.on()) ancestors_.truncate(0);
     view_.clear();
     attachments_.clear();
     frameTrail_.clear();
-    path_.clear();
-    lowestAgenda_ = kNone;
-    if (loopCheck_) std::fill(pathTable_.begin(), pathTable_.end(), kNone);
+    pathSize_ = 0;
+    memory_.clearPath();
+    if (loop_.on()) loop_.clear();
     cost_ = 0;
     stopped_ = false;
   }
@@ -251,7 +264,7 @@ class Engine {
 
   // One step from the current agenda; false means this branch failed.
   bool step() {
-    lowestAgenda_ = std::min(lowestAgenda_, cur_);
+    memory_.onStep(cur_);
     const Agenda a = agenda_[cur_];
     if (!a.body) {
       if (a.done == goal_.size()) return solution();
@@ -355,7 +368,7 @@ class Engine {
     c.attachTop = static_cast<uint32_t>(attachments_.size());
     c.viewTop = static_cast<uint32_t>(view_.size());
     c.frameTrailTop = static_cast<uint32_t>(frameTrail_.size());
-    c.pathTop = static_cast<uint32_t>(path_.size());
+    c.pathTop = pathSize_;
     c.pathIndex = kNone;
     c.cost = cost_;
     choices_.push_back(c);
@@ -370,14 +383,15 @@ class Engine {
       frameTrail_.pop_back();
     }
     agenda_.resize(c.agendaTop);
+    hash_.truncate(c.agendaTop);
     values_.resize(c.valuesTop);
     steps_.resize(c.stepsTop);
     tree_.resize(c.treeTop);
-    if (opt_.pruneRepeatedAncestors) anc_.resize(c.treeTop);
+    if (ancestors_.on()) ancestors_.truncate(c.treeTop);
     attachments_.resize(c.attachTop);
     view_.resize(c.viewTop);
     cost_ = c.cost;
-    while (path_.size() > c.pathTop) popPath();
+    while (pathSize_ > c.pathTop) popPath();
   }
 
   // Resumes the most recent choice point with an untried alternative.
@@ -452,17 +466,16 @@ class Engine {
         roundCut_ = true;  // a restart round's cap
       else
         result_.stats.depthBoundHit = true;
-      taint(-1);
-      return false;
+      return pruned(Verdict::depthCut());
     }
-    if (opt_.pruneRepeatedAncestors && repeatsAncestor(compound, args, argc, parentTree))
-      return false;
-    // Depends on the state and the remaining network only (the cache key): no taint.
+    if (ancestors_.on())
+      if (Verdict v = ancestors_.check(compound, args, argc, parentTree, state_.fingerprint());
+          v.pruned)
+        return pruned(v);
     if (goalReach_) {
       if (!goalReachable(compound, args, argc, cont)) {
         ++result_.stats.goalPrunes;
-        dependsOnContinuation();
-        return false;
+        return pruned(Verdict::pruneOnContinuation());
       }
       // A test that has never pruned in its first kGoalTestsBeforeGivingUp expansions is
       // dropped (Hiking, Multiarm: the goal's literals are made by the methods' own variables,
@@ -471,32 +484,17 @@ class Engine {
         goalReach_ = false;
     }
     uint32_t pathIndex = kNone;
-    if (loopCheck_ || cache_) {
+    if (loop_.on() || memory_.on()) {
       uint64_t taskKey = 0;
-      if (failedTasks_) {
-        taskKey = groundTaskKey(compound, args, argc);
-        bool tainted = false;
-        if (failedBefore(taskKey) ||
-            (taintedRecords_ && (tainted = failedBefore(taskKey ^ kTaintedSalt)))) {
-          ++result_.stats.failedTaskPrunes;
-          usedTainted_ |= tainted;
-          return false;
-        }
+      if (memory_.failedTasksOn()) {
+        taskKey = hash_.groundTaskKey(compound, args, argc);
+        if (Verdict v = memory_.checkTask(taskKey); v.pruned) return pruned(v);
       }
-      uint64_t key = networkKey(compound, args, argc, cont);
-      if (cache_ && failedBefore(key)) {
-        ++result_.stats.cacheHits;
-        dependsOnContinuation();
-        return false;
-      }
-      if (loopCheck_) {
-        uint32_t j = findOnPath(key);
-        if (j != kNone) {
-          ++result_.stats.loopPrunes;
-          taint(j);
-          return false;
-        }
-      }
+      uint64_t key = hash_.networkKey(compound, args, argc, cont);
+      if (memory_.on())
+        if (Verdict v = memory_.checkNetwork(key); v.pruned) return pruned(v);
+      if (loop_.on())
+        if (Verdict v = loop_.check(key); v.pruned) return pruned(v);
       pathIndex = pushPath(key, taskKey);
     }
     result_.stats.maxDepth = std::max(result_.stats.maxDepth, depth);
@@ -511,6 +509,12 @@ class Engine {
     c.decomp = -1;
     c.depth = depth;
     return nextMethod(choices_.size() - 1);
+  }
+
+  // Every prune's verdict goes to the failure memory, the one reader of its dependencies.
+  bool pruned(const Verdict& v) {
+    memory_.note(v);
+    return false;
   }
 
   bool argsFit(const std::vector<ParamInfo>& params, uint32_t args) const {
@@ -576,9 +580,9 @@ class Engine {
         continue;
       }
       uint32_t cont = c.cont, parentTree = c.parentTree, depth = c.depth;
-      uint32_t node =
-          addTree({parentTree, false, c.task, c.args, c.argc, methodId, di, env,
-                   std::max(ms.frameSize, c.argc), kNone, c.pathIndex, state_.fingerprint()});
+      uint32_t node = addTree({parentTree, false, c.task, c.args, c.argc, methodId, di, env,
+                               std::max(ms.frameSize, c.argc), kNone},
+                              c.pathIndex, state_.fingerprint());
       if (lastAlternative(index, ct)) choices_.pop_back();
       return bindFrom(methodId, di, env, 0, cont, node, depth);
     }
@@ -594,10 +598,10 @@ class Engine {
     return static_cast<size_t>(c.decomp) >= ms.decompositions.size();
   }
 
-  uint32_t addTree(TreeRec r) {
+  // A decomposition's node: its expansion's index on the path and the state's fingerprint.
+  [[gnu::always_inline]] uint32_t addTree(TreeRec r, uint32_t path = kNone, uint64_t state = 0) {
     tree_.push_back(r);
-    if (opt_.pruneRepeatedAncestors)
-      anc_.push_back({r.parent, r.primitive ? 0u : ancestorKey(r.task, r.args, r.argc, r.state)});
+    if (ancestors_.on()) ancestors_.onTreeNode(r, path, state);
     return static_cast<uint32_t>(tree_.size() - 1);
   }
 
@@ -895,219 +899,20 @@ class Engine {
     return s;
   }
 
-  // ------------------------------------------------------------ recursion: loops and failures
-  // The path: one entry per compound expansion on the current branch, in order; entry i's
-  // subtree is everything after it. minRef is the oldest entry a prune in that subtree relied
-  // on (-1: a depth cut): an entry's failure is context-free, so cacheable, when minRef >= i.
-  // taskKey (pruneFailedTasks) is the expansion's (state, task, arguments) alone, and
-  // contDependent is set when a prune in the subtree depended on the continuation (then the
-  // task's own failure is not known). agendaMark is the agenda's size at the expansion: the
-  // task's subtree runs in entries from there on, its continuation below, so the task ran to
-  // its end once step() ran an entry below the mark (the lowest is tracked in lowestAgenda_,
-  // saved in lowestBefore while the entry is on the path).
-  struct PathEntry {
-    uint64_t key;
-    int64_t minRef;
-    uint32_t slot;  // in pathTable_
-    uint64_t taskKey = 0;
-    uint32_t agendaMark = 0, lowestBefore = kNone;
-    bool contDependent = false;
-  };
-
-  static uint64_t mix(uint64_t x) {
-    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
-    x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
-    return x ^ (x >> 31);
-  }
-  static uint64_t combine(uint64_t h, uint64_t v) {
-    return mix(h ^ (v + 0x9e3779b97f4a7c15ull + (h << 6)));
-  }
-
-  // (state, task, arguments, continuation): never 0 (the empty cache slot).
-  uint64_t networkKey(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont) {
-    return combine(taskInState(compound, args, argc, state_.fingerprint()), agendaHash(cont)) | 1;
-  }
-
-  // (state, task, arguments), salted apart from the network keys: never 0.
-  uint64_t groundTaskKey(uint32_t compound, uint32_t args, uint32_t argc) {
-    return taskInState(compound, args, argc, state_.fingerprint() ^ 0x7461736b6661696cull) | 1;
-  }
-
-  uint64_t taskInState(uint32_t compound, uint32_t args, uint32_t argc, uint64_t state) const {
-    uint64_t h = combine(state, compound);
-    for (uint32_t k = 0; k < argc; ++k) h = combine(h, static_cast<uint64_t>(values_[args + k]));
-    return h;
-  }
-
-  void dependsOnContinuation() {
-    if (!path_.empty()) path_.back().contDependent = true;
-  }
-
-  // The remaining task network from agenda entry i: its ground subtasks in order, then its
-  // continuation's. Memoised in the (immutable) entries.
-  uint64_t agendaHash(uint32_t i) {
-    hashChain_.clear();
-    for (uint32_t j = i; j != kNone && agenda_[j].hash == 0; j = agenda_[j].next)
-      hashChain_.push_back(j);
-    uint64_t h = 0x51ed270b27d3a1f5ull;
-    if (!hashChain_.empty()) {
-      uint32_t after = agenda_[hashChain_.back()].next;
-      if (after != kNone) h = agenda_[after].hash;
-    } else if (i != kNone) {
-      return agenda_[i].hash;
-    }
-    for (size_t k = hashChain_.size(); k-- > 0;) {
-      Agenda& a = agenda_[hashChain_[k]];
-      h = bodyHash(a, h) | 1;
-      a.hash = h;
-    }
-    return h;
-  }
-
-  uint64_t bodyHash(const Agenda& a, uint64_t h) {
-    if (!a.body) return combine(combine(h, 0x726f6f74ull), a.done);
-    const DecompositionSchema& d = *a.body;
-    // A partial order's remaining tasks are identified by the body and what is done.
-    if (!d.sequential && !d.totallyOrdered && std::popcount(d.allTasks & ~a.done) > 1)
-      return combine(combine(combine(h, reinterpret_cast<uintptr_t>(&d)), a.done), frameHash(a));
-    // Otherwise the ground tasks in execution order.
-    forEachRemainingSubtask(d, a.done, SubtaskOrder::Execution,
-                            [&](uint32_t i) { h = taskHash(a, d.tasks[i], h); });
-    return h;
-  }
-
-  // One ground subtask of a body: the task and its arguments.
-  uint64_t taskHash(const Agenda& a, const TaskRef& t, uint64_t h) const {
-    h = combine(h, (uint64_t(t.primitive) << 32) | t.id);
-    for (uint32_t k = 0; k < t.argsCount; ++k) {
-      uint32_t e = m_.lists[t.argsBegin + k];
-      const ExprNode& n = m_.exprs[e];
-      if (n.op == Op::Var)
-        h = combine(h, static_cast<uint64_t>(values_[a.env + n.a]));
-      else if (n.op == Op::Const)
-        h = combine(h, static_cast<uint64_t>(n.imm));
-      else  // evaluated when the task starts: the expression and its frame
-        h = combine(combine(h, e), frameHash(a));
-    }
-    return h;
-  }
-
-  uint64_t frameHash(const Agenda& a) const {
-    uint64_t h = 0x6672616d65ull;
-    uint32_t size = a.method == kNone ? 0 : m_.methods[a.method].frameSize;
-    for (uint32_t k = 0; k < size; ++k) h = combine(h, static_cast<uint64_t>(values_[a.env + k]));
-    return h;
-  }
-
-  // A prune in the current subtree relied on path entry j (-1: on the depth bound).
-  void taint(int64_t j) {
-    if (!path_.empty()) path_.back().minRef = std::min(path_.back().minRef, j);
-  }
-
-  uint32_t findOnPath(uint64_t key) const {
-    const size_t mask = pathTable_.size() - 1;
-    for (size_t i = key & mask;; i = (i + 1) & mask) {
-      uint32_t p = pathTable_[i];
-      if (p == kNone) return kNone;
-      if (path_[p].key == key) return p;
-    }
-  }
-
-  void placeOnPath(uint32_t index) {
-    const size_t mask = pathTable_.size() - 1;
-    size_t i = path_[index].key & mask;
-    while (pathTable_[i] != kNone) i = (i + 1) & mask;
-    pathTable_[i] = index;
-    path_[index].slot = static_cast<uint32_t>(i);
-  }
-
-  // Linear probing with deletions in reverse insertion order needs no tombstones: the entry
-  // removed is always the last one placed.
+  // ------------------------------------------------------------ the path
+  // One entry per compound expansion on the current branch, when the loop check or the failure
+  // memory is on; each keeps its own per-entry records.
   uint32_t pushPath(uint64_t key, uint64_t taskKey) {
-    uint32_t index = static_cast<uint32_t>(path_.size());
-    path_.push_back({key, static_cast<int64_t>(index), 0, taskKey,
-                     static_cast<uint32_t>(agenda_.size()), lowestAgenda_});
-    lowestAgenda_ = kNone;
-    if (loopCheck_) {
-      if (path_.size() * 2 > pathTable_.size()) {
-        pathTable_.assign(pathTable_.size() * 2, kNone);
-        for (uint32_t k = 0; k < path_.size(); ++k) placeOnPath(k);
-      } else {
-        placeOnPath(index);
-      }
-    }
-    return index;
+    if (memory_.on()) memory_.push(key, taskKey, static_cast<uint32_t>(agenda_.size()));
+    if (loop_.on()) loop_.push(key);
+    return pathSize_++;
   }
 
   // Backtracking past an expansion: its whole subtree failed.
   void popPath() {
-    const PathEntry e = path_.back();
-    const auto index = static_cast<int64_t>(path_.size() - 1);
-    if (loopCheck_) pathTable_[e.slot] = kNone;
-    path_.pop_back();
-    if (cache_ && e.minRef >= index) recordFailure(e.key);
-    bool completed = lowestAgenda_ < e.agendaMark;
-    if (e.taskKey && !completed && !e.contDependent) {
-      if (e.minRef >= index)
-        recordFailure(e.taskKey);
-      else if (taintedRecords_ && e.minRef >= 0)
-        recordFailure(e.taskKey ^ kTaintedSalt);
-    }
-    lowestAgenda_ = std::min(lowestAgenda_, e.lowestBefore);
-    if (!path_.empty()) {
-      path_.back().minRef = std::min(path_.back().minRef, e.minRef);
-      path_.back().contDependent |= e.contDependent;
-    }
-  }
-
-  void recordFailure(uint64_t key) {
-    if (++failureCount_ * 2 > failures_.size() && failures_.size() < failuresMax_) {
-      std::vector<uint64_t> old(failures_.size() * 2, 0);
-      old.swap(failures_);
-      failureCount_ = 1;
-      for (uint64_t k : old)
-        if (k) placeFailure(k), ++failureCount_;
-    }
-    placeFailure(key);
-  }
-
-  void placeFailure(uint64_t key) {
-    size_t i = key & (failures_.size() - 1) & ~size_t(1);
-    failures_[failures_[i] == 0 || failures_[i] == key ? i : i + 1] = key;
-  }
-
-  bool failedBefore(uint64_t key) const {
-    size_t i = key & (failures_.size() - 1) & ~size_t(1);
-    return failures_[i] == key || failures_[i + 1] == key;
-  }
-
-  // An ancestor (among the nearest kAncestorWalk) decomposed the same task with the same
-  // arguments in the same state.
-  // The walk reads anc_ (8 bytes per node, the tree's records are 56) and compares a 32-bit key
-  // of (task, arguments, state) before the records themselves.
-  bool repeatsAncestor(uint32_t compound, uint32_t args, uint32_t argc, uint32_t node) {
-    constexpr int kAncestorWalk = 256;
-    const uint64_t now = state_.fingerprint();
-    const uint32_t key = ancestorKey(compound, args, argc, now);
-    for (int n = 0; node != kNone && n < kAncestorWalk; node = anc_[node].parent, ++n) {
-      if (anc_[node].key != key) continue;
-      const TreeRec& r = tree_[node];
-      if (r.state != now || r.primitive || r.task != compound || r.argc != argc) continue;
-      if (!std::equal(values_.begin() + r.args, values_.begin() + r.args + argc,
-                      values_.begin() + args))
-        continue;
-      ++result_.stats.ancestorPrunes;
-      taint(r.path == kNone ? -1 : static_cast<int64_t>(r.path));
-      return true;
-    }
-    return false;
-  }
-
-  // Never 0 (the key of primitive nodes, which are never ancestors).
-  uint32_t ancestorKey(uint32_t compound, uint32_t args, uint32_t argc, uint64_t state) const {
-    uint64_t h = combine(state, compound);
-    for (uint32_t k = 0; k < argc; ++k) h = combine(h, static_cast<uint64_t>(values_[args + k]));
-    return static_cast<uint32_t>(h >> 32) | 1;
+    --pathSize_;
+    if (loop_.on()) loop_.pop();
+    if (memory_.on()) memory_.pop();
   }
 
   // ------------------------------------------------------------ reachability of the goal
@@ -1644,8 +1449,7 @@ class Engine {
   // Before them, the keyed literals (argument-aware): one false now that neither the task (its
   // arguments `args`) nor the network may add fails at once, and the closures add only keyed
   // literals that some remaining ground task may add.
-  [[gnu::always_inline]] bool goalReachable(uint32_t compound, uint32_t args, uint32_t argc,
-                                            uint32_t cont) {
+  bool goalReachable(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont) {
     if (!overflow_.empty() && !overflowReachable(compound, args, argc, cont)) return false;
     Value none[1] = {kNull};
     uint64_t now = 0;
@@ -1727,36 +1531,27 @@ class Engine {
   const Goal& goal_;
   const SearchOptions& opt_;
   Evaluator eval_;
+  // The techniques (docs/planner.md, "Search techniques"), each off until prepared.
   IndexedBindings indexed_;
   DeferredBindings deferred_;
+  NetworkHash hash_;
+  AncestorPrune ancestors_;
+  LoopCheck loop_;
+  FailureMemory memory_;
+  uint32_t pathSize_ = 0;  // expansions on the path (loop check, failure memory)
 
   std::vector<Agenda> agenda_;
   std::vector<Value> values_;
   std::vector<Choice> choices_;
   std::vector<StepRec> steps_;
   std::vector<TreeRec> tree_;
-  struct AncRec {
-    uint32_t parent, key;  // pruneRepeatedAncestors: tree_[i].parent, ancestorKey of node i
-  };
-  std::vector<AncRec> anc_;
   std::vector<StepView> view_;
   std::vector<std::shared_ptr<const Attachment>> attachments_;
   std::vector<std::pair<double, Value>> keys_;
-  bool loopCheck_ = false, cache_ = false, failedTasks_ = false;
-  // pruneFailedTasks: the first run also keeps failures that relied on a prune of the branch
-  // (the repeated-ancestor or loop prune against an older entry), under this salt; when one of
-  // them was used and the run ends without a plan, a second run without them decides.
-  static constexpr uint64_t kTaintedSalt = 0x5a17ed0000000000ull;
-  bool taintedRecords_ = false, usedTainted_ = false;
-  uint32_t lowestAgenda_ = kNone;  // the lowest agenda entry step() ran since the last push
   // Restarts: this round's nesting cap and node budget end, and whether either cut it.
   bool restarts_ = false, roundCut_ = false, budgetHit_ = false;
   uint32_t depthLimit_ = 0;
   uint64_t roundEnd_ = std::numeric_limits<uint64_t>::max();
-  std::vector<PathEntry> path_;
-  std::vector<uint32_t> pathTable_;  // open addressing over path_ indices, kNone: empty
-  std::vector<uint64_t> failures_;   // keys of failed (state, network) pairs, 2-way buckets
-  size_t failuresMax_ = 0, failureCount_ = 0;
   std::vector<uint32_t> hashChain_;
   bool goalReach_ = false;  // pruneUnreachableGoal, prepared
   static constexpr uint64_t kGoalTestsBeforeGivingUp = uint64_t(1) << 18;

@@ -32,8 +32,6 @@ struct TreeRec {
   int32_t decomposition;
   uint32_t env, envSize;
   uint32_t step;
-  uint32_t path = kNone;  // compound: its expansion's entry in Engine::path_
-  uint64_t state = 0;     // compound: the state's fingerprint when it was decomposed
 };
 
 struct StepRec {

@@ -1,0 +1,113 @@
+#pragma once
+// The keys of the loop check and the failure memory: a compound task with its arguments in a
+// state, and the remaining task network after it (the continuation's ground subtasks in
+// execution order). The network's hash is memoised per agenda entry (entries are immutable):
+// in an array of this class's, cut back with the agenda.
+#include <bit>
+#include <cstdint>
+#include <vector>
+
+#include "hatp/model.hpp"
+#include "hatp/state.hpp"
+#include "remaining_subtasks.hpp"
+#include "stacks.hpp"
+
+namespace hatp::engine {
+
+class NetworkHash {
+ public:
+  NetworkHash(const Model& model, const State& state, const std::vector<Agenda>& agenda,
+              const std::vector<Value>& values)
+      : m_(model), state_(state), agenda_(agenda), values_(values) {
+    memo_.reserve(256);
+  }
+
+  // (state, task, arguments, continuation): never 0 (the empty cache slot).
+  uint64_t networkKey(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont) {
+    return combine(taskInState(compound, args, argc, state_.fingerprint()), agendaHash(cont)) | 1;
+  }
+  // (state, task, arguments), salted apart from the network keys: never 0.
+  uint64_t groundTaskKey(uint32_t compound, uint32_t args, uint32_t argc) const {
+    return taskInState(compound, args, argc, state_.fingerprint() ^ 0x7461736b6661696cull) | 1;
+  }
+  // The agenda was cut back to `size` entries.
+  void truncate(size_t size) {
+    if (memo_.size() > size) memo_.resize(size);
+  }
+
+ private:
+  uint64_t taskInState(uint32_t compound, uint32_t args, uint32_t argc, uint64_t state) const {
+    uint64_t h = combine(state, compound);
+    for (uint32_t k = 0; k < argc; ++k) h = combine(h, static_cast<uint64_t>(values_[args + k]));
+    return h;
+  }
+  uint64_t memo(uint32_t i) const { return i < memo_.size() ? memo_[i] : 0; }
+  uint64_t agendaHash(uint32_t i);
+  uint64_t bodyHash(const Agenda& a, uint64_t h) const;
+  uint64_t taskHash(const Agenda& a, const TaskRef& t, uint64_t h) const;
+  uint64_t frameHash(const Agenda& a) const;
+
+  const Model& m_;
+  const State& state_;
+  const std::vector<Agenda>& agenda_;
+  const std::vector<Value>& values_;
+  std::vector<uint64_t> memo_;  // per agenda entry: its remaining network's hash, 0: not yet
+  std::vector<uint32_t> chain_;
+};
+
+// The remaining task network from agenda entry i: its ground subtasks in order, then its
+// continuation's. Memoised per entry, from the first one known on.
+[[gnu::always_inline]] inline uint64_t NetworkHash::agendaHash(uint32_t i) {
+  chain_.clear();
+  for (uint32_t j = i; j != kNone && memo(j) == 0; j = agenda_[j].next) chain_.push_back(j);
+  uint64_t h = 0x51ed270b27d3a1f5ull;
+  if (!chain_.empty()) {
+    uint32_t after = agenda_[chain_.back()].next;
+    if (after != kNone) h = memo(after);
+  } else if (i != kNone) {
+    return memo(i);
+  }
+  if (memo_.size() < agenda_.size()) memo_.resize(agenda_.size(), 0);
+  for (size_t k = chain_.size(); k-- > 0;) {
+    h = bodyHash(agenda_[chain_[k]], h) | 1;
+    memo_[chain_[k]] = h;
+  }
+  return h;
+}
+
+inline uint64_t NetworkHash::bodyHash(const Agenda& a, uint64_t h) const {
+  if (!a.body) return combine(combine(h, 0x726f6f74ull), a.done);
+  const DecompositionSchema& d = *a.body;
+  // A partial order's remaining tasks are identified by the body and what is done.
+  if (!d.sequential && !d.totallyOrdered && std::popcount(d.allTasks & ~a.done) > 1)
+    return combine(combine(combine(h, reinterpret_cast<uintptr_t>(&d)), a.done), frameHash(a));
+  // Otherwise the ground tasks in execution order.
+  forEachRemainingSubtask(d, a.done, SubtaskOrder::Execution,
+                          [&](uint32_t i) { h = taskHash(a, d.tasks[i], h); });
+  return h;
+}
+
+// One ground subtask of a body: the task and its arguments.
+inline uint64_t NetworkHash::taskHash(const Agenda& a, const TaskRef& t, uint64_t h) const {
+  h = combine(h, (uint64_t(t.primitive) << 32) | t.id);
+  for (uint32_t k = 0; k < t.argsCount; ++k) {
+    uint32_t e = m_.lists[t.argsBegin + k];
+    const ExprNode& n = m_.exprs[e];
+    if (n.op == Op::Var)
+      h = combine(h, static_cast<uint64_t>(values_[a.env + n.a]));
+    else if (n.op == Op::Const)
+      h = combine(h, static_cast<uint64_t>(n.imm));
+    else  // evaluated when the task starts: the expression and its frame
+      h = combine(combine(h, e), frameHash(a));
+  }
+  return h;
+}
+
+inline uint64_t NetworkHash::frameHash(const Agenda& a) const {
+  uint64_t h = 0x6672616d65ull;
+  uint32_t size = a.method == kNone ? 0 : m_.methods[a.method].frameSize;
+  for (uint32_t k = 0; k < size; ++k) h = combine(h, static_cast<uint64_t>(values_[a.env + k]));
+  return h;
+}
+
+}  // namespace hatp::engine
