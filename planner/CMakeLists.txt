@@ -8,8 +8,8 @@ add_library(hatp_planner
   src/search/engine.cpp
   src/search/deferred_bindings.cpp
   src/search/failure_memory.cpp
+  src/search/goal_reachability.cpp
   src/search/indexed_bindings.cpp
-  src/search/loop_check.cpp
   src/plan_io.cpp
   src/json_text.cpp
   src/verify.cpp

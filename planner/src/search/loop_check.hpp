@@ -3,6 +3,7 @@
 // network) repeats an expansion on the current path. Sound: the repeat's plans are no cheaper
 // than the first's (costs are non-negative), and the first one's are still to be explored.
 // It relies on the repeated expansion, so its verdict names that path entry.
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -78,6 +79,12 @@ inline void LoopCheck::push(uint64_t key) {
   } else {
     place(index);
   }
+}
+
+inline void LoopCheck::clear() {
+  keys_.clear();
+  slots_.clear();
+  std::fill(table_.begin(), table_.end(), kNone);
 }
 
 }  // namespace hatp::engine

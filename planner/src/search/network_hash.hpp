@@ -3,6 +3,7 @@
 // state, and the remaining task network after it (the continuation's ground subtasks in
 // execution order). The network's hash is memoised per agenda entry (entries are immutable):
 // in an array of this class's, cut back with the agenda.
+#include <algorithm>
 #include <bit>
 #include <cstdint>
 #include <vector>
@@ -23,7 +24,10 @@ class NetworkHash {
   }
 
   // (state, task, arguments, continuation): never 0 (the empty cache slot).
-  uint64_t networkKey(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont) {
+  [[gnu::always_inline]] uint64_t networkKey(uint32_t compound, uint32_t args, uint32_t argc,
+                                             uint32_t cont) {
+    // Entries pushed since the last call are unknown (truncate() cut the stale ones).
+    if (known_ < agenda_.size()) forgetNew();
     return combine(taskInState(compound, args, argc, state_.fingerprint()), agendaHash(cont)) | 1;
   }
   // (state, task, arguments), salted apart from the network keys: never 0.
@@ -32,7 +36,7 @@ class NetworkHash {
   }
   // The agenda was cut back to `size` entries.
   void truncate(size_t size) {
-    if (memo_.size() > size) memo_.resize(size);
+    if (known_ > size) known_ = size;
   }
 
  private:
@@ -41,7 +45,6 @@ class NetworkHash {
     for (uint32_t k = 0; k < argc; ++k) h = combine(h, static_cast<uint64_t>(values_[args + k]));
     return h;
   }
-  uint64_t memo(uint32_t i) const { return i < memo_.size() ? memo_[i] : 0; }
   uint64_t agendaHash(uint32_t i);
   uint64_t bodyHash(const Agenda& a, uint64_t h) const;
   uint64_t taskHash(const Agenda& a, const TaskRef& t, uint64_t h) const;
@@ -51,7 +54,18 @@ class NetworkHash {
   const State& state_;
   const std::vector<Agenda>& agenda_;
   const std::vector<Value>& values_;
-  std::vector<uint64_t> memo_;  // per agenda entry: its remaining network's hash, 0: not yet
+  // Marks the entries pushed since the last call unknown.
+  void forgetNew() {
+    if (memo_.size() < agenda_.size()) memo_.resize(std::max(agenda_.size(), 2 * memo_.size()));
+    std::fill(memo_.begin() + static_cast<std::ptrdiff_t>(known_),
+              memo_.begin() + static_cast<std::ptrdiff_t>(agenda_.size()), 0);
+    known_ = agenda_.size();
+  }
+
+  // Per agenda entry: its remaining network's hash, 0: not yet. Entries from known_ on are
+  // stale (cut back with the agenda) and cleared before use.
+  std::vector<uint64_t> memo_;
+  size_t known_ = 0;
   std::vector<uint32_t> chain_;
 };
 
@@ -59,15 +73,14 @@ class NetworkHash {
 // continuation's. Memoised per entry, from the first one known on.
 [[gnu::always_inline]] inline uint64_t NetworkHash::agendaHash(uint32_t i) {
   chain_.clear();
-  for (uint32_t j = i; j != kNone && memo(j) == 0; j = agenda_[j].next) chain_.push_back(j);
+  for (uint32_t j = i; j != kNone && memo_[j] == 0; j = agenda_[j].next) chain_.push_back(j);
   uint64_t h = 0x51ed270b27d3a1f5ull;
   if (!chain_.empty()) {
     uint32_t after = agenda_[chain_.back()].next;
-    if (after != kNone) h = memo(after);
+    if (after != kNone) h = memo_[after];
   } else if (i != kNone) {
-    return memo(i);
+    return memo_[i];
   }
-  if (memo_.size() < agenda_.size()) memo_.resize(agenda_.size(), 0);
   for (size_t k = chain_.size(); k-- > 0;) {
     h = bodyHash(agenda_[chain_[k]], h) | 1;
     memo_[chain_[k]] = h;

@@ -16,12 +16,9 @@ struct Agenda {
   uint32_t depth;
   uint32_t next;            // continuation, kNone at the root
   uint32_t method = kNone;  // the body's method (network hashing)
-  bool reachKnown = false, prodKnown = false;
-  uint64_t hash = 0;   // the remaining task network, computed on demand (0: not yet)
-  uint64_t reach = 0;  // pruneUnreachableGoal: achievers the network may still run
-  uint64_t prod = 0;   // pruneUnreachableGoal: keyed literals its ground tasks may add
 };
-static_assert(sizeof(Agenda) == 64);
+// The techniques' memos per entry are in arrays of their own (NetworkHash, GoalReachability).
+static_assert(sizeof(Agenda) == 40);
 
 struct TreeRec {
   uint32_t parent;
