@@ -14,6 +14,7 @@
 #include "loop_check.hpp"
 #include "network_hash.hpp"
 #include "remaining_subtasks.hpp"
+#include "restarts.hpp"
 #include "stacks.hpp"
 #include "verdict.hpp"
 
@@ -52,6 +53,7 @@ using engine::IndexedBindings;
 using engine::LateBindings;
 using engine::LoopCheck;
 using engine::NetworkHash;
+using engine::Restarts;
 using engine::StepRec;
 using engine::SubtaskOrder;
 using engine::TreeRec;
@@ -129,7 +131,8 @@ class Engine {
         options.costBound == std::numeric_limits<double>::infinity())
       memory_.prepare(options.failureCacheEntries, options.pruneFailedTasks);
     if (options.pruneRepeatedAncestors) ancestors_.prepare();
-    restarts_ = options.restartNodes > 0 && options.mode == SearchMode::First;
+    if (options.restartNodes > 0 && options.mode == SearchMode::First)
+      restarts_.prepare(options.restartNodes, options.depthLimit);
     depthLimit_ = options.depthLimit;
     if (options.indexedBindings) indexed_.prepare();
     if (options.deferBindings) deferred_.prepare();
@@ -169,11 +172,12 @@ class Engine {
     s.cacheHits = memory_.stats().cacheHits;
     s.failedTaskPrunes = memory_.stats().failedTaskPrunes;
     s.goalPrunes = goalReach_.stats().prunes;
+    s.restarts = restarts_.stats().restarts;
   }
 
   // ------------------------------------------------------------ main loop
   void run(size_t baseTrail) {
-    if (restarts_)
+    if (restarts_.on())
       restartLoop(baseTrail);
     else
       loop();
@@ -215,29 +219,19 @@ class Engine {
     }
   }
 
-  // SearchOptions::restartNodes: round r has a budget of restartNodes * 2^r nodes; odd rounds
-  // also cap the nesting at 8 * 2^(r / 2). A round that ends without a cut (plan, exhausted
-  // space) or on a real limit ends the search; the failure cache is kept between rounds.
+  // Restarts: rounds of growing budgets; the branch in progress when a round ends did not
+  // fail, so its path entries are dropped, not recorded.
   void restartLoop(size_t baseTrail) {
     for (uint32_t round = 0;; ++round) {
-      depthLimit_ = opt_.depthLimit;
-      if (round % 2 == 1 && round / 2 < 28)
-        depthLimit_ = std::min(opt_.depthLimit, 8u << (round / 2));
-      uint64_t budget = uint64_t(opt_.restartNodes) << std::min(round, 40u);
-      roundEnd_ = result_.stats.nodes + budget;
-      roundCut_ = budgetHit_ = false;
+      depthLimit_ = restarts_.beginRound(round, result_.stats.nodes);
       loop();
-      if (!budgetHit_ && !roundCut_) return;  // a plan, a limit, or nothing left to explore
-      if (stopped_ && !budgetHit_) return;
-      ++result_.stats.restarts;
-      // The branch in progress did not fail: its path entries are dropped, not recorded.
+      if (!restarts_.nextRound(stopped_)) return;
       clearSearch(baseTrail);
     }
   }
 
   bool limitReached() {
-    if (result_.stats.nodes >= roundEnd_) {
-      budgetHit_ = true;
+    if (restarts_.budgetReached(result_.stats.nodes)) {
       stopped_ = true;
       return true;
     }
@@ -470,7 +464,7 @@ class Engine {
                   uint32_t parentTree, uint32_t depth) {
     if (depth > depthLimit_) {
       if (depthLimit_ < opt_.depthLimit)
-        roundCut_ = true;  // a restart round's cap
+        restarts_.onCapCut();
       else
         result_.stats.depthBoundHit = true;
       return pruned(Verdict::depthCut());
@@ -926,6 +920,7 @@ class Engine {
   LoopCheck loop_;
   FailureMemory memory_;
   GoalReachability goalReach_;
+  Restarts restarts_;
   uint32_t pathSize_ = 0;  // expansions on the path (loop check, failure memory)
 
   std::vector<Agenda> agenda_;
@@ -937,9 +932,7 @@ class Engine {
   std::vector<std::shared_ptr<const Attachment>> attachments_;
   std::vector<std::pair<double, Value>> keys_;
   // Restarts: this round's nesting cap and node budget end, and whether either cut it.
-  bool restarts_ = false, roundCut_ = false, budgetHit_ = false;
-  uint32_t depthLimit_ = 0;
-  uint64_t roundEnd_ = std::numeric_limits<uint64_t>::max();
+  uint32_t depthLimit_ = 0;  // SearchOptions::depthLimit, or a restart round's cap
   uint32_t stepSerial_ = 0;
   std::vector<std::pair<uint32_t, Value>> frameTrail_;  // (value index, old value) of late binds
   ActionInsertions insertions_;
