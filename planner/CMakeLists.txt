@@ -10,6 +10,7 @@ add_library(hatp_planner
   src/search/failure_memory.cpp
   src/search/goal_reachability.cpp
   src/search/indexed_bindings.cpp
+  src/search/options.cpp
   src/search/restarts.cpp
   src/plan_io.cpp
   src/json_text.cpp

@@ -119,6 +119,32 @@ TEST(SearchTechniques, DeferredBindingsAvoidRedoingEarlierSubtasks) {
   EXPECT_LT(a.stats.nodes * 20, b.stats.nodes) << a.stats.nodes << " vs " << b.stats.nodes;
 }
 
+TEST(SearchTechniques, HddlDefaultsAreTheHddlProfile) {
+  SearchOptions o = defaults();
+  EXPECT_EQ(o.mode, SearchMode::First);
+  EXPECT_EQ(o.techniques(), SearchTechniques::hddlProfile());
+  EXPECT_NE(SearchOptions().techniques(), SearchTechniques::hddlProfile());
+  SearchOptions p;
+  p.techniques() = SearchTechniques::hddlProfile();
+  EXPECT_TRUE(p.pruneFailedTasks);
+  EXPECT_FALSE(p.tailCallsNest);
+}
+
+TEST(SearchTechniques, BindingTechniquesCountTheSelectsTheyChange) {
+  // The initial network's six variables (no condition) are deferred; none has a set to read.
+  std::string htn = ":parameters (";
+  for (int i = 0; i < 6; ++i) htn += " ?v" + std::to_string(i) + " - obj";
+  htn += ") :ordered-subtasks (and";
+  for (int i = 0; i < 6; ++i) htn += " (mark ?v" + std::to_string(i) + ")";
+  htn += ")";
+  HddlProblem p = compile("(tick ?o)", htn, 6);
+  SearchOptions on = defaults(), off = defaults();
+  off.deferBindings = false;
+  SearchResult a = plan(p, on), b = plan(p, off);
+  EXPECT_GE(a.stats.bindingsDeferred, 6u);
+  EXPECT_EQ(b.stats.bindingsDeferred, 0u);
+}
+
 TEST(SearchTechniques, RestartsKeepPlansValidAndAreCounted) {
   std::string htn = ":parameters (";
   for (int i = 0; i < 6; ++i) htn += " ?v" + std::to_string(i) + " - obj";

@@ -1,6 +1,8 @@
 #pragma once
-// Totally ordered HTN search: depth first with chronological backtracking, branch and bound on
-// cost, limits, cancellation and hooks for the modules that plug into it.
+// HTN search over partially ordered method bodies (each linearisation explored lazily): depth
+// first with chronological backtracking, branch and bound on cost, limits, cancellation, the
+// search techniques for recursive domains, and hooks for the modules that plug into it. The
+// engine is planner/src/search/ (docs/planner.md, "Search").
 #include <atomic>
 #include <chrono>
 #include <functional>
@@ -70,12 +72,15 @@ struct SearchStats {
   uint64_t rejectedByJudge = 0;
   uint32_t maxDepth = 0;
   bool depthBoundHit = false;
-  uint64_t loopPrunes = 0;        // SearchOptions::loopCheck
-  uint64_t ancestorPrunes = 0;    // SearchOptions::pruneRepeatedAncestors
-  uint64_t cacheHits = 0;         // SearchOptions::failureCacheEntries
-  uint64_t restarts = 0;          // SearchOptions::restartNodes: rounds ended by their cut
-  uint64_t goalPrunes = 0;        // SearchOptions::pruneUnreachableGoal
-  uint64_t failedTaskPrunes = 0;  // SearchOptions::pruneFailedTasks
+  // One counter per technique (SearchTechniques; docs/planner.md has the table).
+  uint64_t loopPrunes = 0;        // loopCheck
+  uint64_t ancestorPrunes = 0;    // pruneRepeatedAncestors
+  uint64_t cacheHits = 0;         // failureCacheEntries
+  uint64_t restarts = 0;          // restartNodes: rounds ended by their cut
+  uint64_t goalPrunes = 0;        // pruneUnreachableGoal
+  uint64_t failedTaskPrunes = 0;  // pruneFailedTasks
+  uint32_t bindingsIndexed = 0;   // indexedBindings: SELECTs reading a set or an atom
+  uint32_t bindingsDeferred = 0;  // deferBindings: SELECTs bound before a later subtask
   double milliseconds = 0;
   double firstPlanMilliseconds = -1;
 };
@@ -156,25 +161,11 @@ class ActionHook {
   virtual bool wantsWrites() const { return false; }
 };
 
-struct SearchOptions {
-  SearchMode mode = SearchMode::Optimal;
-  std::optional<std::chrono::milliseconds> timeLimit;
-  std::optional<uint64_t> nodeLimit;
-  uint32_t depthLimit = 10000;  // nesting of decompositions
-  // A body's last subtask (a tail call) counts one level of nesting against depthLimit, like
-  // any other subtask: this bounds unbounded tail recursions (`Forever(X) -> step(X)
-  // Forever(X)`). false (HDDL): a tail call keeps its body's nesting, as the agenda does not
-  // grow on it, so long tail recursions (Towers: one level per move, 2^n - 1 moves) are bounded
-  // by the node, time and memory limits only, and the loop check ends those that repeat a state.
-  bool tailCallsNest = true;
-  const std::atomic<bool>* cancel = nullptr;
-  PlanJudge* judge = nullptr;
-  std::vector<ActionHook*> hooks;
-  uint32_t maxAlternatives = 1;  // geometric alternatives tried per action (strategy 2)
-  double costBound = std::numeric_limits<double>::infinity();  // only plans cheaper than this
-  // Techniques for recursive domains (docs/planner.md, "Search techniques"). The loop check and
-  // the failure cache hash the world state only: they are off when a judge or hooks are set, and
-  // in mode All.
+// The search techniques for recursive domains (docs/planner.md, "Search techniques": one table
+// lists each switch, its counter in SearchStats and its hatp_ipc_bench flag). The loop check and
+// the failure memory hash the world state only: they are off when a judge or hooks are set,
+// and in mode All.
+struct SearchTechniques {
   // Prune a compound task whose (state, task, arguments, remaining task network) repeats an
   // expansion on the current path. Sound: the repeat's plans are no cheaper than the first's.
   bool loopCheck = true;
@@ -186,18 +177,6 @@ struct SearchOptions {
   // Mode First: remember up to this many (state, network) pairs whose search failed, and prune
   // them when met again (0: off). A lossy table of 8 bytes per entry.
   uint32_t failureCacheEntries = 0;
-  // Mode First: restarts. Round r runs depth first with a budget of restartNodes * 2^r nodes;
-  // odd rounds also cap the nesting at 8 * 2^(r / 2) (iterative deepening: short recursions
-  // first). The failure cache is kept between rounds. 0: one unbounded run.
-  uint32_t restartNodes = 0;
-  // Bind a SELECT without condition in a totally ordered body just before the first subtask
-  // that uses its variable (same candidates; the subtasks before it are not redone per value).
-  bool deferBindings = false;
-  // When the last goal task is an action (HDDL's state goal, `__goal`): prune a compound task
-  // when the ground conjuncts of that action's precondition cannot all hold at the end, by a
-  // relaxed test (deletes and order ignored) over the actions the remaining task network can
-  // still reach. Sound: it removes no plan. Off with a judge or hooks (they may insert actions).
-  bool pruneUnreachableGoal = false;
   // Mode First, with the failure cache: remember a compound task (with its arguments, in a
   // state) whose every decomposition failed before it completed, whatever came after it, and
   // prune it when met again in that state under any continuation. Failures that a depth cut,
@@ -208,12 +187,54 @@ struct SearchOptions {
   // record was used and the search ends without a plan, it runs again from scratch without
   // them, so the answer is that of the search without this switch (in at most twice the nodes).
   bool pruneFailedTasks = false;
+  // Mode First: restarts. Round r runs depth first with a budget of restartNodes * 2^r nodes;
+  // odd rounds also cap the nesting at 8 * 2^(r / 2) (iterative deepening: short recursions
+  // first). The failure cache is kept between rounds. 0: one unbounded run.
+  uint32_t restartNodes = 0;
+  // When the last goal task is an action (HDDL's state goal, `__goal`): prune a compound task
+  // when the ground conjuncts of that action's precondition cannot all hold at the end, by a
+  // relaxed test (deletes and order ignored) over the actions the remaining task network can
+  // still reach. Sound: it removes no plan. Off with a judge or hooks (they may insert actions).
+  bool pruneUnreachableGoal = false;
   // SELECT candidates from the set or atom a condition conjunct ties the variable to
   // (`x >> o.s`, `o.a == x`) instead of every entity of the type (same order).
   bool indexedBindings = true;
+  // Bind a SELECT without condition in a totally ordered body just before the first subtask
+  // that uses its variable (same candidates; the subtasks before it are not redone per value).
+  bool deferBindings = false;
+  // A body's last subtask (a tail call) counts one level of nesting against depthLimit, like
+  // any other subtask: this bounds unbounded tail recursions (`Forever(X) -> step(X)
+  // Forever(X)`). false (HDDL): a tail call keeps its body's nesting, as the agenda does not
+  // grow on it, so long tail recursions (Towers: one level per move, 2^n - 1 moves) are bounded
+  // by the node, time and memory limits only, and the loop check ends those that repeat a state.
+  bool tailCallsNest = true;
+
+  // The profile measured on the IPC 2020 total-order track (bench/ipc/README.md): loop check,
+  // repeated ancestors, a 4M-entry failure cache with failed tasks, indexed and deferred
+  // bindings, the goal prune, tail calls that do not nest; restarts stay off (measured, they
+  // cost more than they gain). applyHddlSearchDefaults (hddl.hpp) sets it with mode First.
+  static SearchTechniques hddlProfile();
+  bool operator==(const SearchTechniques&) const = default;
+};
+
+// The technique switches are SearchTechniques' (a base, so `options.loopCheck` reads as a
+// field of the options; `techniques()` is the whole set, e.g. `o.techniques() = hddlProfile()`).
+struct SearchOptions : SearchTechniques {
+  SearchMode mode = SearchMode::Optimal;
+  std::optional<std::chrono::milliseconds> timeLimit;
+  std::optional<uint64_t> nodeLimit;
+  uint32_t depthLimit = 10000;  // nesting of decompositions
+  const std::atomic<bool>* cancel = nullptr;
+  PlanJudge* judge = nullptr;
+  std::vector<ActionHook*> hooks;
+  uint32_t maxAlternatives = 1;  // geometric alternatives tried per action (strategy 2)
+  double costBound = std::numeric_limits<double>::infinity();  // only plans cheaper than this
   // Called with every complete plan the judge accepts that becomes the best so far (every
   // accepted plan in mode All).
   std::function<void(const Plan&)> onPlan;
+
+  SearchTechniques& techniques() { return *this; }
+  const SearchTechniques& techniques() const { return *this; }
 };
 
 struct SearchResult {

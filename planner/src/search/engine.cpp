@@ -173,6 +173,8 @@ class Engine {
     s.failedTaskPrunes = memory_.stats().failedTaskPrunes;
     s.goalPrunes = goalReach_.stats().prunes;
     s.restarts = restarts_.stats().restarts;
+    s.bindingsIndexed = indexed_.stats().indexed;
+    s.bindingsDeferred = deferred_.stats().deferred;
   }
 
   // ------------------------------------------------------------ main loop
