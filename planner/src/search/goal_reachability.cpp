@@ -469,21 +469,24 @@ inline uint64_t GoalReachability::agendaReach(uint32_t i) {
 template <class OfTask>
 inline uint64_t GoalReachability::agendaUnion(uint32_t i, uint64_t Memo::*memo, bool Memo::*known,
                                               const std::vector<uint64_t>& root, OfTask ofTask) {
+  // Plain pointers: the stores to the memo cannot move the vectors.
+  const Agenda* agenda = agenda_.data();
+  Memo* memos = memo_.data();
   chain_.clear();
-  for (uint32_t j = i; j != kNone && !(memo_[j].*known); j = agenda_[j].next) chain_.push_back(j);
-  if (chain_.empty()) return i == kNone ? 0 : memo_[i].*memo;
-  uint32_t after = agenda_[chain_.back()].next;
-  uint64_t r = after == kNone ? 0 : memo_[after].*memo;
+  for (uint32_t j = i; j != kNone && !(memos[j].*known); j = agenda[j].next) chain_.push_back(j);
+  if (chain_.empty()) return i == kNone ? 0 : memos[i].*memo;
+  uint32_t after = agenda[chain_.back()].next;
+  uint64_t r = after == kNone ? 0 : memos[after].*memo;
   for (size_t k = chain_.size(); k-- > 0;) {
-    const Agenda& a = agenda_[chain_[k]];
+    const Agenda& a = agenda[chain_[k]];
     if (!a.body) {
       r |= root[std::min<size_t>(a.done, goal_.size())];
     } else {
       forEachRemainingSubtask(*a.body, a.done, SubtaskOrder::Any,
                               [&](uint32_t t) { r |= ofTask(a, a.body->tasks[t]); });
     }
-    memo_[chain_[k]].*memo = r;
-    memo_[chain_[k]].*known = true;
+    memos[chain_[k]].*memo = r;
+    memos[chain_[k]].*known = true;
   }
   return r;
 }
