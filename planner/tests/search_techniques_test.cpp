@@ -72,6 +72,16 @@ void expectValid(const HddlProblem& p, const SearchResult& r, size_t actions) {
   EXPECT_TRUE(v.valid) << v.violation;
 }
 
+// An initial network of six variables without condition, each used by one mark.
+HddlProblem sixFreeVariables() {
+  std::string htn = ":parameters (";
+  for (int i = 0; i < 6; ++i) htn += " ?v" + std::to_string(i) + " - obj";
+  htn += ") :ordered-subtasks (and";
+  for (int i = 0; i < 6; ++i) htn += " (mark ?v" + std::to_string(i) + ")";
+  htn += ")";
+  return compile("(tick ?o)", htn, 6);
+}
+
 TEST(SearchTechniques, BodiesOfMoreThan64SubtasksRunInSequence) {
   // A method of 70 subtasks and an initial network of 70 parameterised subtasks (a hidden
   // method too): both were refused when bodies were limited to 64.
@@ -103,12 +113,7 @@ TEST(SearchTechniques, LongPartialOrderIsRefused) {
 TEST(SearchTechniques, DeferredBindingsAvoidRedoingEarlierSubtasks) {
   // Six variables, each used by one mark: bound up front, a wrong value of the first is only
   // found after every combination of the others; bound just before its mark, one pass.
-  std::string htn = ":parameters (";
-  for (int i = 0; i < 6; ++i) htn += " ?v" + std::to_string(i) + " - obj";
-  htn += ") :ordered-subtasks (and";
-  for (int i = 0; i < 6; ++i) htn += " (mark ?v" + std::to_string(i) + ")";
-  htn += ")";
-  HddlProblem p = compile("(tick ?o)", htn, 6);
+  HddlProblem p = sixFreeVariables();
   SearchOptions on = defaults(), off = defaults();
   off.deferBindings = false;
   off.restartNodes = 0;
@@ -132,12 +137,7 @@ TEST(SearchTechniques, HddlDefaultsAreTheHddlProfile) {
 
 TEST(SearchTechniques, BindingTechniquesCountTheSelectsTheyChange) {
   // The initial network's six variables (no condition) are deferred; none has a set to read.
-  std::string htn = ":parameters (";
-  for (int i = 0; i < 6; ++i) htn += " ?v" + std::to_string(i) + " - obj";
-  htn += ") :ordered-subtasks (and";
-  for (int i = 0; i < 6; ++i) htn += " (mark ?v" + std::to_string(i) + ")";
-  htn += ")";
-  HddlProblem p = compile("(tick ?o)", htn, 6);
+  HddlProblem p = sixFreeVariables();
   SearchOptions on = defaults(), off = defaults();
   off.deferBindings = false;
   SearchResult a = plan(p, on), b = plan(p, off);

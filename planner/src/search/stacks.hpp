@@ -34,7 +34,7 @@ struct TreeRec {
 struct StepRec {
   uint32_t action;
   uint32_t args, argc;
-  uint32_t serial;  // a count of the steps applied (Engine::overflowReachable)
+  uint32_t serial;  // a count of the steps applied (GoalReachability::overflowReachable)
   double cost, duration;
   uint32_t tree;
   uint32_t alternative;
