@@ -5,7 +5,13 @@ add_library(hatp_planner
   src/functions.cpp
   src/state.cpp
   src/eval.cpp
-  src/search.cpp
+  src/search/engine.cpp
+  src/search/deferred_bindings.cpp
+  src/search/failure_memory.cpp
+  src/search/goal_reachability.cpp
+  src/search/indexed_bindings.cpp
+  src/search/options.cpp
+  src/search/restarts.cpp
   src/plan_io.cpp
   src/json_text.cpp
   src/verify.cpp
