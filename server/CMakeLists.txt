@@ -33,6 +33,17 @@ target_link_libraries(hatp_json_body PUBLIC nlohmann_json::nlohmann_json)
 
 add_library(hatp_server
   src/service.cpp
+  src/responses.cpp
+  src/event_log.cpp
+  src/world_json.cpp
+  src/routes.cpp
+  src/recovery.cpp
+  src/domains.cpp
+  src/sessions.cpp
+  src/session_updates.cpp
+  src/plan_validity.cpp
+  src/jobs.cpp
+  src/stateless.cpp
   src/http.cpp
   src/validation.cpp
   src/sqlite_store.cpp

@@ -1,0 +1,128 @@
+// Recovery: domains, sessions (their journals replayed) and plan records rebuilt from the
+// store at start-up; the default domain and session of a fresh server.
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+
+#include "responses.hpp"
+#include "service_state.hpp"
+
+namespace hatp::server {
+
+static uint64_t idNumber(const std::string& id) {
+  if (id.size() < 2) return 0;
+  try {
+    return std::stoull(id.substr(1));
+  } catch (...) {
+    return 0;
+  }
+}
+
+void Service::recover() {
+  uint64_t maxId = 0;
+  std::vector<std::shared_ptr<Session>> executed;  // sessions executing a plan
+  for (const auto& d : store_->domains()) {
+    Response err;
+    auto dom = compileDomain(d.id, d.name, d.source, &err);
+    if (!dom) {
+      spdlog::warn("recover: domain {} no longer compiles, skipped", d.id);
+      continue;
+    }
+    dom->createdMs = d.createdMs;
+    std::lock_guard lock(mutex_);
+    domains_[d.id] = dom;
+    maxId = std::max(maxId, idNumber(d.id));
+  }
+  for (const auto& stored : store_->sessions()) {
+    Response err;
+    auto s = buildSession(stored, &err);
+    maxId = std::max(maxId, idNumber(stored.id));
+    if (!s) {
+      spdlog::warn("recover: session {} cannot be rebuilt: {}", stored.id, err.body.dump());
+      continue;
+    }
+    // The plans first, so that action statuses in the journal find their plan.
+    std::vector<StoredPlan> plans = store_->plans(stored.id);
+    {
+      std::lock_guard lock(mutex_);
+      for (const auto& p : plans) {
+        auto job = std::make_shared<Job>();
+        job->id = p.id;
+        job->sessionId = p.sessionId;
+        job->model = s->model;
+        job->goalText = p.record.value("goal", "");
+        job->options = p.record.value("options", json::object());
+        job->version = p.record.value("version", 0);
+        job->status = p.record.value("status", "failed");
+        job->result = p.record.value("result", json());
+        job->replaces = p.record.value("replaces", "");
+        job->refused = p.record.value("refused", "");
+        job->createdMs = p.record.value("created_ms", int64_t(0));
+        if (!job->finished()) {
+          job->status = "cancelled";
+          job->result = {{"status", "cancelled"}, {"reason", "interrupted by a server restart"}};
+        }
+        jobs_[p.id] = job;
+        maxId = std::max(maxId, idNumber(p.id));
+        // The newest plan the check accepted is the one executed (as before the restart).
+        if (job->status == "succeeded" && job->refused.empty() && job->version >= s->version) {
+          s->currentPlan = job->id;
+          s->goalText = job->goalText;
+          s->planOptions = job->options;
+          s->done.assign(job->result.value("actions", json::array()).size(), false);
+          s->invalid = false;
+        }
+        s->version = std::max(s->version, job->version);
+      }
+    }
+    for (const auto& u : store_->updates(stored.id, 0)) {
+      std::lock_guard lock(s->mutex);
+      if (auto e = applyUpdate(*s, u.body, true, nullptr))
+        spdlog::warn("recover: session {} update {} no longer applies: {}", stored.id, u.seq,
+                     e->body.dump());
+      s->world->commit();
+      for (auto& [a, b] : s->beliefs) b->commit();
+      s->lastSeq = std::max(s->lastSeq, u.seq);
+      if (u.body.value("source_seq", int64_t(0)) > 0) {
+        int64_t& last = s->sourceSeqs[u.body.value("source", "")];
+        last = std::max(last, u.body["source_seq"].get<int64_t>());
+      }
+    }
+    // Execution state (rebuilt by the replay: which actions started, succeeded, failed). A
+    // failure in the current plan means its replacement was never made: the plan is invalid.
+    if (auto r = s->runs.find(s->currentPlan); r != s->runs.end())
+      for (const auto& [action, run] : r->second)
+        if (run == Session::Run::Failed) s->invalid = true;
+    if (s->planOptions.is_object() && s->planOptions.value("execute", false)) executed.push_back(s);
+    std::lock_guard lock(mutex_);
+    sessions_[stored.id] = s;
+  }
+  for (const auto& p : store_->plans("")) maxId = std::max(maxId, idNumber(p.id));
+  {
+    std::lock_guard lock(mutex_);
+    nextId_ = std::max({nextId_, maxId + 1, store_->idCeiling()});
+    spdlog::info("recovered {} domains, {} sessions, {} plans", domains_.size(), sessions_.size(),
+                 jobs_.size());
+  }
+  // Plans in execution are checked against the recovered world (a replan interrupted by the
+  // restart is made again).
+  for (const auto& s : executed) checkPlanStillValid(s, "an action failed before the restart");
+}
+
+void Service::ensureDefault(const std::string& name, const std::string& domain,
+                            const std::string& state, const std::string& sessionName) {
+  {
+    std::lock_guard lock(mutex_);
+    for (auto& [id, d] : domains_)
+      if (d->name == name) return;
+  }
+  Response r = postDomain({{"name", name}, {"source", domain}});
+  if (r.status != 201) {
+    spdlog::error("default domain {} does not compile: {}", name, r.body.dump());
+    return;
+  }
+  Response s = postSession({{"domain", r.body["id"]}, {"name", sessionName}, {"state", state}});
+  if (s.status != 201) spdlog::error("default session {} failed: {}", sessionName, s.body.dump());
+}
+
+}  // namespace hatp::server
