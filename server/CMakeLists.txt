@@ -39,6 +39,7 @@ add_library(hatp_server
   src/routes.cpp
   src/recovery.cpp
   src/domains.cpp
+  src/session.cpp
   src/sessions.cpp
   src/session_updates.cpp
   src/plan_validity.cpp

@@ -77,11 +77,12 @@ void Service::recover() {
     }
     for (const auto& u : store_->updates(stored.id, 0)) {
       std::lock_guard lock(s->mutex);
+      Session::Savepoint replayed(*s);
       if (auto e = applyUpdate(*s, u.body, true, nullptr))
         spdlog::warn("recover: session {} update {} no longer applies: {}", stored.id, u.seq,
-                     e->body.dump());
-      s->world->commit();
-      for (auto& [a, b] : s->beliefs) b->commit();
+                     e->body.dump());  // `replayed` undoes what it did
+      else
+        replayed.commit();
       s->lastSeq = std::max(s->lastSeq, u.seq);
       if (u.body.value("source_seq", int64_t(0)) > 0) {
         int64_t& last = s->sourceSeqs[u.body.value("source", "")];

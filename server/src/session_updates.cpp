@@ -62,18 +62,8 @@ void Service::assumeRunning(Session& s, State& world, const std::map<EntityId, S
 std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool replaying,
                                              json* summary) {
   const Model& m = *s.model;
-  std::vector<size_t> marks;
-  size_t worldMark = s.world->mark();
-  for (auto& [a, b] : s.beliefs) marks.push_back(b->mark());
-  const size_t geometryMark = s.geometry ? s.geometry->mark() : 0;
-  auto rollback = [&] {
-    s.world->undoTo(worldMark);
-    if (s.geometry) s.geometry->rollback(geometryMark);
-    size_t i = 0;
-    for (auto& [a, b] : s.beliefs) b->undoTo(marks[i++]);
-  };
+  // What this update changed so far is undone by the caller's savepoint.
   auto fail = [&](const std::string& path, const std::string& why) {
-    rollback();
     return errorResponse(400, "invalid_update", why + " (at " + path + ")",
                          {{"path", path}, {"expected", why}});
   };
@@ -185,10 +175,9 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
     if (accepted) {
       if (status != "started")
         s.setRun(planId, index,
-                 status == "succeeded" ? Session::Run::Succeeded : Session::Run::Failed,
-                 !replaying);
+                 status == "succeeded" ? Session::Run::Succeeded : Session::Run::Failed);
       else if (!known)
-        s.setRun(planId, index, Session::Run::Started, !replaying);
+        s.setRun(planId, index, Session::Run::Started);
     }
     statusInfo = {
         {"plan", planId}, {"action", index}, {"status", status}, {"effects_applied", applyEffects}};
@@ -211,100 +200,51 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
   return std::nullopt;
 }
 
-Response Service::postUpdate(const std::string& id, const json& body) {
-  std::shared_ptr<Session> s;
-  {
-    std::lock_guard lock(mutex_);
-    s = findIn(sessions_, id);
-  }
-  if (!s) return errorResponse(404, "not_found", "no session " + id);
-  json summary;
-  int64_t seq;
-  bool failedAction = false;
-  {
-    std::lock_guard lock(s->mutex);
-    seq = body.contains("seq") ? body["seq"].get<int64_t>() : s->lastSeq + 1;
-    if (seq <= s->lastSeq)
-      return ok({{"applied", false},
-                 {"seq", seq},
-                 {"last_seq", s->lastSeq},
-                 {"reason", "duplicate or stale sequence number: already applied or superseded"}});
-    // Per-source numbering (the DDS front end): each source's updates apply once, in order.
-    std::string source = body.value("source", "");
-    int64_t sourceSeq = body.value("source_seq", int64_t(0));
-    if (sourceSeq > 0) {
-      auto it = s->sourceSeqs.find(source);
-      if (it != s->sourceSeqs.end() && sourceSeq <= it->second)
-        return ok({{"applied", false},
-                   {"source", source},
-                   {"source_seq", sourceSeq},
-                   {"last_source_seq", it->second},
-                   {"reason", "duplicate or stale source_seq: already applied or superseded"}});
-    }
-    // Apply tentatively (the trails keep the old values), persist, then keep: a failure at
-    // either step changes nothing.
-    json stored = body;
-    stored["seq"] = seq;
-    size_t worldMark = s->world->mark();
-    std::vector<size_t> beliefMarks;
-    for (auto& [a, b] : s->beliefs) beliefMarks.push_back(b->mark());
-    const size_t geometryMark = s->geometry ? s->geometry->mark() : 0;
-    std::vector<bool> doneBefore = s->done;
-    bool invalidBefore = s->invalid;
-    s->runUndo.clear();
-    if (auto err = applyUpdate(*s, stored, false, &summary)) {
-      s->undoRuns();
-      return *err;
-    }
-    if (stored.contains("action_status")) {
-      stored["action_status"]["_effects_applied"] = summary["action_status"]["effects_applied"];
-      stored["action_status"]["_accepted"] = !summary["action_status"].contains("ignored");
-    }
-    bool stored_ok = false;
-    std::string storeError = "sequence number already stored";
-    try {
-      stored_ok = store_->appendUpdate({id, seq, stored, nowMs()});
-    } catch (const StoreError& e) {
-      storeError = e.what();
-    }
-    if (!stored_ok) {
-      s->world->undoTo(worldMark);
-      if (s->geometry) s->geometry->rollback(geometryMark);
-      size_t i = 0;
-      for (auto& [a, b] : s->beliefs) b->undoTo(beliefMarks[i++]);
-      s->done = doneBefore;
-      s->invalid = invalidBefore;
-      s->undoRuns();
-      return errorResponse(500, "storage_error", storeError);
-    }
-    s->runUndo.clear();
-    s->world->commit();
-    for (auto& [a, b] : s->beliefs) b->commit();
-    s->lastSeq = seq;
-    if (sourceSeq > 0) s->sourceSeqs[source] = sourceSeq;
-    failedAction = summary["action_status"].is_object() &&
-                   summary["action_status"].value("status", "") == "failed" &&
-                   !summary["action_status"].contains("ignored");
-  }
-  json event = {{"seq", seq}};
-  for (auto& [k, v] : summary.items()) event[k] = v;
-  s->events->publish("update_applied", event);
-  checkPlanStillValid(s, failedAction ? "an action failed" : "world update");
-  json out = {{"applied", true}, {"seq", seq}};
-  for (auto& [k, v] : summary.items()) out[k] = v;
-  return ok(out);
+// Why `body` is not applied (its seq, or its source's source_seq, is not past the last one
+// applied), or nullopt.
+static std::optional<Response> staleUpdate(int64_t lastSeq,
+                                           const std::map<std::string, int64_t>& sourceSeqs,
+                                           const json& body, int64_t seq) {
+  if (seq <= lastSeq)
+    return ok({{"applied", false},
+               {"seq", seq},
+               {"last_seq", lastSeq},
+               {"reason", "duplicate or stale sequence number: already applied or superseded"}});
+  // Per-source numbering (the DDS front end): each source's updates apply once, in order.
+  int64_t sourceSeq = body.value("source_seq", int64_t(0));
+  if (sourceSeq <= 0) return std::nullopt;
+  std::string source = body.value("source", "");
+  auto it = sourceSeqs.find(source);
+  if (it == sourceSeqs.end() || sourceSeq > it->second) return std::nullopt;
+  return ok({{"applied", false},
+             {"source", source},
+             {"source_seq", sourceSeq},
+             {"last_source_seq", it->second},
+             {"reason", "duplicate or stale source_seq: already applied or superseded"}});
 }
 
-Response Service::update(const std::string& sessionId, const json& body) {
-  return postUpdate(sessionId, body);
+// The updates in the journal, in one transaction when there are several (at thousands of
+// updates per second the commit is most of the cost). Why not, or empty.
+static std::string journal(Store& store, const std::vector<StoredUpdate>& entries) {
+  try {
+    bool fresh = entries.size() == 1 ? store.appendUpdate(entries[0]) : [&] {
+      std::vector<bool> each = store.appendUpdates(entries);
+      return std::find(each.begin(), each.end(), false) == each.end();
+    }();
+    return fresh ? "" : "sequence number already stored";
+  } catch (const StoreError& e) {
+    return e.what();
+  }
 }
 
-// postUpdate for several bodies with one journal commit: at thousands of updates per second
-// the commit is most of the cost. The outcome is that of the bodies posted one by one: the plan
-// is checked after each (so that an update that breaks it and the next that repairs it still
-// replan), and the invalidations and replans follow the commit, each after the update that
-// caused it.
-std::vector<Response> Service::updateGroup(const std::string& id, const std::vector<json>& bodies) {
+// The one update path. Under the session's lock, each body in turn is ordered and deduplicated,
+// applied inside its own savepoint (an invalid body changes nothing and the next is still
+// tried) and the plan checked on the world it leaves (so that a body that breaks the plan and
+// the next that repairs it still replan, and a failed action always invalidates); then all
+// applied bodies are journaled at once. If the journal write fails, the group's savepoint puts
+// the session back as it was, plan check included. Only after the commit, and after the lock,
+// each applied body is announced and its invalidation, if any, replanned.
+std::vector<Response> Service::applyUpdates(const std::string& id, std::span<const json> bodies) {
   std::vector<Response> out(bodies.size());
   std::shared_ptr<Session> s;
   {
@@ -315,109 +255,77 @@ std::vector<Response> Service::updateGroup(const std::string& id, const std::vec
     for (auto& r : out) r = errorResponse(404, "not_found", "no session " + id);
     return out;
   }
-  std::vector<json> summaries(bodies.size());
-  std::vector<int64_t> seqs(bodies.size(), 0);
-  std::vector<size_t> applied;  // indices of the bodies applied (tentatively)
-  std::vector<std::unique_ptr<Invalidation>> invalidations(bodies.size());
+  struct Applied {
+    size_t index;
+    int64_t seq;
+    json summary;
+    std::unique_ptr<Invalidation> invalidation;
+  };
+  std::vector<Applied> applied;
   {
     std::lock_guard lock(s->mutex);
-    size_t worldMark = s->world->mark();
-    std::vector<size_t> beliefMarks;
-    for (auto& [a, b] : s->beliefs) beliefMarks.push_back(b->mark());
-    const size_t geometryMark = s->geometry ? s->geometry->mark() : 0;
-    std::vector<bool> doneBefore = s->done;
-    bool invalidBefore = s->invalid, replanPendingBefore = s->replanPending;
-    int64_t lastSeqBefore = s->lastSeq;
-    s->runUndo.clear();
-    std::vector<std::pair<std::string, std::optional<int64_t>>> sourcesBefore;
-    std::vector<StoredUpdate> stored;
+    Session::Savepoint group(*s);
+    std::vector<StoredUpdate> entries;
     for (size_t i = 0; i < bodies.size(); ++i) {
       const json& body = bodies[i];
       int64_t seq = body.contains("seq") ? body["seq"].get<int64_t>() : s->lastSeq + 1;
-      if (seq <= s->lastSeq) {
-        out[i] =
-            ok({{"applied", false},
-                {"seq", seq},
-                {"last_seq", s->lastSeq},
-                {"reason", "duplicate or stale sequence number: already applied or superseded"}});
+      if (auto stale = staleUpdate(s->lastSeq, s->sourceSeqs, body, seq)) {
+        out[i] = std::move(*stale);
         continue;
       }
-      std::string source = body.value("source", "");
-      int64_t sourceSeq = body.value("source_seq", int64_t(0));
-      auto it = s->sourceSeqs.find(source);
-      if (sourceSeq > 0 && it != s->sourceSeqs.end() && sourceSeq <= it->second) {
-        out[i] = ok({{"applied", false},
-                     {"source", source},
-                     {"source_seq", sourceSeq},
-                     {"last_source_seq", it->second},
-                     {"reason", "duplicate or stale source_seq: already applied or superseded"}});
+      json entry = body;
+      entry["seq"] = seq;
+      json summary;
+      Session::Savepoint one(*s);
+      if (auto err = applyUpdate(*s, entry, false, &summary)) {
+        out[i] = std::move(*err);
         continue;
       }
-      json body2 = body;
-      body2["seq"] = seq;
-      if (auto err = applyUpdate(*s, body2, false, &summaries[i])) {  // undoes its own part
-        out[i] = *err;
-        continue;
+      one.keep();
+      const json& st = summary["action_status"];
+      if (entry.contains("action_status")) {
+        entry["action_status"]["_effects_applied"] = st["effects_applied"];
+        entry["action_status"]["_accepted"] = !st.contains("ignored");
       }
-      const json& st = summaries[i]["action_status"];
-      if (body2.contains("action_status")) {
-        body2["action_status"]["_effects_applied"] = st["effects_applied"];
-        body2["action_status"]["_accepted"] = !st.contains("ignored");
-      }
-      stored.push_back({id, seq, std::move(body2), nowMs()});
-      seqs[i] = seq;
       s->lastSeq = seq;
-      if (sourceSeq > 0) {
-        sourcesBefore.emplace_back(
-            source, it == s->sourceSeqs.end() ? std::nullopt : std::optional<int64_t>(it->second));
-        s->sourceSeqs[source] = sourceSeq;
-      }
-      applied.push_back(i);
+      if (int64_t sourceSeq = body.value("source_seq", int64_t(0)); sourceSeq > 0)
+        s->setSourceSeq(body.value("source", ""), sourceSeq);
       bool failedAction =
           st.is_object() && st.value("status", "") == "failed" && !st.contains("ignored");
-      invalidations[i] = planCheck(*s, failedAction ? "an action failed" : "world update");
+      auto inv = planCheck(*s, failedAction ? "an action failed" : "world update");
+      entries.push_back({id, seq, std::move(entry), nowMs()});
+      applied.push_back({i, seq, std::move(summary), std::move(inv)});
     }
-    std::string storeError;
-    try {
-      std::vector<bool> fresh = store_->appendUpdates(stored);
-      if (std::find(fresh.begin(), fresh.end(), false) != fresh.end())
-        storeError = "sequence number already stored";
-    } catch (const StoreError& e) {
-      storeError = e.what();
-    }
-    if (!storeError.empty()) {
-      s->world->undoTo(worldMark);
-      if (s->geometry) s->geometry->rollback(geometryMark);
-      size_t k = 0;
-      for (auto& [a, b] : s->beliefs) b->undoTo(beliefMarks[k++]);
-      s->done = doneBefore;
-      s->invalid = invalidBefore;
-      s->replanPending = replanPendingBefore;
-      s->lastSeq = lastSeqBefore;
-      s->undoRuns();
-      for (auto r = sourcesBefore.rbegin(); r != sourcesBefore.rend(); ++r) {
-        if (r->second)
-          s->sourceSeqs[r->first] = *r->second;
-        else
-          s->sourceSeqs.erase(r->first);
+    if (!entries.empty()) {
+      if (std::string why = journal(*store_, entries); !why.empty()) {
+        for (const Applied& a : applied) out[a.index] = errorResponse(500, "storage_error", why);
+        return out;  // `group` undoes it all
       }
-      for (size_t i : applied) out[i] = errorResponse(500, "storage_error", storeError);
-      return out;
     }
-    s->world->commit();
-    for (auto& [a, b] : s->beliefs) b->commit();
-    s->runUndo.clear();
+    group.commit();
   }
-  for (size_t i : applied) {
-    json event = {{"seq", seqs[i]}};
-    for (auto& [k, v] : summaries[i].items()) event[k] = v;
+  for (Applied& a : applied) {
+    json event = {{"seq", a.seq}};
+    for (auto& [k, v] : a.summary.items()) event[k] = v;
     s->events->publish("update_applied", event);
-    if (invalidations[i]) replan(s, std::move(invalidations[i]));
-    json answer = {{"applied", true}, {"seq", seqs[i]}};
-    for (auto& [k, v] : summaries[i].items()) answer[k] = v;
-    out[i] = ok(answer);
+    if (a.invalidation) replan(s, std::move(a.invalidation));
+    json answer = {{"applied", true}, {"seq", a.seq}};
+    for (auto& [k, v] : a.summary.items()) answer[k] = v;
+    out[a.index] = ok(std::move(answer));
   }
   return out;
+}
+
+Response Service::postUpdate(const std::string& id, const json& body) {
+  return std::move(applyUpdates(id, std::span(&body, 1))[0]);
+}
+
+Response Service::update(const std::string& sessionId, const json& body) {
+  return postUpdate(sessionId, body);
+}
+
+std::vector<Response> Service::updateGroup(const std::string& id, const std::vector<json>& bodies) {
+  return applyUpdates(id, bodies);
 }
 
 }  // namespace hatp::server

@@ -10,6 +10,7 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <span>
 #include <string>
 #include <thread>
 #include <vector>
@@ -133,9 +134,13 @@ class Service {
   std::shared_ptr<Domain> compileDomain(const std::string& id, const std::string& name,
                                         const std::string& source, Response* error);
   std::shared_ptr<Session> buildSession(const StoredSession& stored, Response* error);
-  // Applies an update to the session; returns an error response or nullopt.
+  // Applies an update to the session; returns an error response or nullopt (what it changed
+  // then is for the caller's Session::Savepoint to undo).
   std::optional<Response> applyUpdate(Session& s, const nlohmann::json& body, bool replaying,
                                       nlohmann::json* summary);
+  // Every update goes this way (the route, `update`, `updateGroup`): one answer per body.
+  std::vector<Response> applyUpdates(const std::string& sessionId,
+                                     std::span<const nlohmann::json> bodies);
   std::shared_ptr<Job> submit(std::shared_ptr<Session> session, std::shared_ptr<const Model> model,
                               std::unique_ptr<State> state, Goal goal, std::string goalText,
                               const nlohmann::json& options, Response* error,
