@@ -17,6 +17,29 @@
 
 namespace hatp::server {
 
+const char* jobStatusName(JobStatus status) {
+  switch (status) {
+    case JobStatus::Queued:
+      return "queued";
+    case JobStatus::Running:
+      return "running";
+    case JobStatus::Succeeded:
+      return "succeeded";
+    case JobStatus::Failed:
+      return "failed";
+    case JobStatus::Cancelled:
+      return "cancelled";
+  }
+  return "failed";
+}
+
+JobStatus jobStatusNamed(const std::string& name) {
+  for (JobStatus s :
+       {JobStatus::Running, JobStatus::Succeeded, JobStatus::Failed, JobStatus::Cancelled})
+    if (name == jobStatusName(s)) return s;
+  return JobStatus::Queued;
+}
+
 static SearchOptions searchOptionsFrom(const json& o, const ServiceConfig& cfg) {
   SearchOptions so;
   so.mode = o.value("mode", "optimal") == "first" ? SearchMode::First : SearchMode::Optimal;
@@ -179,13 +202,13 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
     if (job->cancel) {
       job->result = {{"status", "cancelled"}};
     } else {
-      job->status = "running";
+      job->status = JobStatus::Running;
       job->startedMs = nowMs();
     }
     session = findIn(sessions_, job->sessionId);
   }
-  std::string status = "cancelled";
-  if (job->status == "running") {
+  JobStatus status = JobStatus::Cancelled;
+  if (job->status == JobStatus::Running) {
     if (session) session->events->publish("progress", {{"plan", job->id}, {"status", "running"}});
     // The search judged by the social rules, then the team's view: one stream per agent,
     // causal links, schedule, per-agent metrics, the rules' scores.
@@ -236,12 +259,12 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
     job->result = std::move(result);
     job->resultText = std::move(text);
     if (!(job->cancel && r.status == PlanStatus::Cancelled))
-      status = r.plan ? "succeeded" : "failed";
+      status = r.plan ? JobStatus::Succeeded : JobStatus::Failed;
   }
   finishJob(job, status);
 }
 
-void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& status) {
+void Service::finishJob(const std::shared_ptr<Job>& job, JobStatus status) {
   std::vector<std::function<void(Response)>> waiters;
   std::vector<std::function<void()>> resultWaiters;
   std::shared_ptr<Session> session;
@@ -273,7 +296,7 @@ void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& stat
       --session->activeJobs;
       if (!job->replaces.empty()) session->replanPending = false;
       // The newest successful version becomes the plan being executed.
-      if (status == "succeeded") {
+      if (status == JobStatus::Succeeded) {
         std::shared_ptr<Job> current;
         {
           std::lock_guard l2(mutex_);
@@ -313,17 +336,18 @@ void Service::finishJob(const std::shared_ptr<Job>& job, const std::string& stat
     }
     json ev = {{"plan", job->id},
                {"version", job->version},
-               {"status", job->status},
+               {"status", jobStatusName(job->status)},
                {"result_status", job->result.value("status", "")},
                {"cost", job->result.value("cost", json())}};
-    if (job->status == "succeeded") {
+    if (job->status == JobStatus::Succeeded) {
       session->events->publish("plan_found", ev);
       if (!job->replaces.empty() && becameCurrent)
         session->events->publish(
             "replanned",
             {{"plan", job->id}, {"replaces", job->replaces}, {"version", job->version}});
     } else {
-      session->events->publish(job->status == "cancelled" ? "plan_cancelled" : "plan_failed", ev);
+      session->events->publish(
+          job->status == JobStatus::Cancelled ? "plan_cancelled" : "plan_failed", ev);
     }
     if (!stallToSay.empty()) publishStall(*session, job->id, stallToSay);
     if (retry) replan(session, std::move(retry));
@@ -355,7 +379,7 @@ Response Service::jobResponse(const Job& job) const {
 
 json Service::jobJson(const Job& job, bool withResult) const {
   json out = {{"id", job.id},
-              {"status", job.status},
+              {"status", jobStatusName(job.status)},
               {"goal", job.goalText},
               {"options", job.options},
               {"created_ms", job.createdMs}};
@@ -441,8 +465,8 @@ Response Service::deletePlan(const std::string& id) {
   if (it == jobs_.end()) return errorResponse(404, "not_found", "no plan " + id);
   Job& job = *it->second;
   if (job.finished())
-    return errorResponse(409, "finished", "plan " + id + " is already " + job.status,
-                         {{"status", job.status}});
+    return errorResponse(409, "finished", "plan " + id + " is already " + jobStatusName(job.status),
+                         {{"status", jobStatusName(job.status)}});
   job.cancel = true;
   return ok({{"id", id}, {"status", "cancelling"}}, 202);
 }

@@ -53,19 +53,20 @@ void Service::recover() {
         job->goalText = p.record.value("goal", "");
         job->options = p.record.value("options", json::object());
         job->version = p.record.value("version", 0);
-        job->status = p.record.value("status", "failed");
+        job->status = jobStatusNamed(p.record.value("status", "failed"));
         job->result = p.record.value("result", json());
         job->replaces = p.record.value("replaces", "");
         job->refused = p.record.value("refused", "");
         job->createdMs = p.record.value("created_ms", int64_t(0));
         if (!job->finished()) {
-          job->status = "cancelled";
+          job->status = JobStatus::Cancelled;
           job->result = {{"status", "cancelled"}, {"reason", "interrupted by a server restart"}};
         }
         jobs_[p.id] = job;
         maxId = std::max(maxId, idNumber(p.id));
         // The newest plan the check accepted is the one executed (as before the restart).
-        if (job->status == "succeeded" && job->refused.empty() && job->version >= s->version) {
+        if (job->status == JobStatus::Succeeded && job->refused.empty() &&
+            job->version >= s->version) {
           s->currentPlan = job->id;
           s->goalText = job->goalText;
           s->planOptions = job->options;

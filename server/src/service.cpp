@@ -49,7 +49,7 @@ void Service::shutdown() {
       std::lock_guard lock(mutex_);
       job->result = {{"status", "cancelled"}, {"reason", "server shutting down"}};
     }
-    finishJob(job, "cancelled");
+    finishJob(job, JobStatus::Cancelled);
   }
 }
 

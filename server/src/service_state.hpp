@@ -36,6 +36,13 @@ struct Service::Domain {
   json summary;
 };
 
+// A plan job's life: queued, running, then one of the three ends.
+enum class JobStatus : uint8_t { Queued, Running, Succeeded, Failed, Cancelled };
+// As the API and the stored records spell it ("queued", "running", "succeeded"...).
+const char* jobStatusName(JobStatus status);
+// A stored record's status; a name it does not know is taken for an unfinished job.
+JobStatus jobStatusNamed(const std::string& name);
+
 struct Service::Job {
   std::string id, sessionId;
   std::shared_ptr<const Model> model;
@@ -49,8 +56,8 @@ struct Service::Job {
   std::shared_ptr<const beliefs::BeliefModel> beliefModel;
   std::map<EntityId, State> beliefs;
   std::atomic<bool> cancel{false};
-  std::string status = "queued";  // queued, running, succeeded, failed, cancelled
-  json result;                    // the `hatp plan --json` object
+  JobStatus status = JobStatus::Queued;
+  json result;  // the `hatp plan --json` object
   // `result` serialized once when the job finishes: answers splice it in instead of copying
   // and dumping the tree again for every reader.
   std::shared_ptr<const std::string> resultText;
@@ -66,7 +73,8 @@ struct Service::Job {
   // Stateless requests: they answer with the result text alone, so no envelope is built.
   std::vector<std::function<void()>> resultWaiters;
   bool finished() const {
-    return status == "succeeded" || status == "failed" || status == "cancelled";
+    return status == JobStatus::Succeeded || status == JobStatus::Failed ||
+           status == JobStatus::Cancelled;
   }
 };
 

@@ -144,8 +144,9 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
     } else if (current) {
       accepted = true;
     } else {
-      bool earlier = job && currentJob && job->sessionId == s.id && job->status == "succeeded" &&
-                     job->version < currentJob->version && index < actions.size();
+      bool earlier = job && currentJob && job->sessionId == s.id &&
+                     job->status == JobStatus::Succeeded && job->version < currentJob->version &&
+                     index < actions.size();
       accepted = earlier && (status == "started" ? !known : known == Session::Run::Started);
     }
     bool applyEffects = replaying ? st.value("_effects_applied", false)

@@ -22,6 +22,8 @@
 
 namespace hatp::server {
 
+enum class JobStatus : uint8_t;
+
 struct ServiceConfig {
   size_t workers = 2;             // plan worker threads
   size_t maxQueuedJobs = 64;      // beyond: 503 with Retry-After
@@ -150,7 +152,7 @@ class Service {
   void runJob(const std::shared_ptr<Job>& job);
   // The job's end (status succeeded, failed or cancelled): the session's current plan, the
   // stored record, events, then the waiters.
-  void finishJob(const std::shared_ptr<Job>& job, const std::string& status);
+  void finishJob(const std::shared_ptr<Job>& job, JobStatus status);
   nlohmann::json jobJson(const Job& job, bool withResult = true) const;
   // jobJson as an answer; a finished job's result is spliced in from its serialized text.
   Response jobResponse(const Job& job) const;
