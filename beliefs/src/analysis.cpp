@@ -169,6 +169,30 @@ bool applyObserved(const BeliefModel& bm, State& world, const std::map<EntityId,
   return true;
 }
 
+void applyExecuted(const Model& m, const BeliefModel* bm, State& world,
+                   const std::map<EntityId, State*>& beliefs, uint32_t action,
+                   std::span<const Value> frame) {
+  const ActionSchema& schema = m.actions[action];
+  std::map<EntityId, State*> tracked;
+  if (bm)
+    for (auto& [agent, belief] : beliefs)
+      if (bm->tracked(agent) >= 0) tracked[agent] = belief;
+  // The evaluator writes into the frame (the action's locals): each state gets a fresh copy.
+  std::vector<Value> f;
+  auto applyAll = [&](State& state) {
+    f.assign(frame.begin(), frame.end());
+    f.resize(std::max<size_t>(schema.frameSize, f.size()), kNull);
+    Evaluator ev(m, state);
+    ev.applyEffects(schema.effectsBegin, schema.effectsEnd, f.data());
+  };
+  if (tracked.empty())
+    applyAll(world);
+  else
+    applyObserved(*bm, world, tracked, action, frame.first(schema.params.size()));
+  for (auto& [agent, belief] : beliefs)
+    if (!tracked.count(agent)) applyAll(*belief);
+}
+
 json divergenceJson(const Model& m, const Divergence& d, bool withRelevance) {
   const AttributeInfo& info = m.attributes[d.attr];
   json j = {{"entity", m.entities[d.entity].name}, {"attribute", info.name}};

@@ -13,33 +13,6 @@
 
 namespace hatp::server {
 
-// An executed action's effects on `world` and `beliefs`: the agents the observability rules
-// `bm` track learn what they observe of it (beliefs/, docs/beliefs.md); every other agent
-// observes all its effects. Throws EvalError.
-static void applyExecuted(const Model& m, const beliefs::BeliefModel* bm, State& world,
-                          const std::map<EntityId, State*>& beliefs, uint32_t id,
-                          const std::vector<Value>& frame) {
-  const ActionSchema& schema = m.actions[id];
-  std::map<EntityId, State*> tracked;
-  if (bm)
-    for (auto& [agent, belief] : beliefs)
-      if (bm->tracked(agent) >= 0) tracked[agent] = belief;
-  if (tracked.empty()) {
-    std::vector<Value> f = frame;
-    Evaluator ev(m, world);
-    ev.applyEffects(schema.effectsBegin, schema.effectsEnd, f.data());
-  } else {
-    std::vector<Value> args(frame.begin(), frame.begin() + schema.params.size());
-    beliefs::applyObserved(*bm, world, tracked, id, args);
-  }
-  for (auto& [agent, belief] : beliefs) {
-    if (tracked.count(agent)) continue;
-    std::vector<Value> f = frame;
-    Evaluator bev(m, *belief);
-    bev.applyEffects(schema.effectsBegin, schema.effectsEnd, f.data());
-  }
-}
-
 void Service::assumeRunning(Session& s, State& world, const std::map<EntityId, State*>& beliefs,
                             bool current) {
   const Model& m = *s.model;
@@ -55,7 +28,7 @@ void Service::assumeRunning(Session& s, State& world, const std::map<EntityId, S
     uint32_t id;
     std::vector<Value> frame;
     if (index < actions.size() && planActionFrame(m, actions[index], id, frame))
-      applyExecuted(m, s.observed(), world, beliefs, id, frame);
+      beliefs::applyExecuted(m, s.observed(), world, beliefs, id, frame);
   }
 }
 
@@ -163,7 +136,7 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
       std::map<EntityId, State*> beliefs;
       for (auto& [agent, belief] : s.beliefs) beliefs[agent] = belief.get();
       try {
-        applyExecuted(m, s.observed(), *s.world, beliefs, actionId, frame);
+        beliefs::applyExecuted(m, s.observed(), *s.world, beliefs, actionId, frame);
       } catch (const EvalError& e) {
         return fail("/action_status", std::string("the action's effects fail: ") + e.what());
       }

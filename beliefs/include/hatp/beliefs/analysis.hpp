@@ -4,6 +4,7 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -53,6 +54,16 @@ BeliefReport analysePlanBeliefs(const BeliefModel& bm, const State& world,
 // throws EvalError when its effects fail.
 bool applyObserved(const BeliefModel& bm, State& world, const std::map<EntityId, State*>& beliefs,
                    uint32_t action, std::span<const Value> args, bool evenIfBlocked = true);
+
+// An action a session executed (reported done): its effects on `world` and on each agent's
+// belief in `beliefs`. The agents the observability rules `bm` track learn what they observe
+// of it (applyObserved, even if their beliefs did not allow it: it happened); every other
+// agent, and every agent without `bm`, observes all its effects. `frame` holds the action's
+// arguments first (at least params.size() values). All through the states' trails; throws
+// EvalError when the effects fail.
+void applyExecuted(const Model& m, const BeliefModel* bm, State& world,
+                   const std::map<EntityId, State*>& beliefs, uint32_t action,
+                   std::span<const Value> frame);
 
 // {"agent", "entity", "attribute", "world", "belief", "known"} per divergence.
 nlohmann::json divergenceJson(const Model& model, const Divergence& d, bool withRelevance);
