@@ -48,6 +48,7 @@ add_library(hatp_server
   src/http.cpp
   src/validation.cpp
   src/sqlite_store.cpp
+  src/sqlite_records.cpp
   src/memory_store.cpp
   src/session_geometry.cpp
 )
