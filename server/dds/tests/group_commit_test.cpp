@@ -206,3 +206,93 @@ TEST(GroupCommit, BreakThenRepairReplansLikeOneByOne) {
               "action 0 (step) no longer applicable in the world");
   }
 }
+
+namespace {
+
+// The memory store, with journal writes that fail on demand (a full disk, say).
+class FlakyJournal : public Store {
+ public:
+  std::atomic<bool> failing{false};
+  void putDomain(const StoredDomain& d) override { inner_->putDomain(d); }
+  bool deleteDomain(const std::string& id) override { return inner_->deleteDomain(id); }
+  std::vector<StoredDomain> domains() override { return inner_->domains(); }
+  void putSession(const StoredSession& s) override { inner_->putSession(s); }
+  bool deleteSession(const std::string& id) override { return inner_->deleteSession(id); }
+  std::vector<StoredSession> sessions() override { return inner_->sessions(); }
+  bool appendUpdate(const StoredUpdate& u) override {
+    if (failing) throw StoreError("appendUpdate: disk full (test)");
+    return inner_->appendUpdate(u);
+  }
+  std::vector<StoredUpdate> updates(const std::string& id, int64_t after) override {
+    return inner_->updates(id, after);
+  }
+  int64_t lastSeq(const std::string& id) override { return inner_->lastSeq(id); }
+  void putPlan(const StoredPlan& p) override { inner_->putPlan(p); }
+  std::optional<StoredPlan> plan(const std::string& id) override { return inner_->plan(id); }
+  std::vector<StoredPlan> plans(const std::string& id) override { return inner_->plans(id); }
+  uint64_t idCeiling() override { return inner_->idCeiling(); }
+  void raiseIdCeiling(uint64_t c) override { inner_->raiseIdCeiling(c); }
+
+ private:
+  std::unique_ptr<Store> inner_ = openMemoryStore();
+};
+
+}  // namespace
+
+// A journal write that fails undoes the updates it was to keep, whichever way they came (a
+// group, the HTTP route): world, sequence numbers, per-source numbers, and the plan check's
+// verdict (the break would have invalidated the plan). Nothing is announced; the same updates
+// delivered again once the journal works are applied as new.
+TEST(GroupCommit, JournalFailureChangesNothing) {
+  boost::asio::io_context io;
+  auto owned = std::make_unique<FlakyJournal>();
+  FlakyJournal& journal = *owned;
+  Service s(io, std::move(owned), ServiceConfig{});
+  Response d = call(s, "POST", "/v1/domains", {{"name", "gate"}, {"source", kGate}});
+  ASSERT_EQ(d.status, 201) << d.body.dump();
+  std::string sid = call(s, "POST", "/v1/sessions", {{"domain", d.body["id"]}}).body["id"];
+  std::mutex mutex;
+  std::vector<std::string> types;
+  std::vector<Event> backlog;
+  s.events(sid)->subscribe(
+      0,
+      [&](const Event& e) {
+        std::lock_guard lock(mutex);
+        types.push_back(e.type);
+      },
+      backlog);
+  auto count = [&](const std::string& type) {
+    std::lock_guard lock(mutex);
+    return std::count(types.begin(), types.end(), type);
+  };
+  ASSERT_EQ(call(s, "POST", "/v1/sessions/" + sid + "/execute", {{"goal", "Do(X)"}}).status, 202);
+  for (int i = 0; i < 500 && count("plan_found") < 1; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(count("plan_found"), 1);
+
+  journal.failing = true;
+  std::vector<Response> rs = s.updateGroup(sid, {setOk(false, 1), setOk(false, 2)});
+  ASSERT_EQ(rs.size(), 2u);
+  for (const Response& r : rs) {
+    EXPECT_EQ(r.status, 500) << r.body.dump();
+    EXPECT_EQ(r.body["error"]["code"], "storage_error");
+  }
+  Response http = call(s, "POST", "/v1/sessions/" + sid + "/updates", setOk(false, 3));
+  EXPECT_EQ(http.status, 500) << http.body.dump();
+  Response g = call(s, "GET", "/v1/sessions/" + sid);
+  EXPECT_EQ(g.body["seq"], 0);
+  EXPECT_EQ(g.body["world"]["X"]["ok"], true);
+  EXPECT_EQ(g.body["current_plan"]["invalid"], false) << g.body.dump();
+  EXPECT_EQ(count("update_applied"), 0);
+  EXPECT_EQ(count("plan_invalidated"), 0);
+
+  journal.failing = false;
+  rs = s.updateGroup(sid, {setOk(false, 1)});
+  ASSERT_EQ(rs[0].status, 200) << rs[0].body.dump();
+  EXPECT_EQ(rs[0].body["applied"], true) << rs[0].body.dump();
+  EXPECT_EQ(rs[0].body["seq"], 1);
+  g = call(s, "GET", "/v1/sessions/" + sid);
+  EXPECT_EQ(g.body["world"]["X"]["ok"], false);
+  // Announced before updateGroup returns (the replacement may already be current).
+  EXPECT_EQ(count("plan_invalidated"), 1);
+}
