@@ -22,7 +22,7 @@
 
 namespace hatp::server {
 
-enum class JobStatus : uint8_t;
+enum class JobStatus : uint8_t;  // a plan job's status (server/src/service_state.hpp)
 
 struct ServiceConfig {
   size_t workers = 2;             // plan worker threads
