@@ -100,16 +100,7 @@ HddlProblem compileHddl(const HddlInput& input, const FunctionRegistry& registry
 
 void applyHddlSearchDefaults(SearchOptions& options) {
   options.mode = SearchMode::First;
-  options.loopCheck = true;
-  options.pruneRepeatedAncestors = true;
-  options.failureCacheEntries = 1u << 22;
-  options.indexedBindings = true;
-  // Restarts stay off (restartNodes 0): measured on the IPC set, they cost more than they gain.
-  options.deferBindings = true;
-  options.pruneUnreachableGoal = true;
-  options.pruneFailedTasks = true;
-  // Towers' plans nest one tail call per move (pfile_18: 262143 moves).
-  options.tailCallsNest = false;
+  options.techniques() = SearchTechniques::hddlProfile();  // docs/planner.md, the switch table
 }
 
 }  // namespace hatp
