@@ -1,14 +1,35 @@
 // Domains: compiled once when posted, kept with their source and a summary.
+#include "hatp/beliefs/belief_model.hpp"
 #include "hatp/planning.hpp"
 #include "responses.hpp"
 #include "service_state.hpp"
 
 namespace hatp::server {
 
+// The domain's observability and beliefs blocks, compiled as the planner will: their errors
+// are the domain's (they came only with the first belief-aware plan). Names of entities and
+// agents may still be declared by a session's state, so only those errors are let through.
+static std::optional<Response> beliefBlockErrors(const Model& model) {
+  try {
+    beliefs::compileBeliefModel(model);
+    return std::nullopt;
+  } catch (const DiagnosticError& e) {
+    bool maybeFromState = true;
+    for (const auto& d : e.diagnostics())
+      if (d.severity == Severity::Error && d.message.rfind("unknown entity", 0) != 0 &&
+          d.message.rfind("unknown agent", 0) != 0)
+        maybeFromState = false;
+    if (maybeFromState) return std::nullopt;
+    return errorResponse(400, "invalid_domain",
+                         "the domain's observability or beliefs blocks have errors",
+                         {{"path", "/source"}, {"diagnostics", diagnosticsJson(e.diagnostics())}});
+  }
+}
+
 std::shared_ptr<Service::Domain> Service::compileDomain(const std::string& id,
                                                         const std::string& name,
-                                                        const std::string& source,
-                                                        Response* error) {
+                                                        const std::string& source, Response* error,
+                                                        bool newDomain) {
   ModelInput in;
   in.domainName = name.empty() ? "domain" : name;
   in.domainText = source;
@@ -20,6 +41,12 @@ std::shared_ptr<Service::Domain> Service::compileDomain(const std::string& id,
                            {{"diagnostics", diagnosticsJson(e.diagnostics())}});
     return nullptr;
   }
+  // Only a new domain: one stored before this check must still come back at recovery.
+  if (newDomain)
+    if (auto bad = beliefBlockErrors(*model)) {
+      *error = std::move(*bad);
+      return nullptr;
+    }
   auto d = std::make_shared<Domain>();
   d->id = id;
   d->name = name;
@@ -39,7 +66,7 @@ std::shared_ptr<Service::Domain> Service::compileDomain(const std::string& id,
 Response Service::postDomain(const json& body) {
   std::string id = newId('d');
   Response err;
-  auto d = compileDomain(id, body.value("name", id), body["source"].get<std::string>(), &err);
+  auto d = compileDomain(id, body.value("name", id), body["source"].get<std::string>(), &err, true);
   if (!d) return err;
   d->createdMs = nowMs();
   try {

@@ -104,6 +104,10 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
       job = findIn(jobs_, planId);
       if (!s.currentPlan.empty()) currentJob = findIn(jobs_, s.currentPlan);
     }
+    // A report on a plan this session never had is the reporter's mistake: said, not ignored.
+    if (!replaying && (!job || job->sessionId != s.id))
+      return fail("/action_status/plan",
+                  "a plan of session " + s.id + " (there is no plan " + planId + " in it)");
     const json empty = json::array();
     const json& actions = job && job->result.contains("actions") ? job->result["actions"] : empty;
     std::optional<Session::Run> known = s.run(planId, index);

@@ -93,6 +93,11 @@ std::string applyChange(const Model& m, State& state, const json& c) {
   if (a == kNone)
     return "type '" + m.types[m.entities[e].type].name + "' has no attribute '" + attr + "'";
   const AttributeInfo& info = m.attributes[a];
+  // Static facts are the domain's constants: the search, the team view (which orders no
+  // action by them) and the live check all take them as never changing.
+  if (info.isStatic)
+    return "'" + attr +
+           "' is a static attribute: it never changes (declare it dynamic to update it)";
   int forms = c.contains("value") + c.contains("add") + c.contains("remove");
   if (forms != 1) return "give exactly one of value, add, remove";
   std::string why;

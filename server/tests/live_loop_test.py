@@ -106,6 +106,55 @@ class RunawayReplanning(unittest.TestCase):
             self.assertEqual(robot["beliefs"]["MARBLE"]["on"], "BOX", robot)
 
 
+class ClearRefusals(unittest.TestCase):
+    """Issue 18, defect 6: what was answered 200 and ignored, accepted, or found only at plan
+    time is a 4xx naming the JSON path."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.server = Server().start()
+        cls.server.assertions = None
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.server.cleanup()
+
+    def dwr_session(self):
+        return self.server.session("dwr/dwr.hatp", state=example("dwr", "problem.hatp"))
+
+    def test_a_status_for_a_plan_that_does_not_exist(self):
+        sid = self.dwr_session()
+        status, body = self.server.request("POST", "/v1/sessions/%s/updates" % sid, {
+            "action_status": {"plan": "p999", "action": 0, "status": "succeeded"}})
+        self.assertEqual(status, 400, body)
+        self.assertEqual(body["error"]["details"]["path"], "/action_status/plan")
+        self.assertIn("p999", body["error"]["message"])
+
+    def test_a_write_to_a_static_attribute(self):
+        sid = self.dwr_session()
+        status, body = self.server.request("POST", "/v1/sessions/%s/updates" % sid, {
+            "changes": [{"entity": "L1", "attribute": "pos", "value": 3}]})
+        self.assertEqual(status, 400, body)
+        self.assertEqual(body["error"]["details"]["path"], "/changes/0")
+        self.assertIn("static", body["error"]["message"])
+        _, sess = self.server.request("GET", "/v1/sessions/" + sid)
+        self.assertEqual(sess["world"]["L1"]["pos"], 0)
+
+    def test_a_domain_whose_observability_block_does_not_compile(self):
+        source = example("beliefs", "sally_anne.hatp").replace(
+            "copresence sameRoom;", "copresence sameRoomm;")
+        status, body = self.server.request("POST", "/v1/domains", {"name": "broken", "source": source})
+        self.assertEqual(status, 400, body)
+        self.assertEqual(body["error"]["code"], "invalid_domain")
+        diag = body["error"]["details"]["diagnostics"][0]
+        self.assertIn("sameRoomm", diag["message"])
+        self.assertEqual(diag["line"], source[:source.index("sameRoomm")].count("\n") + 1)
+        # The same domain with the block intact is taken.
+        status, body = self.server.request("POST", "/v1/domains", {
+            "name": "fine", "source": example("beliefs", "sally_anne.hatp")})
+        self.assertEqual(status, 201, body)
+
+
 # Every example domain a session can plan symbolically, with a goal: (domain, state, goal,
 # options).
 DOMAINS = [

@@ -134,7 +134,8 @@ class Service {
 
   // Helpers.
   std::shared_ptr<Domain> compileDomain(const std::string& id, const std::string& name,
-                                        const std::string& source, Response* error);
+                                        const std::string& source, Response* error,
+                                        bool newDomain = false);
   std::shared_ptr<Session> buildSession(const StoredSession& stored, Response* error);
   // Applies an update to the session; returns an error response or nullopt (what it changed
   // then is for the caller's Session::Savepoint to undo).
