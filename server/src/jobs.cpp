@@ -302,7 +302,9 @@ void Service::finishJob(const std::shared_ptr<Job>& job, JobStatus status) {
           std::lock_guard l2(mutex_);
           current = session->currentPlan.empty() ? nullptr : jobs_[session->currentPlan];
         }
-        if (!current || current->version < job->version) {
+        // A what-if plan ("adopt": false) is only an answer: the plan executed stays.
+        const bool adopt = job->options.value("adopt", true);
+        if (adopt && (!current || current->version < job->version)) {
           refused =
               replayPlan(*session, job->result["actions"], {}, beliefAware(job->options), true);
           if (refused.empty()) {

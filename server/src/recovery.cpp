@@ -64,9 +64,10 @@ void Service::recover() {
         }
         jobs_[p.id] = job;
         maxId = std::max(maxId, idNumber(p.id));
-        // The newest plan the check accepted is the one executed (as before the restart).
+        // The newest plan the check accepted is the one executed (as before the restart);
+        // what-if plans ("adopt": false) never were.
         if (job->status == JobStatus::Succeeded && job->refused.empty() &&
-            job->version >= s->version) {
+            job->options.value("adopt", true) && job->version >= s->version) {
           s->currentPlan = job->id;
           s->goalText = job->goalText;
           s->planOptions = job->options;

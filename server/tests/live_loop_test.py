@@ -155,6 +155,40 @@ class ClearRefusals(unittest.TestCase):
         self.assertEqual(status, 201, body)
 
 
+class WhatIf(unittest.TestCase):
+    """Issue 18, defect 5: a live session can be asked for a plan that replaces nothing."""
+
+    def setUp(self):
+        self.server = Server().start()
+        self.server.assertions = self
+
+    def tearDown(self):
+        self.server.cleanup()
+
+    def test_a_what_if_plan_leaves_the_executed_plan_alone(self):
+        s = self.server
+        sid = s.session("dwr/dwr.hatp", state=example("dwr", "problem.hatp"))
+        executed = s.plan(sid, {"goal": "Transport(C1,P21); Transport(C2,P22)",
+                                "options": {"execute": True}})
+        # What if only C1 had to go? Planned from the same world, with a version of its own.
+        what_if = s.plan(sid, {"goal": "Transport(C1,P21)", "options": {"adopt": False}})
+        self.assertLess(len(what_if["result"]["actions"]), len(executed["result"]["actions"]))
+        self.assertGreater(what_if["version"], executed["version"])
+        _, body = s.request("GET", "/v1/sessions/" + sid)
+        self.assertEqual(body["current_plan"]["id"], executed["id"])
+        self.assertEqual(body["current_plan"]["goal"], "Transport(C1,P21); Transport(C2,P22)")
+        # Reports go to the executed plan; an update that breaks it replans that one's goal.
+        status, _ = s.request("POST", "/v1/sessions/%s/updates" % sid, {
+            "action_status": {"plan": executed["id"], "action": 0, "status": "succeeded"}})
+        self.assertEqual(status, 200)
+        # And a restart keeps the executed plan current, not the newer what-if.
+        s.stop()
+        s.start()
+        _, body = s.request("GET", "/v1/sessions/" + sid)
+        self.assertEqual(body["current_plan"]["id"], executed["id"])
+        self.assertEqual(body["current_plan"]["actions_done"], 1)
+
+
 # Every example domain a session can plan symbolically, with a goal: (domain, state, goal,
 # options).
 DOMAINS = [

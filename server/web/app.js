@@ -229,6 +229,8 @@ async function submitGoal(ev) {
   try {
     const options = { mode: $('mode').value };
     if ($('belief-aware').checked) options.belief_aware = true;
+    // A what-if plan unless the user chooses to make it the session's (issue 18).
+    if (!$('adopt').checked) options.adopt = false;
     const job = await state.client.requestPlan(state.sessionId, $('goal').value, options);
     status.textContent = `${job.id} queued…`;
     const done = await state.client.waitPlan(job.id, 130000);

@@ -87,8 +87,9 @@ test('the page shows the DWR streams, follows the events and redraws on replan',
   await page.waitForSelector('#live.on');
   await page.evaluate(() => { window.notReloaded = true; });
 
-  // Post the goal with the form.
+  // Post the goal with the form, as the session's plan ("execute it"): updates replan it.
   await page.fill('#goal', DWR_GOAL);
+  await page.check('#adopt');
   await page.click('#plan-button');
   const first = await planShownAfterGoal(/succeeded/);
   const job = await api.getPlan(first);
@@ -138,10 +139,14 @@ test('social rule scores of the clean-table plan', { skip }, async () => {
   await page.waitForSelector(`#sessions li[data-session="${ct.id}"].selected`);
   await page.fill('#goal', 'CleanTable(TABLE1)');
   await page.selectOption('#mode', 'first');
+  await page.uncheck('#adopt');  // a what-if plan: shown, but not the session's plan
+  const before = (await api.getSession(ct.id)).current_plan?.id ?? null;
   await page.click('#plan-button');
   const planId = await planShownAfterGoal(/succeeded/);
   const job = await api.getPlan(planId);
   assert.equal(job.session, ct.id);
+  assert.equal(job.options.adopt, false);
+  assert.equal((await api.getSession(ct.id)).current_plan?.id ?? null, before);
   assert.deepEqual((await laneAgents()).sort(), Object.keys(job.result.streams).sort());
   const rules = job.result.social_rules?.rules ?? [];
   const shown = await page.$$eval('#social tr[data-rule]', (rs) => rs.map((r) => r.dataset.rule));
