@@ -14,6 +14,7 @@ DdsBridge::DdsBridge(server::Service& service, const DdsOptions& options)
   statuses_ = participant_.reader(Topic::ActionStatus);
   versions_ = participant_.writer(Topic::PlanVersion);
   dispatches_ = participant_.writer(Topic::PlanDispatch);
+  acks_ = participant_.writer(Topic::UpdateAck);
   waitset_ = check(dds_create_waitset(participant_.entity()), "dds_create_waitset");
   guard_ = check(dds_create_guardcondition(participant_.entity()), "dds_create_guardcondition");
   check(dds_waitset_attach(waitset_, guard_, 0), "dds_waitset_attach");
@@ -66,32 +67,55 @@ void DdsBridge::flush() {
       bodies.push_back(std::move(pending_[j++].body));
     std::vector<server::Response> rs = service_.updateGroup(pending_[i].session, bodies);
     for (size_t k = 0; k < rs.size(); ++k) {
-      if (rs[k].status != 200)
-        reject(pending_[i + k].session, pending_[i + k].what, rs[k].body.dump());
-      else if (rs[k].body.value("applied", false))
+      const Pending& p = pending_[i + k];
+      const json& r = rs[k].body;
+      if (rs[k].status != 200) {
+        reject(p.session, p.what, r.dump(), p.key);
+      } else if (r.value("applied", false)) {
         ++counters_.applied;
-      else
+        answer({p.key, hatp_dds_UPDATE_APPLIED, r.value("seq", int64_t(0)), 0, ""});
+      } else {
         ++counters_.duplicates;
+        answer({p.key, hatp_dds_UPDATE_DUPLICATE, r.value("seq", int64_t(0)),
+                r.value("last_source_seq", int64_t(0)), r.value("reason", "")});
+      }
     }
     i = j;
   }
   pending_.clear();
 }
 
-void DdsBridge::reject(const std::string& session, const std::string& what,
-                       const std::string& why) {
+void DdsBridge::answer(Ack ack) {
+  try {
+    writeUpdateAck(acks_, ack);
+  } catch (const DdsError& e) {
+    // The writer times out and may publish again (then answered as a duplicate).
+    spdlog::warn("dds: answering {}: {}", describeAckKey(ack.key), e.what());
+    return;
+  }
+  answered_.push_back(std::move(ack.key));
+  if (answered_.size() > kAcksKept) {
+    unregisterUpdateAck(acks_, answered_.front());
+    answered_.pop_front();
+  }
+}
+
+void DdsBridge::reject(const std::string& session, const std::string& what, const std::string& why,
+                       const AckKey& key) {
   ++counters_.rejected;
   spdlog::warn("dds: {} rejected: {}", what, why);
   if (auto log = service_.events(session))
     log->publish("update_rejected", {{"via", "dds"}, {"sample", what}, {"error", why}});
+  answer({key, hatp_dds_UPDATE_REJECTED, 0, 0, why});
 }
 
-void DdsBridge::apply(const std::string& session, json body, const std::string& what) {
+void DdsBridge::apply(const std::string& session, json body, const std::string& what, AckKey key) {
   if (auto v = server::validateRequest("update_request", body))
     return reject(session, what,
                   "does not match update_request at '" + (v->path.empty() ? "/" : v->path) +
-                      "': " + v->message);
-  pending_.push_back({session, std::move(body), what});
+                      "': " + v->message,
+                  key);
+  pending_.push_back({session, std::move(body), what, std::move(key)});
 }
 
 void DdsBridge::onUpdate(const hatp_dds_WorldUpdate& u) {
@@ -100,24 +124,24 @@ void DdsBridge::onUpdate(const hatp_dds_WorldUpdate& u) {
                      ", source_seq " + std::to_string(u.source_seq) + ")";
   json body;
   std::string error;
-  if (!worldUpdateToRequest(u, body, error)) return reject(session, what, error);
-  apply(session, body, what);
+  if (!worldUpdateToRequest(u, body, error)) return reject(session, what, error, ackKeyOf(u));
+  apply(session, body, what, ackKeyOf(u));
 }
 
 void DdsBridge::onStatus(const hatp_dds_ActionStatus& s) {
   std::string session = s.session ? s.session : "", plan = s.plan ? s.plan : "";
   std::string what = "ActionStatus(plan " + plan + ", action " + std::to_string(s.action) + ", " +
                      actionStateName(s.state) + ")";
-  if (s.action < 0) return reject(session, what, "negative action index");
+  if (s.action < 0) return reject(session, what, "negative action index", ackKeyOf(s));
   json status = {{"plan", plan}, {"action", s.action}, {"status", actionStateName(s.state)}};
   if (s.reason && *s.reason) status["reason"] = s.reason;
   if (s.skip_effects) status["apply_effects"] = false;
   // One instance per (plan, action): started is its first report, the outcome its second;
   // a restarted hatpd hears them again and applies neither twice.
-  json body = {{"source", "action " + plan + "#" + std::to_string(s.action)},
-               {"source_seq", s.state == hatp_dds_ACTION_STARTED ? 1 : 2},
+  json body = {{"source", actionSource(plan, s.action)},
+               {"source_seq", actionSourceSeq(s.state)},
                {"action_status", status}};
-  apply(session, body, what);
+  apply(session, body, what, ackKeyOf(s));
 }
 
 void DdsBridge::planVersion(const PlanVersionInfo& p) {

@@ -65,9 +65,24 @@ using Qos = std::unique_ptr<dds_qos_t, QosDeleter>;
 // the last sample per instance is all that matters.
 Qos topicQos(Topic t, bool writer) {
   Qos q(dds_create_qos());
-  dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(10));
+  // hatpd's acknowledgements must never hold its bridge thread up: a writer of a sample that
+  // is not answered in time gives up (and can publish it again, which is then a duplicate).
+  dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE,
+                       t == Topic::UpdateAck ? DDS_MSECS(100) : DDS_SECS(10));
   dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
   switch (t) {
+    case Topic::UpdateAck:
+      // One answer per sample (the key includes its source_seq and timestamp); kept for a
+      // writer whose reader matched hatpd's writer only after the answer was written (hatpd
+      // unregisters old answers, DdsBridge::kAcksKept). The writer's reader keeps them all.
+      if (writer) {
+        dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, 1);
+        dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, 1, DDS_LENGTH_UNLIMITED,
+                                    DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+      } else {
+        dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
+      }
+      break;
     case Topic::WorldUpdate:
     case Topic::ActionStatus:
       dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
@@ -94,6 +109,8 @@ const dds_topic_descriptor_t* descriptor(Topic t) {
       return &hatp_dds_PlanVersion_desc;
     case Topic::PlanDispatch:
       return &hatp_dds_PlanDispatch_desc;
+    case Topic::UpdateAck:
+      return &hatp_dds_UpdateAck_desc;
   }
   return nullptr;
 }
@@ -108,6 +125,8 @@ const char* topicName(Topic t) {
       return "hatp_PlanVersion";
     case Topic::PlanDispatch:
       return "hatp_PlanDispatch";
+    case Topic::UpdateAck:
+      return "hatp_UpdateAck";
   }
   return "";
 }
@@ -465,6 +484,113 @@ json planDispatchToJson(const hatp_dds_PlanDispatch& s) {
           {"remaining", s.remaining},
           {"dispatch_seq", s.dispatch_seq},
           {"timestamp_ns", s.timestamp_ns}};
+}
+
+// ------------------------------------------------------------------ acknowledgements
+
+std::string describeAckKey(const AckKey& k) {
+  const std::string prefix = "action ";
+  if (k.source.compare(0, prefix.size(), prefix) == 0) {
+    size_t hash = k.source.rfind('#');
+    if (hash != std::string::npos)
+      return "ActionStatus(plan " + k.source.substr(prefix.size(), hash - prefix.size()) +
+             ", action " + k.source.substr(hash + 1) + ", " +
+             (k.sourceSeq == 1 ? "started" : "outcome") + ")";
+  }
+  return "WorldUpdate(session " + k.session + ", source " + k.source + ", source_seq " +
+         std::to_string(k.sourceSeq) + ")";
+}
+
+std::string actionSource(const std::string& plan, int64_t action) {
+  return "action " + plan + "#" + std::to_string(action);
+}
+
+int64_t actionSourceSeq(hatp_dds_ActionState s) {
+  return s == hatp_dds_ACTION_STARTED ? 1 : 2;
+}
+
+AckKey ackKeyOf(const hatp_dds_WorldUpdate& s) {
+  return {text(s.session), text(s.source), s.source_seq, s.timestamp_ns};
+}
+
+AckKey ackKeyOf(const hatp_dds_ActionStatus& s) {
+  return {text(s.session), actionSource(text(s.plan), s.action), actionSourceSeq(s.state),
+          s.timestamp_ns};
+}
+
+AckKey worldUpdateAckKey(const json& u) {
+  return {u.value("session", ""), u.value("source", ""), u.value("source_seq", int64_t(0)),
+          u.value("timestamp_ns", int64_t(0))};
+}
+
+AckKey actionStatusAckKey(const json& st) {
+  std::string status = st.value("status", "");
+  return {st.value("session", ""), actionSource(st.value("plan", ""), st.value("action", 0)),
+          status == "started" ? 1 : 2, st.value("timestamp_ns", int64_t(0))};
+}
+
+const char* outcomeName(hatp_dds_UpdateOutcome o) {
+  switch (o) {
+    case hatp_dds_UPDATE_APPLIED:
+      return "applied";
+    case hatp_dds_UPDATE_DUPLICATE:
+      return "duplicate";
+    case hatp_dds_UPDATE_REJECTED:
+      return "rejected";
+  }
+  return "unknown";
+}
+
+namespace {
+void fillAckKey(hatp_dds_UpdateAck& s, SampleArena& arena, const AckKey& k) {
+  s.session = arena.str(k.session);
+  s.source = arena.str(k.source);
+  s.source_seq = k.sourceSeq;
+  s.sample_timestamp_ns = k.sampleTimestampNs;
+}
+}  // namespace
+
+void writeUpdateAck(dds_entity_t writer, const Ack& a) {
+  SampleArena arena;
+  hatp_dds_UpdateAck s{};
+  fillAckKey(s, arena, a.key);
+  s.outcome = a.outcome;
+  s.seq = a.seq;
+  s.last_source_seq = a.lastSourceSeq;
+  s.reason = arena.str(a.reason);
+  s.timestamp_ns = nowNs();
+  check(dds_write(writer, &s), "dds_write UpdateAck");
+}
+
+void unregisterUpdateAck(dds_entity_t writer, const AckKey& key) {
+  SampleArena arena;
+  hatp_dds_UpdateAck s{};
+  fillAckKey(s, arena, key);
+  s.reason = arena.str("");
+  dds_unregister_instance(writer, &s);
+}
+
+Ack ackFrom(const hatp_dds_UpdateAck& s) {
+  Ack a;
+  a.key = {text(s.session), text(s.source), s.source_seq, s.sample_timestamp_ns};
+  a.outcome = s.outcome;
+  a.seq = s.seq;
+  a.lastSourceSeq = s.last_source_seq;
+  a.reason = text(s.reason);
+  return a;
+}
+
+json ackToJson(const Ack& a) {
+  json j = {{"topic", "UpdateAck"},
+            {"session", a.key.session},
+            {"source", a.key.source},
+            {"source_seq", a.key.sourceSeq},
+            {"sample_timestamp_ns", a.key.sampleTimestampNs},
+            {"outcome", outcomeName(a.outcome)},
+            {"seq", a.seq}};
+  if (a.outcome == hatp_dds_UPDATE_DUPLICATE) j["last_source_seq"] = a.lastSourceSeq;
+  if (!a.reason.empty()) j["reason"] = a.reason;
+  return j;
 }
 
 }  // namespace hatp::dds

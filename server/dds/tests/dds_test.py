@@ -38,6 +38,8 @@ DOMAINS = {
     "test_carried_action_fails": 190,
     "test_restart_running_not_redispatched": 191,
     "test_break_and_repair_together": 192,
+    "test_update_answered_by_hatpd": 193,
+    "test_sockets_loopback_only": 194,
 }
 # C2 carried to P22 by hand: the DWR plan's Take(K1,C2,P12) no longer applies.
 C2_BY_HAND = {"changes": [
@@ -362,15 +364,19 @@ class DdsTest(unittest.TestCase):
             self.execute(srv)
             srv.wait_session(lambda s: s["current_plan"] is not None)
             # Unknown entity, a value that is not JSON (raw sample), an unknown session.
+            # hatpd answers each rejection: the tool exits 4 with the reason.
             r = self.run_tool("update", "--session", "s2", "--source", "t", "--source-seq", "1",
                               "--set", "NOPE.at=L2")
-            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(r.returncode, 4, r.stderr)
+            self.assertIn("unknown entity 'NOPE'", r.stderr)
             r = self.run_tool("update", "--session", "s9", "--source", "t", "--source-seq", "1",
                               "--set", "R1.at=L2")
-            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(r.returncode, 4, r.stderr)
+            self.assertIn("no session s9", r.stderr)
             r = self.run_tool("status", "--session", "s2", "--plan", "p5", "--action", "99",
                               "--status", "succeeded")
-            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(r.returncode, 4, r.stderr)
+            self.assertIn("hatpd rejected ActionStatus(plan p5, action 99, outcome)", r.stderr)
             # The tool itself refuses malformed input with the JSON path.
             r = self.run_tool("update", "--session", "s2", "--json", '{"changes": [{"entity": 3}]}')
             self.assertEqual(r.returncode, 2)
@@ -595,6 +601,55 @@ class DdsTest(unittest.TestCase):
             # after the repair, invalidated in turn: the current one fits the repaired world.
             self.assertGreaterEqual(len(events.of("plan_invalidated")), 1)
             events.close()
+        finally:
+            srv.stop()
+
+    def test_update_answered_by_hatpd(self):
+        """Issue 16, defect 3: another WorldUpdate subscriber (a watcher) must not stand in for
+        hatpd. The tool waits for hatpd's own answer (UpdateAck) to each sample."""
+        watcher = subprocess.Popen(self.tool("--timeout-ms", "60000", "watch", "--topics", "update"),
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.procs.append(watcher)
+        lines = [{"topic": "update", "session": "s2", "source": "tracker", "source_seq": n,
+                  "changes": [{"entity": "R1", "attribute": "at", "value": "L%d" % (1 + n % 2)}]}
+                 for n in range(1, 21)]
+        stdin = "\n".join(json.dumps(l) for l in lines)
+        # No hatpd: the watcher matches and acknowledges at the DDS level, nobody answers.
+        r = subprocess.run(self.tool("--timeout-ms", "1500", "--wait-readers", "1", "publish"),
+                           input=stdin, capture_output=True, text=True, timeout=20)
+        self.assertEqual(r.returncode, 3, r.stderr)
+        self.assertIn("no answer from hatpd", r.stderr)
+        self.assertIn("20 of 20 samples", r.stderr)
+        self.assertIn("WorldUpdate(session s2, source tracker, source_seq 7)", r.stderr)
+        srv = self.server()
+        try:
+            # With hatpd (and the watcher still there): every sample answered, all journaled.
+            r = subprocess.run(self.tool("--timeout-ms", "10000", "--wait-readers", "2", "publish"),
+                               input=stdin, capture_output=True, text=True, timeout=20)
+            self.assertEqual(r.returncode, 0, r.stderr)
+            acks = [json.loads(l) for l in r.stdout.splitlines()]
+            self.assertEqual(sorted(a["source_seq"] for a in acks), list(range(1, 21)))
+            self.assertEqual({a["outcome"] for a in acks}, {"applied"})
+            self.assertEqual(sorted(a["seq"] for a in acks), list(range(1, 21)))
+            self.assertEqual(srv.session()["seq"], 20)
+            # The same number again: answered as a duplicate, exit 0, nothing journaled.
+            r = self.run_tool("update", "--session", "s2", "--source", "tracker", "--source-seq", "20",
+                              "--set", "R1.at=L2")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(json.loads(r.stdout)["outcome"], "duplicate")
+            self.assertIn("already applied or superseded", r.stderr)
+            # Refused by hatpd: exit 4 with the sample and the reason.
+            r = self.run_tool("update", "--session", "s2", "--source", "tracker", "--source-seq", "21",
+                              "--set", "NOPE.at=L2")
+            self.assertEqual(r.returncode, 4, r.stderr)
+            self.assertIn("hatpd rejected WorldUpdate(session s2, source tracker, source_seq 21)", r.stderr)
+            self.assertIn("unknown entity 'NOPE'", r.stderr)
+            self.assertEqual(srv.session()["seq"], 20)
+            # --no-ack keeps the old behaviour: any reader's DDS acknowledgement suffices.
+            r = self.run_tool("--no-ack", "update", "--session", "s2", "--source", "tracker",
+                              "--source-seq", "22", "--set", "R1.at=L1")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(r.stdout, "")
         finally:
             srv.stop()
 

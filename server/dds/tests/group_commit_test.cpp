@@ -6,7 +6,10 @@
 #include <boost/asio/io_context.hpp>
 #include <chrono>
 #include <filesystem>
+#include <map>
 #include <mutex>
+#include <random>
+#include <set>
 #include <thread>
 
 #include "hatp/server/service.hpp"
@@ -204,5 +207,62 @@ TEST(GroupCommit, BreakThenRepairReplansLikeOneByOne) {
     auto it = std::find(group.types.begin(), group.types.end(), "plan_invalidated");
     EXPECT_EQ(group.data[it - group.types.begin()]["reason"],
               "action 0 (step) no longer applicable in the world");
+  }
+}
+
+// Issue 16, defect 3 ("once a stale source_seq was applied"): whatever the order in which
+// samples arrive, how they are grouped, and whether they come over DDS (groups) or HTTP (one
+// by one), each (source, source_seq) is applied at most once and a source's applied numbers
+// only increase.
+TEST(GroupCommit, SourceSeqAppliedAtMostOnceInAnyOrder) {
+  std::mt19937 rng(16);
+  for (int trial = 0; trial < 200; ++trial) {
+    boost::asio::io_context io;
+    Service s(io, openMemoryStore(), ServiceConfig{});
+    Response d = call(s, "POST", "/v1/domains", {{"name", "counter"}, {"source", kDomain}});
+    ASSERT_EQ(d.status, 201) << d.body.dump();
+    std::string sid = call(s, "POST", "/v1/sessions", {{"domain", d.body["id"]}}).body["id"];
+    // Numbers 1..8 of two sources, each delivered one to three times, shuffled.
+    std::vector<std::pair<std::string, int>> deliveries;
+    for (const char* source : {"a", "b"})
+      for (int n = 1; n <= 8; ++n)
+        for (int k = std::uniform_int_distribution<int>(1, 3)(rng); k > 0; --k)
+          deliveries.emplace_back(source, n);
+    std::shuffle(deliveries.begin(), deliveries.end(), rng);
+    std::map<std::string, int> lastApplied;
+    std::set<std::pair<std::string, int>> applied;
+    int appliedCount = 0;
+    auto check = [&](const std::pair<std::string, int>& del, const Response& r) {
+      ASSERT_EQ(r.status, 200) << r.body.dump();
+      if (!r.body.value("applied", false)) {
+        EXPECT_GE(lastApplied[del.first], del.second) << "refused a fresh number";
+        return;
+      }
+      EXPECT_TRUE(applied.insert(del).second) << del.first << " " << del.second << " twice";
+      EXPECT_GT(del.second, lastApplied[del.first]) << "stale number applied";
+      lastApplied[del.first] = del.second;
+      ++appliedCount;
+    };
+    size_t i = 0;
+    while (i < deliveries.size()) {
+      size_t n =
+          std::min(deliveries.size() - i, size_t(std::uniform_int_distribution<int>(1, 5)(rng)));
+      if (n == 1 && rng() % 2) {  // one by one over HTTP
+        Response r = call(s, "POST", "/v1/sessions/" + sid + "/updates",
+                          setN(deliveries[i].second, deliveries[i].first, deliveries[i].second));
+        check(deliveries[i], r);
+      } else {
+        std::vector<json> bodies;
+        for (size_t k = i; k < i + n; ++k)
+          bodies.push_back(setN(deliveries[k].second, deliveries[k].first, deliveries[k].second));
+        std::vector<Response> rs = s.updateGroup(sid, bodies);
+        ASSERT_EQ(rs.size(), n);
+        for (size_t k = 0; k < n; ++k) check(deliveries[i + k], rs[k]);
+      }
+      i += n;
+    }
+    Response g = call(s, "GET", "/v1/sessions/" + sid);
+    EXPECT_EQ(g.body["seq"], appliedCount);
+    if (HasFailure()) FAIL() << "trial " << trial;
   }
 }

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <iostream>
+#include <map>
 #include <optional>
 #include <set>
 #include <string>
@@ -55,23 +56,96 @@ struct Common {
   DdsOptions dds;
   uint32_t waitReaders = 1;
   int64_t timeoutMs = 10000;
+  bool noAck = false;  // old behaviour: DDS-level acknowledgements of any reader suffice
 };
 
-// Publishes `samples` with `write`, after `waitReaders` readers matched, and waits until they
-// acknowledged them (so the process may exit without losing them). Exit code.
-template <class W>
-int publishAll(const Common& c, Topic topic, const std::vector<json>& samples, W write) {
+// Exit codes of the publishing commands (docs/dds.md).
+constexpr int kExitUnanswered = 3, kExitRejected = 4;
+
+// Gives every sample a timestamp (distinct within the batch): with its source and source_seq
+// it names the sample in hatpd's answer.
+void stampAll(std::vector<json>& samples) {
+  int64_t last = 0;
+  for (auto& s : samples) {
+    if (!s.is_object()) continue;  // the write names the problem
+    if (!s.contains("timestamp_ns")) s["timestamp_ns"] = std::max(nowNs(), last + 1);
+    if (s["timestamp_ns"].is_number_integer()) last = s["timestamp_ns"].get<int64_t>();
+  }
+}
+
+// Waits for hatpd's UpdateAck of every key in `expected`; prints each answer as a JSON line.
+// Exit code: 0 when all were applied (or duplicates), 4 when one was rejected, 3 when one
+// did not come within the time limit.
+int awaitAnswers(const Common& c, Participant& p, dds_entity_t acks,
+                 const std::vector<AckKey>& expected) {
+  std::map<AckKey, Ack> got;
+  std::set<AckKey> wanted(expected.begin(), expected.end());
+  dds_entity_t ws = check(dds_create_waitset(p.entity()), "dds_create_waitset");
+  dds_entity_t cond = check(dds_create_readcondition(acks, DDS_ANY_STATE), "readcondition");
+  check(dds_waitset_attach(ws, cond, acks), "dds_waitset_attach");
+  auto deadline = Clock::now() + std::chrono::milliseconds(c.timeoutMs);
+  while (true) {
+    takeAll<hatp_dds_UpdateAck>(acks, [&](const auto& sample) {
+      Ack a = ackFrom(sample);
+      if (wanted.count(a.key) && !got.count(a.key)) {
+        printLine(ackToJson(a));
+        got.emplace(a.key, std::move(a));
+      }
+    });
+    if (got.size() == wanted.size() || Clock::now() >= deadline) break;
+    auto left = std::chrono::duration_cast<std::chrono::nanoseconds>(deadline - Clock::now());
+    dds_waitset_wait(ws, nullptr, 0, std::max<int64_t>(0, left.count()));
+  }
+  int rc = 0;
+  std::vector<std::string> missing;
+  for (const auto& k : wanted) {
+    auto it = got.find(k);
+    if (it == got.end()) {
+      missing.push_back(describeAckKey(k));
+    } else if (it->second.outcome == hatp_dds_UPDATE_REJECTED) {
+      std::cerr << "hatp-dds: hatpd rejected " << describeAckKey(k) << ": " << it->second.reason
+                << "\n";
+      rc = kExitRejected;
+    } else if (it->second.outcome == hatp_dds_UPDATE_DUPLICATE) {
+      std::cerr << "hatp-dds: " << describeAckKey(k)
+                << ": already applied or superseded, nothing changed (last source_seq "
+                << it->second.lastSourceSeq << ")\n";
+    }
+  }
+  if (!missing.empty()) {
+    std::cerr << "hatp-dds: no answer from hatpd within " << c.timeoutMs << " ms for "
+              << missing.size() << " of " << wanted.size() << " samples:";
+    for (const auto& m : missing) std::cerr << " " << m;
+    std::cerr << "\n";
+    if (rc == 0) rc = kExitUnanswered;
+  }
+  return rc;
+}
+
+// Publishes `samples` with `write`, after `waitReaders` readers matched, and waits until
+// hatpd answered each (UpdateAck), the process keeping its writer meanwhile so that a hatpd
+// that (re)starts in the meantime still receives them. Exit code.
+template <class W, class K>
+int publishAll(const Common& c, Topic topic, std::vector<json> samples, W write, K keyOf) {
+  stampAll(samples);
   Participant p(c.dds);
+  // The answers' reader before the writer: hatpd may answer as soon as it sees the writer.
+  dds_entity_t acks = c.noAck ? 0 : p.reader(Topic::UpdateAck);
   dds_entity_t w = p.writer(topic);
   if (c.waitReaders > 0 && !waitForReaders(w, c.waitReaders, c.timeoutMs)) {
     std::cerr << "hatp-dds: no subscriber (hatpd --dds) within " << c.timeoutMs << " ms\n";
-    return 3;
+    return kExitUnanswered;
   }
-  for (const auto& s : samples) write(w, s);
+  std::vector<AckKey> keys;
+  for (const auto& s : samples) {
+    write(w, s);  // throws std::invalid_argument with the JSON path
+    keys.push_back(keyOf(s));
+  }
+  if (!c.noAck) return awaitAnswers(c, p, acks, keys);
   dds_return_t rc = dds_wait_for_acks(w, DDS_MSECS(c.timeoutMs));
   if (rc < 0) {
     std::cerr << "hatp-dds: samples not acknowledged: " << dds_strretcode(rc) << "\n";
-    return 3;
+    return kExitUnanswered;
   }
   return 0;
 }
@@ -242,6 +316,9 @@ int main(int argc, char** argv) {
   app.add_option("--timeout-ms", c.timeoutMs, "give up after this long (default 10000)");
   app.add_option("--wait-readers", c.waitReaders,
                  "publish once this many subscribers matched (default 1; 0: at once)");
+  app.add_flag("--no-ack", c.noAck,
+               "do not wait for hatpd's answers (UpdateAck), only for any reader's DDS "
+               "acknowledgement");
 
   auto* update = app.add_subcommand("update", "publish a WorldUpdate");
   std::string session, source = "hatp-dds", jsonBody;
@@ -323,14 +400,14 @@ int main(int argc, char** argv) {
         if (!u.contains("observations")) u["observations"] = json::array();
         u["observations"].push_back(o);
       }
-      return publishAll(c, Topic::WorldUpdate, {u}, writeWorldUpdate);
+      return publishAll(c, Topic::WorldUpdate, {u}, writeWorldUpdate, worldUpdateAckKey);
     }
     if (*status) {
       json st = {{"session", session}, {"plan", plan}, {"action", action}, {"status", state}};
       if (!reason.empty()) st["reason"] = reason;
       if (!agentName.empty()) st["agent"] = agentName;
       if (skipEffects) st["skip_effects"] = true;
-      return publishAll(c, Topic::ActionStatus, {st}, writeActionStatus);
+      return publishAll(c, Topic::ActionStatus, {st}, writeActionStatus, actionStatusAckKey);
     }
     if (*publish) {
       std::vector<json> updates, statuses;
@@ -355,9 +432,10 @@ int main(int argc, char** argv) {
         }
       }
       int rc = 0;
-      if (!updates.empty()) rc = publishAll(c, Topic::WorldUpdate, updates, writeWorldUpdate);
+      if (!updates.empty())
+        rc = publishAll(c, Topic::WorldUpdate, updates, writeWorldUpdate, worldUpdateAckKey);
       if (rc == 0 && !statuses.empty())
-        rc = publishAll(c, Topic::ActionStatus, statuses, writeActionStatus);
+        rc = publishAll(c, Topic::ActionStatus, statuses, writeActionStatus, actionStatusAckKey);
       return rc;
     }
     if (*watchCmd) return watch(c, session, agentName, topics, count, untilState);

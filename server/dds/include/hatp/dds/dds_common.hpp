@@ -21,7 +21,7 @@ class DdsError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-enum class Topic { WorldUpdate, ActionStatus, PlanVersion, PlanDispatch };
+enum class Topic { WorldUpdate, ActionStatus, PlanVersion, PlanDispatch, UpdateAck };
 
 struct DdsOptions {
   uint32_t domain = 0;
@@ -52,7 +52,7 @@ class Participant {
  private:
   dds_entity_t topic(Topic t);
   dds_entity_t participant_ = 0, publisher_ = 0, subscriber_ = 0;
-  dds_entity_t topics_[4] = {0, 0, 0, 0};
+  dds_entity_t topics_[5] = {0, 0, 0, 0, 0};
 };
 
 // Throws DdsError with the operation's name when `rc` is a DDS error code.
@@ -97,6 +97,36 @@ const char* actionStateName(hatp_dds_ActionState s);
 const char* planStateName(hatp_dds_PlanState s);
 nlohmann::json planVersionToJson(const hatp_dds_PlanVersion& sample);
 nlohmann::json planDispatchToJson(const hatp_dds_PlanDispatch& sample);
+
+// ---- UpdateAck: hatpd's answer to one WorldUpdate or ActionStatus sample.
+struct AckKey {
+  std::string session, source;
+  int64_t sourceSeq = 0, sampleTimestampNs = 0;
+  auto operator<=>(const AckKey&) const = default;
+};
+// "WorldUpdate(session s2, source tracker, source_seq 3)": names a sample in messages.
+std::string describeAckKey(const AckKey& k);
+// The source an ActionStatus is applied (and answered) under: "action <plan>#<action>".
+std::string actionSource(const std::string& plan, int64_t action);
+int64_t actionSourceSeq(hatp_dds_ActionState s);  // 1 started, 2 succeeded or failed
+AckKey ackKeyOf(const hatp_dds_WorldUpdate& s);
+AckKey ackKeyOf(const hatp_dds_ActionStatus& s);
+// The same keys from the JSON forms (once "timestamp_ns" is set).
+AckKey worldUpdateAckKey(const nlohmann::json& update);
+AckKey actionStatusAckKey(const nlohmann::json& status);
+
+struct Ack {
+  AckKey key;
+  hatp_dds_UpdateOutcome outcome = hatp_dds_UPDATE_APPLIED;
+  int64_t seq = 0, lastSourceSeq = 0;
+  std::string reason;
+};
+const char* outcomeName(hatp_dds_UpdateOutcome o);         // applied, duplicate, rejected
+void writeUpdateAck(dds_entity_t writer, const Ack& ack);  // throws DdsError
+// Drops hatpd's copy of an old answer (its key only is used).
+void unregisterUpdateAck(dds_entity_t writer, const AckKey& key);
+Ack ackFrom(const hatp_dds_UpdateAck& sample);
+nlohmann::json ackToJson(const Ack& ack);
 
 // Takes every available sample of `reader` and calls `f(const T&)` for each valid one.
 template <class T, class F>
