@@ -19,7 +19,7 @@ PACKAGES=(
   python3 curl wrk
   libeigen3-dev libbullet-dev libompl-dev liboctomap-dev liburdfdom-dev
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
-  cyclonedds-dev cyclonedds-tools
+  cyclonedds-dev cyclonedds-tools iproute2 openssl
   chromium
 )
 # Node.js 20 (clients/js and the browser test); machines of this kind ship it, Debian 12's

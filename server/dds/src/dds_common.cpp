@@ -1,7 +1,15 @@
 #include "hatp/dds/dds_common.hpp"
 
+#include <arpa/inet.h>
+#include <net/if.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <cerrno>
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
+#include <filesystem>
 #include <map>
 #include <mutex>
 
@@ -38,12 +46,63 @@ dds_return_t check(dds_return_t rc, const char* what) {
 
 namespace {
 
+bool operatorConfig() {
+  const char* uri = std::getenv("CYCLONEDDS_URI");
+  return uri && *uri;
+}
+
+// Cyclone 0.10 binds a participant's receiving unicast sockets (discovery and user data) to
+// the wildcard address whatever interface its configuration names (ddsi_udp_create_conn binds
+// "to any" for receiving sockets; only the transmit socket gets the interface's address), so
+// the loopback configuration alone still takes packets from every interface (issue 16,
+// defect 8). There is no configuration element for it in 0.10, so the process binds those
+// sockets to the loopback device itself: the kernel then hands them only packets that came
+// in on lo. Sockets are recognised as this domain's by their port (Cyclone's default mapping:
+// 7400 + 250 x domain + 0..249).
+void pinDomainSocketsToLoopback(uint32_t domain) {
+  const int low = 7400 + 250 * static_cast<int>(domain), high = low + 250;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator("/proc/self/fd", ec)) {
+    int fd = -1;
+    try {
+      fd = std::stoi(entry.path().filename().string());
+    } catch (const std::exception&) {
+      continue;
+    }
+    int type = 0;
+    socklen_t len = sizeof(type);
+    if (getsockopt(fd, SOL_SOCKET, SO_TYPE, &type, &len) != 0 || type != SOCK_DGRAM) continue;
+    sockaddr_storage addr{};
+    len = sizeof(addr);
+    if (getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) continue;
+    int port = 0;
+    bool wildcard = false;
+    if (addr.ss_family == AF_INET) {
+      const auto& a4 = reinterpret_cast<const sockaddr_in&>(addr);
+      port = ntohs(a4.sin_port);
+      wildcard = a4.sin_addr.s_addr == htonl(INADDR_ANY);
+    } else if (addr.ss_family == AF_INET6) {
+      const auto& a6 = reinterpret_cast<const sockaddr_in6&>(addr);
+      port = ntohs(a6.sin6_port);
+      wildcard = std::memcmp(&a6.sin6_addr, &in6addr_any, sizeof(in6addr_any)) == 0;
+    }
+    if (!wildcard || port < low || port >= high) continue;
+    char device[IFNAMSIZ + 1] = {0};
+    len = sizeof(device) - 1;
+    if (getsockopt(fd, SOL_SOCKET, SO_BINDTODEVICE, device, &len) == 0 && device[0]) continue;
+    static const char kLoopback[] = "lo";
+    if (setsockopt(fd, SOL_SOCKET, SO_BINDTODEVICE, kLoopback, sizeof(kLoopback)) != 0)
+      throw DdsError("cannot restrict the DDS socket on port " + std::to_string(port) +
+                     " to the loopback interface (SO_BINDTODEVICE): " + std::strerror(errno) +
+                     "; set CYCLONEDDS_URI to choose the network configuration explicitly");
+  }
+}
+
 // A domain is created once per process; its handle must outlive every participant on it.
 void ensureDomain(uint32_t domain) {
   static std::mutex mutex;
   static std::map<uint32_t, dds_entity_t> created;
-  const char* uri = std::getenv("CYCLONEDDS_URI");
-  if (uri && *uri) return;  // the operator's configuration wins
+  if (operatorConfig()) return;  // the operator's configuration wins
   std::lock_guard lock(mutex);
   if (created.count(domain)) return;
   std::string xml = loopbackConfig();
@@ -139,6 +198,14 @@ Participant::Participant(const DdsOptions& options) {
   if (participant_ < 0)
     throw DdsError("creating a DDS participant on domain " + std::to_string(options.domain) + ": " +
                    dds_strretcode(participant_));
+  if (!operatorConfig()) {
+    try {
+      pinDomainSocketsToLoopback(options.domain);
+    } catch (...) {
+      dds_delete(participant_);
+      throw;
+    }
+  }
   Qos q(dds_create_qos());
   if (!options.partition.empty()) dds_qset_partition1(q.get(), options.partition.c_str());
   try {

@@ -158,6 +158,45 @@ def goal_reached(s):
     return w["C1"]["pile"] == "P21" and w["C2"]["pile"] == "P22"
 
 
+def udp_sockets(pid):
+    """{inode: (local address, port)} of the UDP sockets process `pid` holds, from its fds and
+    /proc/net/udp{,6}."""
+    inodes = set()
+    for fd in os.listdir("/proc/%d/fd" % pid):
+        try:
+            target = os.readlink("/proc/%d/fd/%s" % (pid, fd))
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = {}
+    for table, family in (("/proc/net/udp", socket.AF_INET), ("/proc/net/udp6", socket.AF_INET6)):
+        with open(table) as f:
+            for line in f.readlines()[1:]:
+                fields = line.split()
+                if fields[9] not in inodes:
+                    continue
+                hexaddr, hexport = fields[1].split(":")
+                raw = bytes.fromhex(hexaddr)
+                # The kernel prints each 32-bit word in host (little-endian) order.
+                raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+                found[fields[9]] = (socket.inet_ntop(family, raw), int(hexport, 16))
+    return found
+
+
+def ss_udp(pid):
+    """{inode: "local address:port" as `ss` prints it (with %DEVICE when bound to one)}."""
+    out = subprocess.run(["ss", "-ulpne"], capture_output=True, text=True, check=True).stdout
+    found = {}
+    for line in out.splitlines()[1:]:
+        if "pid=%d," % pid not in line:
+            continue
+        fields = line.split()
+        inode = next(f[4:] for f in fields if f.startswith("ino:"))
+        found[inode] = fields[3]
+    return found
+
+
 class DdsTest(unittest.TestCase):
     def setUp(self):
         self.dir = tempfile.mkdtemp(prefix="hatp-dds-test-")
@@ -650,6 +689,32 @@ class DdsTest(unittest.TestCase):
                               "--source-seq", "22", "--set", "R1.at=L1")
             self.assertEqual(r.returncode, 0, r.stderr)
             self.assertEqual(r.stdout, "")
+        finally:
+            srv.stop()
+
+    def test_sockets_loopback_only(self):
+        """Issue 16, defect 8: with the default (loopback) configuration, no UDP socket of hatpd
+        takes packets from another interface: each is bound to 127.0.0.1 or to the device lo."""
+        srv = self.server()
+        try:
+            pid = srv.hatpd.proc.pid
+            sockets = udp_sockets(pid)
+            low = 7400 + 250 * self.domain
+            domain_ports = [port for addr, port in sockets.values() if low <= port < low + 250]
+            # Discovery and data, unicast (and Cyclone's transmit socket).
+            self.assertGreaterEqual(len(domain_ports), 2, sockets)
+            listed = ss_udp(pid)
+            self.assertEqual(sorted(listed), sorted(sockets), (listed, sockets))
+            for inode, local in listed.items():
+                addr, port = sockets[inode]
+                on_loopback = addr in ("127.0.0.1", "::1") or "%lo:" in local
+                self.assertTrue(on_loopback, "UDP socket %s (%s:%d) of hatpd accepts other "
+                                "interfaces: %s" % (inode, addr, port, local))
+            # Pinned, they still work: hatpd answers an update over loopback.
+            r = self.run_tool("update", "--session", "s2", "--source", "t", "--source-seq", "1",
+                              "--set", "R1.at=L2")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(json.loads(r.stdout)["outcome"], "applied")
         finally:
             srv.stop()
 
