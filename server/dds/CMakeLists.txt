@@ -20,6 +20,16 @@ add_library(hatp_dds_common src/dds_common.cpp)
 target_include_directories(hatp_dds_common PUBLIC include)
 target_link_libraries(hatp_dds_common PUBLIC hatp_dds_types CycloneDDS::ddsc
                       nlohmann_json::nlohmann_json hatp_json_body)
+# DDS Security plugins (authentication, access control, cryptography): Debian ships them in
+# libddsc0debian, outside the linker's path; --dds-security loads them from here.
+find_path(HATP_DDS_SECURITY_PLUGIN_DIR libdds_security_auth.so
+          PATHS /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/libddsc0debian /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}
+                /usr/local/lib NO_DEFAULT_PATH)
+if(NOT HATP_DDS_SECURITY_PLUGIN_DIR)
+  set(HATP_DDS_SECURITY_PLUGIN_DIR /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/libddsc0debian)
+endif()
+target_compile_definitions(hatp_dds_common
+                           PRIVATE HATP_DDS_SECURITY_PLUGIN_DIR="${HATP_DDS_SECURITY_PLUGIN_DIR}")
 
 # hatpd's side: applies updates and statuses through the Service, publishes plans.
 add_library(hatp_dds src/dds_bridge.cpp)

@@ -70,6 +70,9 @@ int main(int argc, char** argv) {
   app.add_flag("--dds", dds, "also serve on Cyclone DDS (updates, statuses, plan dispatch)");
   app.add_option("--dds-domain", ddsOptions.domain, "DDS domain id (default 0)");
   app.add_option("--dds-partition", ddsOptions.partition, "DDS partition (default: none)");
+  app.add_option("--dds-security", ddsOptions.securityDir,
+                 "DDS Security: authenticate and check access with the certificates and signed "
+                 "governance/permissions in this directory (docs/dds.md)");
   CLI11_PARSE(app, argc, argv);
 
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e level=%l msg=\"%v\"");
@@ -130,8 +133,9 @@ int main(int argc, char** argv) {
     }
     executor.addSink(bridge.get());
     const char* uri = std::getenv("CYCLONEDDS_URI");
-    spdlog::info("dds: domain {} partition '{}' config {}", ddsOptions.domain, ddsOptions.partition,
-                 uri && *uri ? "CYCLONEDDS_URI" : "loopback");
+    spdlog::info("dds: domain {} partition '{}' config {} security {}", ddsOptions.domain,
+                 ddsOptions.partition, uri && *uri ? "CYCLONEDDS_URI" : "loopback",
+                 ddsOptions.securityDir.empty() ? "off" : ddsOptions.securityDir);
   }
   executor.start();
   if (bridge) bridge->start();

@@ -192,9 +192,45 @@ const char* topicName(Topic t) {
 
 }  // namespace
 
+std::vector<std::pair<std::string, std::string>> securityProperties(const std::string& dir) {
+  namespace fs = std::filesystem;
+  const char* env = std::getenv("HATP_DDS_SECURITY_PLUGINS");
+  fs::path plugins = env && *env ? env : HATP_DDS_SECURITY_PLUGIN_DIR;
+  std::vector<std::pair<std::string, std::string>> props;
+  auto plugin = [&](const char* kind, const char* file, const char* name) {
+    fs::path lib = plugins / file;
+    if (!fs::exists(lib))
+      throw DdsError("DDS Security plugin " + lib.string() +
+                     " not found (Debian: libddsc0debian; or set HATP_DDS_SECURITY_PLUGINS)");
+    std::string prefix = std::string("dds.sec.") + kind + ".library.";
+    props.emplace_back(prefix + "path", lib.string());
+    props.emplace_back(prefix + "init", std::string("init_") + name);
+    props.emplace_back(prefix + "finalize", std::string("finalize_") + name);
+  };
+  plugin("auth", "libdds_security_auth.so", "authentication");
+  plugin("crypto", "libdds_security_crypto.so", "crypto");
+  plugin("access", "libdds_security_ac.so", "access_control");
+  auto file = [&](const char* key, const char* name) {
+    fs::path f = fs::absolute(fs::path(dir) / name);
+    if (!fs::exists(f)) throw DdsError("DDS Security: " + f.string() + " is missing");
+    props.emplace_back(key, "file:" + f.string());
+  };
+  file("dds.sec.auth.identity_ca", "identity_ca.pem");
+  file("dds.sec.auth.identity_certificate", "identity.pem");
+  file("dds.sec.auth.private_key", "identity_key.pem");
+  file("dds.sec.access.permissions_ca", "permissions_ca.pem");
+  file("dds.sec.access.governance", "governance.p7s");
+  file("dds.sec.access.permissions", "permissions.p7s");
+  return props;
+}
+
 Participant::Participant(const DdsOptions& options) {
   ensureDomain(options.domain);
-  participant_ = dds_create_participant(options.domain, nullptr, nullptr);
+  Qos pq(dds_create_qos());
+  if (!options.securityDir.empty())
+    for (const auto& [key, value] : securityProperties(options.securityDir))
+      dds_qset_prop(pq.get(), key.c_str(), value.c_str());
+  participant_ = dds_create_participant(options.domain, pq.get(), nullptr);
   if (participant_ < 0)
     throw DdsError("creating a DDS participant on domain " + std::to_string(options.domain) + ": " +
                    dds_strretcode(participant_));

@@ -5,7 +5,8 @@ find_package(Python3 REQUIRED COMPONENTS Interpreter)
 foreach(case team_executes_dwr failed_action_replans world_update_breaks_plan late_joining_agent
         restart_resumes bad_samples_rejected execute_over_http_only cleantable_team
         running_action_carried carried_action_fails restart_running_not_redispatched
-        break_and_repair_together update_answered_by_hatpd sockets_loopback_only)
+        break_and_repair_together update_answered_by_hatpd sockets_loopback_only
+        security_authenticates)
   add_test(NAME dds_${case}
            COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/dds_test.py
                    $<TARGET_FILE:hatpd> $<TARGET_FILE:hatp-dds> DdsTest.test_${case})

@@ -40,6 +40,7 @@ DOMAINS = {
     "test_break_and_repair_together": 192,
     "test_update_answered_by_hatpd": 193,
     "test_sockets_loopback_only": 194,
+    "test_security_authenticates": 195,
 }
 # C2 carried to P22 by hand: the DWR plan's Take(K1,C2,P12) no longer applies.
 C2_BY_HAND = {"changes": [
@@ -195,6 +196,85 @@ def ss_udp(pid):
         inode = next(f[4:] for f in fields if f.startswith("ino:"))
         found[inode] = fields[3]
     return found
+
+
+GOVERNANCE = """<?xml version="1.0" encoding="UTF-8"?>
+<dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
+     xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_governance.xsd">
+  <domain_access_rules><domain_rule>
+    <domains><id>%(domain)d</id></domains>
+    <allow_unauthenticated_participants>false</allow_unauthenticated_participants>
+    <enable_join_access_control>true</enable_join_access_control>
+    <discovery_protection_kind>ENCRYPT</discovery_protection_kind>
+    <liveliness_protection_kind>ENCRYPT</liveliness_protection_kind>
+    <rtps_protection_kind>SIGN</rtps_protection_kind>
+    <topic_access_rules><topic_rule>
+      <topic_expression>*</topic_expression>
+      <enable_discovery_protection>true</enable_discovery_protection>
+      <enable_liveliness_protection>true</enable_liveliness_protection>
+      <enable_read_access_control>true</enable_read_access_control>
+      <enable_write_access_control>true</enable_write_access_control>
+      <metadata_protection_kind>ENCRYPT</metadata_protection_kind>
+      <data_protection_kind>ENCRYPT</data_protection_kind>
+    </topic_rule></topic_access_rules>
+  </domain_rule></domain_access_rules>
+</dds>
+"""
+
+PERMISSIONS = """<?xml version="1.0" encoding="UTF-8"?>
+<dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
+     xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_permissions.xsd">
+  <permissions><grant name="%(name)s">
+    <subject_name>CN=%(name)s</subject_name>
+    <validity><not_before>2020-01-01T00:00:00</not_before><not_after>2100-01-01T00:00:00</not_after></validity>
+    <allow_rule>
+      <domains><id>%(domain)d</id></domains>
+      <publish><topics>%(publish)s</topics><partitions><partition>*</partition></partitions></publish>
+      <subscribe><topics><topic>*</topic></topics><partitions><partition>*</partition></partitions></subscribe>
+    </allow_rule>
+    <default>DENY</default>
+  </grant></permissions>
+</dds>
+"""
+
+
+def openssl(*args, cwd):
+    subprocess.run(["openssl"] + list(args), cwd=cwd, check=True, capture_output=True)
+
+
+def make_ca(root, name):
+    """A certificate authority (EC P-256) in root/name-ca.pem, root/name-ca-key.pem."""
+    openssl("req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+            "-keyout", name + "-ca-key.pem", "-out", name + "-ca.pem", "-days", "2",
+            "-subj", "/CN=%s test CA" % name, cwd=root)
+    return os.path.join(root, name + "-ca.pem"), os.path.join(root, name + "-ca-key.pem")
+
+
+def make_identity(root, name, ca, domain, publish=("*",)):
+    """Directory root/name for --dds-security / --security: an identity signed by `ca`, the
+    test CA's governance and this identity's permissions (publishing `publish`), signed by the
+    test CA (identity and permissions CA at once)."""
+    d = os.path.join(root, name)
+    os.makedirs(d)
+    ca_cert, ca_key = ca
+    shutil.copy(ca_cert, os.path.join(d, "identity_ca.pem"))
+    shutil.copy(TEST_CA[0], os.path.join(d, "permissions_ca.pem"))
+    openssl("req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+            "-keyout", "identity_key.pem", "-out", "identity.csr", "-subj", "/CN=" + name, cwd=d)
+    openssl("x509", "-req", "-in", "identity.csr", "-CA", ca_cert, "-CAkey", ca_key,
+            "-CAcreateserial", "-out", "identity.pem", "-days", "2", cwd=d)
+    with open(os.path.join(d, "governance.xml"), "w") as f:
+        f.write(GOVERNANCE % {"domain": domain})
+    topics = "".join("<topic>%s</topic>" % t for t in publish)
+    with open(os.path.join(d, "permissions.xml"), "w") as f:
+        f.write(PERMISSIONS % {"name": name, "domain": domain, "publish": topics})
+    for doc in ("governance", "permissions"):
+        openssl("smime", "-sign", "-in", doc + ".xml", "-text", "-out", doc + ".p7s",
+                "-signer", TEST_CA[0], "-inkey", TEST_CA[1], cwd=d)
+    return d
+
+
+TEST_CA = None
 
 
 class DdsTest(unittest.TestCase):
@@ -715,6 +795,47 @@ class DdsTest(unittest.TestCase):
                               "--set", "R1.at=L2")
             self.assertEqual(r.returncode, 0, r.stderr)
             self.assertEqual(json.loads(r.stdout)["outcome"], "applied")
+        finally:
+            srv.stop()
+
+    def test_security_authenticates(self):
+        """Issue 16, defect 8: --dds-security (Cyclone's plugins): only participants with an
+        identity of the lab's CA and permissions it signed talk to hatpd; the permissions
+        decide what each may publish."""
+        global TEST_CA
+        pki = os.path.join(self.dir, "pki")
+        os.makedirs(pki)
+        TEST_CA = make_ca(pki, "lab")
+        rogue_ca = make_ca(pki, "rogue")
+        server_dir = make_identity(pki, "hatpd", TEST_CA, self.domain)
+        robot_dir = make_identity(pki, "robot", TEST_CA, self.domain)
+        monitor_dir = make_identity(pki, "monitor", TEST_CA, self.domain, publish=("hatp_PlanVersion",))
+        intruder_dir = make_identity(pki, "intruder", rogue_ca, self.domain)
+        srv = Server(self.dir, self.domain, self.partition)
+        srv.hatpd.extra = list(srv.hatpd.extra) + ["--dds-security", server_dir]
+        srv.start()
+        try:
+            self.assertIn("security " + server_dir, srv.logtext())
+            # An authenticated robot allowed to publish: answered by hatpd.
+            r = self.run_tool("--security", robot_dir, "update", "--session", "s2", "--source", "t",
+                              "--source-seq", "1", "--set", "R1.at=L2")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(json.loads(r.stdout)["outcome"], "applied")
+            # Without security, or with an identity of another CA: never matched.
+            r = self.run_tool("--timeout-ms", "2500", "update", "--session", "s2", "--source", "t",
+                              "--source-seq", "2", "--set", "R1.at=L1")
+            self.assertEqual(r.returncode, 3, r.stderr)
+            r = self.run_tool("--timeout-ms", "2500", "--security", intruder_dir, "update", "--session",
+                              "s2", "--source", "t", "--source-seq", "3", "--set", "R1.at=L1")
+            self.assertEqual(r.returncode, 3, r.stderr)
+            # Authenticated but not permitted to publish WorldUpdate: its writer is refused.
+            r = self.run_tool("--timeout-ms", "2500", "--security", monitor_dir, "update", "--session",
+                              "s2", "--source", "t", "--source-seq", "4", "--set", "R1.at=L1")
+            self.assertEqual(r.returncode, 1, r.stderr)
+            self.assertIn("Not Allowed By Security", r.stderr)
+            s = srv.session()
+            self.assertEqual(s["seq"], 1)
+            self.assertEqual(s["world"]["R1"]["at"], "L2")
         finally:
             srv.stop()
 

@@ -316,6 +316,8 @@ int main(int argc, char** argv) {
   app.add_option("--timeout-ms", c.timeoutMs, "give up after this long (default 10000)");
   app.add_option("--wait-readers", c.waitReaders,
                  "publish once this many subscribers matched (default 1; 0: at once)");
+  app.add_option("--security", c.dds.securityDir,
+                 "DDS Security: certificates and signed governance/permissions in this directory");
   app.add_flag("--no-ack", c.noAck,
                "do not wait for hatpd's answers (UpdateAck), only for any reader's DDS "
                "acknowledgement");

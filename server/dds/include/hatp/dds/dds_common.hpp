@@ -28,7 +28,15 @@ struct DdsOptions {
   // Readers and writers only match within one partition ("" is the default partition): lets
   // tests that share a domain id stay apart.
   std::string partition;
+  // DDS Security (Cyclone's authentication, access control and cryptography plugins): a
+  // directory holding identity_ca.pem, identity.pem, identity_key.pem, permissions_ca.pem,
+  // governance.p7s and permissions.p7s. Empty: no security.
+  std::string securityDir;
 };
+
+// The participant QoS properties that enable DDS Security with the files of `dir`. Throws
+// DdsError naming a missing file or plugin.
+std::vector<std::pair<std::string, std::string>> securityProperties(const std::string& dir);
 
 // The configuration used when CYCLONEDDS_URI is not set: loopback only, no multicast, unicast
 // discovery on 127.0.0.1 with room for `maxParticipants` processes per domain.
