@@ -242,7 +242,9 @@ int main(int argc, char** argv) {
         std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
     if (!port) throw std::runtime_error("hatpd did not start (" + hatpd + ")");
-    DdsOptions opts{domain, partition};
+    DdsOptions opts;
+    opts.domain = domain;
+    opts.partition = partition;
     Participant p(opts);
     Bench b{p,
             p.reader(Topic::PlanDispatch),
