@@ -57,6 +57,15 @@ void DdsBridge::run() {
 
 // What arrived together is applied in arrival order, one group (one journal commit) per run of
 // samples for the same session.
+namespace {
+// The Service's error message ("unknown entity 'NOPE' (at /changes/0)") for the sample's writer.
+std::string errorText(const json& body) {
+  const json& e = body.contains("error") ? body["error"] : body;
+  if (e.is_object() && e.contains("message") && e["message"].is_string()) return e["message"];
+  return body.dump();
+}
+}  // namespace
+
 void DdsBridge::flush() {
   size_t i = 0;
   while (i < pending_.size()) {
@@ -70,7 +79,7 @@ void DdsBridge::flush() {
       const Pending& p = pending_[i + k];
       const json& r = rs[k].body;
       if (rs[k].status != 200) {
-        reject(p.session, p.what, r.dump(), p.key);
+        reject(p.session, p.what, r.dump(), p.key, errorText(r));
       } else if (r.value("applied", false)) {
         ++counters_.applied;
         answer({p.key, hatp_dds_UPDATE_APPLIED, r.value("seq", int64_t(0)), 0, ""});
@@ -101,12 +110,12 @@ void DdsBridge::answer(Ack ack) {
 }
 
 void DdsBridge::reject(const std::string& session, const std::string& what, const std::string& why,
-                       const AckKey& key) {
+                       const AckKey& key, std::string told) {
   ++counters_.rejected;
   spdlog::warn("dds: {} rejected: {}", what, why);
   if (auto log = service_.events(session))
     log->publish("update_rejected", {{"via", "dds"}, {"sample", what}, {"error", why}});
-  answer({key, hatp_dds_UPDATE_REJECTED, 0, 0, why});
+  answer({key, hatp_dds_UPDATE_REJECTED, 0, 0, told.empty() ? why : std::move(told)});
 }
 
 void DdsBridge::apply(const std::string& session, json body, const std::string& what, AckKey key) {

@@ -41,8 +41,9 @@ class DdsBridge : public ExecutionSink {
   void run();
   void apply(const std::string& session, nlohmann::json body, const std::string& what, AckKey key);
   void flush();
+  // `told`: the reason given to the sample's writer in its UpdateAck (default `why`).
   void reject(const std::string& session, const std::string& what, const std::string& why,
-              const AckKey& key);
+              const AckKey& key, std::string told = "");
   void answer(Ack ack);
   void onUpdate(const hatp_dds_WorldUpdate& u);
   void onStatus(const hatp_dds_ActionStatus& s);
