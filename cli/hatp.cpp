@@ -27,6 +27,7 @@ namespace {
 struct LoadOptions {
   std::string domain;
   std::vector<std::string> hddl;  // HDDL domain and problem files (instead of `domain`)
+  std::string transforms;         // HDDL compile-time transformations (setHddlTransforms)
   std::vector<std::string> states;
   std::vector<std::string> functions;
   std::vector<std::string> plugins;
@@ -49,6 +50,14 @@ void addLoadOptions(CLI::App* cmd, LoadOptions& o, bool domainRequired = true, b
                               "HDDL domain and problem files (instead of an HATP domain)")
                   ->expected(2);
     h->excludes(d);  // one of them is required: checked after parsing
+    cmd->add_option("--transform", o.transforms,
+                    "HDDL compile-time transformations: all (the default), none, a comma list "
+                    "of pullup, order-bindings, reverse-index (only those) or no-NAME (all but "
+                    "those)")
+        ->check([](const std::string& list) {
+          hatp::HddlOptions ignored;
+          return hatp::setHddlTransforms(ignored, list);
+        });
   } else if (domainRequired) {
     d->required();
   }
@@ -136,8 +145,10 @@ bool loadHddl(const LoadOptions& o, hatp::FunctionRegistry& registry, hatp::Hddl
     }
   }
   if (!loadPlugins(o, registry, exitCode)) return false;
+  hatp::HddlOptions options;
+  hatp::setHddlTransforms(options, o.transforms);  // checked when parsed
   try {
-    out = hatp::compileHddl(input, registry);
+    out = hatp::compileHddl(input, registry, options);
     printDiagnostics(out.warnings);
     return true;
   } catch (const hatp::DiagnosticError& e) {
@@ -173,6 +184,7 @@ struct PlanOptions {
   bool noSocialRules = false;
   bool beliefAware = false;  // --belief-aware (beliefs/, docs/beliefs.md)
   std::string scene;          // --scene: the GTP's geometric predicates (gtp/, docs/gtp.md)
+  std::vector<std::string> sceneFiles;  // --scene's values: the JSON scene, then recorded maps
   int geometricStrategy = 2;
   uint32_t alternatives = 3;
 };
@@ -403,6 +415,19 @@ int runPlan(LoadOptions lo, const PlanOptions& po) {
       std::cerr << "hatp: " << po.scene << ": " << e.what() << "\n";
       return 2;
     }
+    // Recorded maps after the scene: OctoMap files and point clouds, added to its occupancy.
+    for (size_t i = 1; i < po.sceneFiles.size(); ++i) {
+      hatp::gtp::GeometricWorld& world = geometry->world();
+      try {
+        world.occupancy().addFile(po.sceneFiles[i], world.occupancyLimits());
+      } catch (const hatp::gtp::OccupancyInputError& e) {
+        std::cerr << "hatp: " << e.what() << "\n";  // names file:line:column
+        return 2;
+      } catch (const std::exception& e) {
+        std::cerr << "hatp: " << po.sceneFiles[i] << ": " << e.what() << "\n";
+        return 2;
+      }
+    }
     geometry->registerFunctions(registry);
   }
   int code = 0;
@@ -531,10 +556,15 @@ int main(int argc, char** argv) {
   plan->add_flag("--belief-aware", planOpts.beliefAware,
                  "plan with each agent's beliefs: the domain's observability block, inform "
                  "actions where a false belief blocks an agent (docs/beliefs.md)");
-  plan->add_option("--scene", planOpts.scene,
+  plan->add_option("--scene", planOpts.sceneFiles,
                    "GTP scene (JSON, schemas/scene.schema.json): geometric predicates canNavigate, "
                    "canPick, canPlace, canGive, canShow, canMakeAccessible, canSee, canReach, "
-                   "pathLength (docs/gtp.md)");
+                   "pathLength (docs/gtp.md); then recorded maps added to its occupancy: OctoMap "
+                   "files (.bt, .ot) and point clouds ('x y z' lines, 'origin x y z' for ray "
+                   "casting; docs/gtp.md)")
+      ->each([&](const std::string& f) {
+        if (planOpts.scene.empty()) planOpts.scene = f;
+      });
   plan->add_option("--geometric-strategy", planOpts.geometricStrategy,
                    "with --scene: 1 backtracks over earlier geometric choices first, 2 lets the "
                    "planner retry actions with other geometric instances (default 2)")
@@ -569,7 +599,13 @@ int main(int argc, char** argv) {
   exportCmd->add_option("--out-domain", exportOpts.outDomain, "domain file (default: stdout)");
   exportCmd->add_option("--out-problem", exportOpts.outProblem, "problem file (default: stdout)");
 
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // --help is a "parse error" that exits 0; every other one is a usage error: exit code 2,
+    // whatever number CLI11 gives it (README, "Exit codes").
+    return app.exit(e) == 0 ? 0 : 2;
+  }
   if (exportCmd->parsed()) return runExport(exportLoad, exportOpts);
 
   for (const auto* o : {&checkLoad, &planLoad})
@@ -588,6 +624,16 @@ int main(int argc, char** argv) {
               << " types, " << m.entities.size() << " entities, " << m.actions.size()
               << " actions, " << m.methods.size() << " methods, " << problem.warnings.size()
               << " warnings)\n";
+    hatp::HddlOptions transforms;
+    hatp::setHddlTransforms(transforms, checkLoad.transforms);
+    const hatp::HddlTransformStats& st = problem.stats;
+    std::cout << "transformations " << hatp::hddlTransformsText(transforms) << ": pullup "
+              << st.pullup.literals << " literals in " << st.pullup.methods << " methods ("
+              << st.pullup.entryConditions << " entry conditions, " << st.pullup.rounds
+              << " rounds); binding order " << st.bindingOrder.moved
+              << " variables moved; reverse index " << st.reverseIndex.predicates << " predicates, "
+              << st.reverseIndex.conjuncts << " conjuncts (" << st.reverseIndex.mirrorEffects
+              << " mirror effects, " << st.reverseIndex.mirrorFacts << " mirror facts)\n";
     return 0;
   }
   if (check->parsed()) {

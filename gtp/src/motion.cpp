@@ -2,6 +2,7 @@
 
 #include <ompl/base/spaces/RealVectorStateSpace.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <nlohmann/json.hpp>
@@ -46,7 +47,18 @@ class ArmChecker {
     full_ = a.joints;
     const int tip = chain_.tipLink();
     const bool human = a.kind == "human";
+    // Only the links the chain moves are checked: the others stay where they are (the moving
+    // ones are still checked against them, as self-collisions).
+    std::vector<bool> moving(a.model->links().size(), false);
+    for (const JointInfo& j : a.model->joints()) {
+      if (j.childLink < 0 || j.parentLink < 0) continue;
+      const bool own =
+          j.variable >= 0 && std::find(chain_.variables().begin(), chain_.variables().end(),
+                                       j.variable) != chain_.variables().end();
+      moving[size_t(j.childLink)] = moving[size_t(j.parentLink)] || own;
+    }
     for (const auto& b : a.bodies) {
+      if (!moving[size_t(b.link)]) continue;
       if (ignoreObject >= 0 && human && b.link == tip)
         tip_.push_back(b.body);
       else if (ignoreObject >= 0 && world.nearHoldLink(agent, tip, b.link))
@@ -79,6 +91,18 @@ class ArmChecker {
                (!hand_.empty() && world_.collision().check(hand_, handQuery_, r)) ||
                (!tip_.empty() && world_.collision().check(tip_, tipQuery_, r));
     if (hit && why) *why = world_.collision().describe(report);
+    return !hit;
+  }
+  // Every contact of the state (for reports of what broke a stored motion).
+  bool validAll(const Eigen::VectorXd& chainQ, CollisionReport& report) {
+    ++checks;
+    chain_.insert(chainQ, full_);
+    world_.setJoints(agent_, full_);
+    CollisionQuery q = query_, h = handQuery_, t = tipQuery_;
+    q.allContacts = h.allContacts = t.allContacts = true;
+    bool hit = world_.collision().check(arm_, q, &report);
+    if (!hand_.empty()) hit = world_.collision().check(hand_, h, &report) || hit;
+    if (!tip_.empty()) hit = world_.collision().check(tip_, t, &report) || hit;
     return !hit;
   }
   size_t checks = 0;
@@ -149,6 +173,26 @@ bool armSegmentValid(GeometricWorld& world, int agent, int effector, const Eigen
   bool ok = segmentValid(checker, a, b, resolution, why);
   if (checks) *checks += checker.checks;
   return ok;
+}
+
+bool armPathValid(GeometricWorld& world, const ArmPath& path, double resolution,
+                  CollisionReport* report) {
+  if (path.waypoints.empty()) return true;
+  ArmChecker checker(world, path.agent, path.effector, path.ignoreObject);
+  auto state = [&](const Eigen::VectorXd& q) {
+    if (checker.valid(q)) return true;
+    if (report) checker.validAll(q, *report);
+    return false;
+  };
+  if (!state(path.waypoints.front())) return false;
+  for (size_t i = 1; i < path.waypoints.size(); ++i) {
+    const Eigen::VectorXd& a = path.waypoints[i - 1];
+    const Eigen::VectorXd& b = path.waypoints[i];
+    const int steps = std::max(1, int(std::ceil(jointDistance(a, b) / resolution)));
+    for (int k = 1; k <= steps; ++k)
+      if (!state(a + (double(k) / steps) * (b - a))) return false;
+  }
+  return true;
 }
 
 ArmMotionResult planArmMotion(GeometricWorld& world, int agent, int effector,

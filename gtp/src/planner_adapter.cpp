@@ -257,7 +257,119 @@ void PlannerAdapter::bind(const hatp::Model& model) {
 }
 
 uint64_t PlannerAdapter::worldHash() const {
-  return world_->snapshot().hash();
+  // The occupancy map is not in snapshots (sensors change it, not actions): its version is.
+  return world_->snapshot().hash() ^ (world_->occupancy().version() * 0x9E3779B97F4A7C15ull);
+}
+
+namespace {
+void mix(uint64_t& h, const void* data, size_t n) {
+  auto* p = static_cast<const unsigned char*>(data);
+  for (size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+}
+void mix(uint64_t& h, double v) {
+  if (v == 0) v = 0;  // -0 == 0
+  mix(h, &v, sizeof v);
+}
+void mixAgent(uint64_t& h, const GeometricWorld& w, int a) {
+  const Agent& agent = w.agent(a);
+  mix(h, &a, sizeof a);
+  mix(h, agent.base.x);
+  mix(h, agent.base.y);
+  mix(h, agent.base.theta);
+  for (Eigen::Index i = 0; i < agent.joints.size(); ++i) mix(h, agent.joints[i]);
+}
+void mixObject(uint64_t& h, const GeometricWorld& w, int o) {
+  const Object& obj = w.object(o);
+  mix(h, &o, sizeof o);
+  for (int i = 0; i < 12; ++i) mix(h, obj.pose.matrix().data()[i]);
+  const int holder = obj.heldBy ? obj.heldBy->agent : -1;
+  mix(h, &holder, sizeof holder);
+  if (obj.heldBy)
+    for (int i = 0; i < 12; ++i) mix(h, obj.heldBy->linkToObject.matrix().data()[i]);
+}
+Eigen::AlignedBox3d grown(Eigen::AlignedBox3d b, double by) {
+  b.min() -= Eigen::Vector3d::Constant(by);
+  b.max() += Eigen::Vector3d::Constant(by);
+  return b;
+}
+}  // namespace
+
+PlannerAdapter::Query PlannerAdapter::cacheKey(const Query& q) const {
+  Query key = q;
+  key.state = dependencyHash(q);
+  return key;
+}
+
+// What a query's answer depends on: the agents and objects it names, every other agent and
+// object whose bounds meet the region it works in (the named agents' reach and footprint, the
+// viewer's line of sight), and the occupancy map. Navigation (and making accessible on any
+// support) works everywhere: the whole state.
+uint64_t PlannerAdapter::dependencyHash(const Query& q) const {
+  const GeometricWorld& w = *world_;
+  const bool everywhere = q.predicate == Predicate::Navigate ||
+                          q.predicate == Predicate::PathLength ||
+                          (q.predicate == Predicate::MakeAccessible && q.argc == 3);
+  if (everywhere) return q.state;
+  std::vector<int> agents, objects;
+  for (int i = 0; i < q.argc; ++i) {
+    if (const int a = scene(q.args[i], 'a'); a >= 0) agents.push_back(a);
+    if (const int o = scene(q.args[i], 'o'); o >= 0) {
+      objects.push_back(o);
+    } else if (const int sp = scene(q.args[i], 's'); sp >= 0) {
+      objects.push_back(w.supports()[size_t(sp)].furniture);
+    }
+  }
+  // A giver may turn and step up to 0.4 m before the hand-over.
+  const double slack = q.predicate == Predicate::Give ? 0.6 : 0.15;
+  std::vector<Eigen::AlignedBox3d> region;
+  auto bodiesOf = [&](int a) {
+    Eigen::AlignedBox3d b;
+    for (const auto& lb : w.agent(a).bodies) b.extend(w.collision().bounds(lb.body));
+    for (const auto& o : w.objects())
+      if (o.heldBy && o.heldBy->agent == a) b.extend(w.collision().bounds(o.body));
+    return b;
+  };
+  for (int a : agents) {
+    region.push_back(grown(bodiesOf(a), slack));
+    for (size_t e = 0; e < w.agent(a).effectors.size(); ++e) {
+      const KinematicChain& chain = w.agent(a).effectors[e].chain;
+      const Eigen::Vector3d c = w.chainBasePose(a, int(e)) * chain.reachCenter();
+      const double r = chain.maxReach() + 0.15 + slack;
+      region.emplace_back(c - Eigen::Vector3d::Constant(r), c + Eigen::Vector3d::Constant(r));
+    }
+  }
+  for (int o : objects) region.push_back(grown(w.collision().bounds(w.object(o).body), 0.05));
+  // Lines of sight: from the viewer's eye over everything above.
+  if ((q.predicate == Predicate::See || q.predicate == Predicate::Show) && !agents.empty()) {
+    const int viewer = agents.back();
+    if (w.agent(viewer).eye) {
+      Eigen::AlignedBox3d sight;
+      for (const auto& b : region) sight.extend(b);
+      sight.extend(w.eyePosition(viewer));
+      region.push_back(sight);
+    }
+  }
+  auto meets = [&](const Eigen::AlignedBox3d& b) {
+    for (const auto& r : region)
+      if (r.intersects(b)) return true;
+    return false;
+  };
+  uint64_t h = 14695981039346656037ull;
+  const uint64_t occupancy = w.occupancy().version();
+  mix(h, &occupancy, sizeof occupancy);
+  for (int a = 0; a < int(w.agents().size()); ++a)
+    if (std::find(agents.begin(), agents.end(), a) != agents.end() || meets(bodiesOf(a)))
+      mixAgent(h, w, a);
+  for (int o = 0; o < int(w.objects().size()); ++o) {
+    const Object& obj = w.object(o);
+    const bool named = std::find(objects.begin(), objects.end(), o) != objects.end();
+    if (named ||
+        (obj.heldBy &&
+         std::find(agents.begin(), agents.end(), obj.heldBy->agent) != agents.end()) ||
+        meets(w.collision().bounds(obj.body)))
+      mixObject(h, w, o);
+  }
+  return h;
 }
 
 uint64_t PlannerAdapter::stateHash() const {
@@ -290,6 +402,37 @@ void PlannerAdapter::badArgument(Predicate p, int32_t entity, const char* what) 
                                                " of the scene '" + world_->name() + "'");
 }
 
+TaskResult PlannerAdapter::runTask(const Query& q, const TaskOptions& o) {
+  auto need = [&](int i, char kind, const char* what) {
+    int v = scene(q.args[i], kind);
+    if (v < 0) badArgument(q.predicate, q.args[i], what);
+    return v;
+  };
+  GeometricWorld& w = *world_;
+  switch (q.predicate) {
+    case Predicate::Pick:
+      return pickTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"), o);
+    case Predicate::Place:
+      return placeTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                       need(2, 's', "a support"), o);
+    case Predicate::Give:
+      return giveTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                      need(2, 'a', "an agent"), o);
+    case Predicate::Show:
+      return showTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                      need(2, 'a', "an agent"), o);
+    case Predicate::MakeAccessible:
+      if (q.argc == 3)
+        return makeAccessibleTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                                  need(2, 'a', "an agent"), -1, o);
+      return makeAccessibleTask(w, need(0, 'a', "an agent"), need(1, 'o', "an object"),
+                                need(3, 'a', "an agent"), need(2, 's', "a support"), o);
+    default:
+      break;
+  }
+  return {};
+}
+
 std::shared_ptr<GeometricSolution> PlannerAdapter::compute(const Query& q, int firstCandidate) {
   auto s = std::make_shared<GeometricSolution>();
   s->predicate = q.predicate;
@@ -303,6 +446,24 @@ std::shared_ptr<GeometricSolution> PlannerAdapter::compute(const Query& q, int f
   o.firstCandidate = firstCandidate;
   GeometricWorld& w = *world_;
   const auto t0 = Clock::now();
+  // Manipulation first without arm motions (poses and IK only, a few ms): when no candidate
+  // passes that, none passes with motions either, and the answer is false without a planner
+  // run; otherwise the full task starts at the first candidate that did.
+  const bool manipulation = q.predicate == Predicate::Pick || q.predicate == Predicate::Place ||
+                            q.predicate == Predicate::Give || q.predicate == Predicate::Show ||
+                            q.predicate == Predicate::MakeAccessible;
+  if (manipulation && o.planMotions) {
+    o.planMotions = false;
+    TaskResult quick = runTask(q, o);
+    o.planMotions = true;
+    if (!quick.ok) {
+      s->task = std::move(quick);
+      stats_.geometrySeconds += std::chrono::duration<double>(Clock::now() - t0).count();
+      ++stats_.computed;
+      return s;
+    }
+    o.firstCandidate = quick.candidate;
+  }
   switch (q.predicate) {
     case Predicate::Navigate:
       s->task = navigateTask(w, need(0, 'a', "an agent"), need(2, 'l', "a location"), o);
@@ -358,7 +519,7 @@ const std::shared_ptr<const GeometricSolution>* PlannerAdapter::solutionAt(const
                                                                            std::string* failure) {
   Entry local;
   Entry* e = &local;
-  if (options_.cache) e = &cache_[q];
+  if (options_.cache) e = &cache_[cacheKey(q)];
   const bool known = alternative < e->solutions.size() || e->exhausted;
   if (known) ++stats_.cacheHits;
   // Alternatives are found in order: the k-th resumes after the (k-1)-th's candidate.
@@ -396,6 +557,30 @@ hatp::FunctionResult PlannerAdapter::evaluate(Predicate predicate, const hatp::F
   if (gate_ && !gate_()) {
     hatp::FunctionResult symbolic;
     symbolic.number = 1;
+    std::shared_ptr<const StoredAnswers> stored;
+    {
+      std::lock_guard<std::mutex> lock(storedMutex_);
+      stored = stored_;
+    }
+    if (stored) {
+      std::string label =
+          predicateName(predicate == Predicate::PathLength ? Predicate::Navigate : predicate);
+      label += "(";
+      for (size_t i = 0; i < call.args.size(); ++i) {
+        const hatp::Value v = call.args[i];
+        label += (i ? ", " : "") + (v >= 0 && size_t(v) < call.model.entities.size()
+                                        ? call.model.entities[size_t(v)].name
+                                        : std::string("NULL"));
+      }
+      label += ")";
+      if (auto it = stored->find(label); it != stored->end()) {
+        if (predicate == Predicate::PathLength)
+          symbolic.number = it->second.length;
+        else
+          symbolic.number = it->second.ok ? 1 : 0;
+        return symbolic;
+      }
+    }
     if (predicate != Predicate::PathLength) return symbolic;
     symbolic.number = 0;
     auto centre = [&](hatp::Value v) -> std::optional<Eigen::Vector2d> {
@@ -493,7 +678,7 @@ hatp::FunctionResult PlannerAdapter::evaluate(Predicate predicate, const hatp::F
   result.number = 1;
   result.attachment = attach(s);
   if (alternatives && alt + 1 < options_.alternatives && options_.cache) {
-    const Entry& e = cache_[q];
+    const Entry& e = cache_[cacheKey(q)];
     result.moreAlternatives = e.solutions.size() > alt + 1 || !e.exhausted;
   } else if (alternatives && alt + 1 < options_.alternatives) {
     result.moreAlternatives = true;
@@ -719,6 +904,53 @@ void PlannerAdapter::finish(hatp::SearchResult& result) {
     action.attachments.clear();
     for (const auto& s : captured_[i]) action.attachments.push_back(attach(s));
   }
+}
+
+void PlannerAdapter::setStoredAnswers(const StoredPlan& plan, const RecheckReport* report) {
+  auto answers = std::make_shared<StoredAnswers>();
+  for (size_t k = 0; k < plan.steps.size(); ++k) {
+    const StoredSolution& s = plan.steps[k];
+    StoredAnswer a;
+    for (size_t i = 1; i < s.task.basePath.size(); ++i)
+      a.length += std::hypot(s.task.basePath[i].x - s.task.basePath[i - 1].x,
+                             s.task.basePath[i].y - s.task.basePath[i - 1].y);
+    if (report)
+      for (const StepVerdict& v : report->broken) a.ok = a.ok && v.step != k;
+    (*answers)[s.label] = a;
+  }
+  std::lock_guard<std::mutex> lock(storedMutex_);
+  stored_ = std::move(answers);
+}
+
+void PlannerAdapter::clearStoredAnswers() {
+  std::lock_guard<std::mutex> lock(storedMutex_);
+  stored_.reset();
+}
+
+StoredPlan PlannerAdapter::storedPlan(const hatp::Plan& plan) {
+  StoredPlan out;
+  if (!hasCapture_ || captured_.size() != plan.actions.size()) return out;
+  for (size_t i = 0; i < captured_.size(); ++i)
+    for (const auto& sol : captured_[i]) {
+      StoredSolution s;
+      s.action = i;
+      s.task = sol->task;
+      std::string args;
+      for (size_t k = 0; k < sol->args.size(); ++k) {
+        const std::string& name = sol->args[k];
+        args += (k ? ", " : "") + name;
+        if (const int a = world_->agentIndex(name); a >= 0) s.agents.push_back(a);
+        if (const int o = world_->objectIndex(name); o >= 0) {
+          s.objects.push_back(o);
+        } else if (const int sp = world_->supportIndex(name); sp >= 0) {
+          s.objects.push_back(world_->supports()[size_t(sp)].furniture);
+        }
+      }
+      s.label = std::string(predicateName(sol->predicate)) + "(" + args + ")";
+      out.steps.push_back(std::move(s));
+    }
+  prepareStoredPlan(*world_, out);
+  return out;
 }
 
 void PlannerAdapter::prepare(hatp::SearchOptions& options, const hatp::State& initial) {

@@ -1,6 +1,7 @@
 #include "hatp/parser.hpp"
 
 #include <cctype>
+#include <charconv>
 #include <cstdio>
 #include <optional>
 
@@ -24,11 +25,16 @@ struct ParseFailure {
 
 std::string describe(const Token& t) {
   switch (t.kind) {
-    case Tok::Ident: return "'" + t.text + "'";
-    case Tok::Int: return "number " + t.text;
-    case Tok::String: return "string \"" + t.text + "\"";
-    case Tok::Punct: return "'" + t.text + "'";
-    case Tok::End: return "end of input";
+    case Tok::Ident:
+      return "'" + t.text + "'";
+    case Tok::Int:
+      return "number " + t.text;
+    case Tok::String:
+      return "string \"" + t.text + "\"";
+    case Tok::Punct:
+      return "'" + t.text + "'";
+    case Tok::End:
+      return "end of input";
   }
   return "?";
 }
@@ -46,8 +52,8 @@ class Lexer {
     unsigned char c = static_cast<unsigned char>(text_[pos_]);
     if (std::isalpha(c) || c == '_') {
       size_t start = pos_;
-      while (pos_ < text_.size() && (std::isalnum(static_cast<unsigned char>(text_[pos_])) ||
-                                     text_[pos_] == '_'))
+      while (pos_ < text_.size() &&
+             (std::isalnum(static_cast<unsigned char>(text_[pos_])) || text_[pos_] == '_'))
         advance();
       t.kind = Tok::Ident;
       t.text = std::string(text_.substr(start, pos_ - start));
@@ -55,11 +61,13 @@ class Lexer {
     }
     if (std::isdigit(c)) {
       size_t start = pos_;
-      while (pos_ < text_.size() && std::isdigit(static_cast<unsigned char>(text_[pos_]))) advance();
+      while (pos_ < text_.size() && std::isdigit(static_cast<unsigned char>(text_[pos_])))
+        advance();
       t.kind = Tok::Int;
       t.text = std::string(text_.substr(start, pos_ - start));
-      if (t.text.size() > 18) fail(t.loc, "integer literal " + t.text + " is too large");
-      t.ival = std::stoll(t.text);
+      auto [end, ec] = std::from_chars(t.text.data(), t.text.data() + t.text.size(), t.ival);
+      if (ec != std::errc() || end != t.text.data() + t.text.size())
+        fail(t.loc, "integer literal " + t.text + " is out of range (at most 9223372036854775807)");
       return t;
     }
     if (c == '"') return lexString(t, "\"", 1);
@@ -159,6 +167,7 @@ class Parser {
   void domain(ast::Program& out) {
     while (cur_.kind != Tok::End) {
       Token kw = expectIdent("'factdatabase', 'HTN' or 'timePart'");
+      OpenGuard block(*this, "'" + kw.text + "'", kw.loc);
       if (kw.text == "factdatabase") {
         expectPunct("{");
         while (!isPunct("}")) factStatement(out, /*inBlock=*/true);
@@ -215,7 +224,8 @@ class Parser {
       tasks.push_back(std::move(call));
       if (!acceptPunct(";")) break;
     }
-    if (cur_.kind != Tok::End) fail(cur_.loc, "expected ';' between tasks, found " + describe(cur_));
+    if (cur_.kind != Tok::End)
+      fail(cur_.loc, "expected ';' between tasks, found " + describe(cur_));
     if (tasks.empty()) fail(cur_.loc, "expected at least one task, as in 'Task(a, b)'");
     return tasks;
   }
@@ -282,14 +292,42 @@ class Parser {
     return take();
   }
   Token expectIdent(std::string_view what) {
-    if (cur_.kind != Tok::Ident) fail(cur_.loc, "expected " + std::string(what) + ", found " + describe(cur_));
+    if (cur_.kind != Tok::Ident)
+      fail(cur_.loc, "expected " + std::string(what) + ", found " + describe(cur_));
     return take();
   }
   void expectKeyword(std::string_view kw) {
     if (!isIdent(kw)) fail(cur_.loc, "expected '" + std::string(kw) + "', found " + describe(cur_));
     take();
   }
-  [[noreturn]] void fail(SourceLoc loc, std::string message) { Lexer::fail(loc, std::move(message)); }
+  [[noreturn]] void fail(SourceLoc loc, std::string message) {
+    if (cur_.kind == Tok::End && !open_.empty()) message += unclosed();
+    Lexer::fail(loc, std::move(message));
+  }
+
+  // What is being read (block, action, method...) and where it opened: a file that ends too
+  // early is reported with what it left unclosed, innermost first.
+  struct Opened {
+    std::string what;
+    SourceLoc loc;
+  };
+  std::vector<Opened> open_;
+  struct OpenGuard {
+    Parser& p;
+    OpenGuard(Parser& parser, std::string what, SourceLoc loc) : p(parser) {
+      p.open_.push_back({std::move(what), loc});
+    }
+    ~OpenGuard() { p.open_.pop_back(); }
+  };
+  std::string unclosed() const {
+    std::string text = " (the file ends inside ";
+    for (size_t i = open_.size(); i-- > 0;) {
+      if (i + 1 < open_.size()) text += ", inside ";
+      text += open_[i].what + " opened at " + std::to_string(open_[i].loc.line) + ":" +
+              std::to_string(open_[i].loc.column);
+    }
+    return text + ": a '}' is missing)";
+  }
 
   // Each operator in a chain `a + b + c` adds a level to the tree being built.
   struct ChainGuard {
@@ -299,7 +337,9 @@ class Parser {
     void next(SourceLoc loc) {
       ++added;
       if (++p.depth_ > kMaxNesting)
-        p.fail(loc, "expression nests too deeply (more than 1000 levels of brackets, operators or attribute paths)");
+        p.fail(loc,
+               "expression nests too deeply (more than 1000 levels of brackets, operators or "
+               "attribute paths)");
     }
     ~ChainGuard() { p.depth_ -= added; }
   };
@@ -307,7 +347,10 @@ class Parser {
   struct DepthGuard {
     Parser& p;
     DepthGuard(Parser& parser, SourceLoc loc) : p(parser) {
-      if (++p.depth_ > kMaxNesting) p.fail(loc, "expression nests too deeply (more than 1000 levels of brackets, operators or attribute paths)");
+      if (++p.depth_ > kMaxNesting)
+        p.fail(loc,
+               "expression nests too deeply (more than 1000 levels of brackets, operators or "
+               "attribute paths)");
     }
     ~DepthGuard() { --p.depth_; }
   };
@@ -335,6 +378,7 @@ class Parser {
         expectPunct(";", "after the type declaration");
       } else if (what.text == "entityAttributes") {
         Token owner = expectIdent("a type name");
+        OpenGuard item(*this, "'entityAttributes " + owner.text + "'", what.loc);
         expectPunct("{");
         while (!isPunct("}")) {
           ast::AttrDecl a;
@@ -356,8 +400,8 @@ class Parser {
         expectPunct("}");
         acceptPunct(";");
       } else {
-        fail(what.loc, "expected 'entityType' or 'entityAttributes' after 'define', found " +
-                           describe(what));
+        fail(what.loc,
+             "expected 'entityType' or 'entityAttributes' after 'define', found " + describe(what));
       }
       return;
     }
@@ -456,6 +500,7 @@ class Parser {
         "'humans', 'wastedTime', 'effortBalance', 'intricacy', 'undesirableSequence' or "
         "'undesirableState'";
     Token kw = expectIdent(expected);
+    OpenGuard item(*this, "'" + kw.text + "'", kw.loc);
     if (kw.text == "humans") {
       for (auto& n : nameBlock("an agent type or entity")) out.humans.push_back(std::move(n));
       acceptPunct(";");
@@ -700,6 +745,7 @@ class Parser {
     ast::ActionDecl a;
     a.loc = take().loc;
     a.name = expectIdent("an action name").text;
+    OpenGuard item(*this, "action '" + a.name + "'", a.loc);
     a.params = params();
     expectPunct("{", "opening the action body");
     bool seenPre = false, seenEff = false;
@@ -720,8 +766,8 @@ class Parser {
         expectPunct("}");
         (part.text == "cost" ? a.cost : a.duration) = std::move(e);
       } else {
-        fail(part.loc, "expected 'preconditions', 'effects', 'cost' or 'duration', found " +
-                           describe(part));
+        fail(part.loc,
+             "expected 'preconditions', 'effects', 'cost' or 'duration', found " + describe(part));
       }
       acceptPunct(";");
     }
@@ -734,6 +780,7 @@ class Parser {
     ast::MethodDecl m;
     m.loc = take().loc;
     m.name = expectIdent("a method name").text;
+    OpenGuard item(*this, "method '" + m.name + "'", m.loc);
     m.params = params();
     expectPunct("{", "opening the method body");
     if (isIdent("goal") || isIdent("empty")) {
@@ -766,6 +813,7 @@ class Parser {
   }
 
   void subtasks(ast::Decomposition& d) {
+    OpenGuard item(*this, "'subtasks'", cur_.loc);
     expectPunct("{");
     while (!isPunct("}")) {
       if (cur_.kind == Tok::Ident && peek_.kind == Tok::Punct && peek_.text == "=") {
@@ -851,6 +899,7 @@ class Parser {
   ast::Block block() {
     DepthGuard guard(*this, cur_.loc);
     ast::Block b;
+    OpenGuard item(*this, "a condition block", cur_.loc);
     expectPunct("{", "opening a condition block");
     while (!isPunct("}")) {
       b.push_back(expr());
@@ -863,6 +912,7 @@ class Parser {
   ast::EffectList effectBlock() {
     DepthGuard guard(*this, cur_.loc);
     ast::EffectList list;
+    OpenGuard item(*this, "an effect block", cur_.loc);
     expectPunct("{", "opening an effect block");
     while (!isPunct("}")) {
       list.push_back(effect());

@@ -10,15 +10,19 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <span>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "hatp/model.hpp"
 #include "hatp/search.hpp"
+#include "hatp/server/event_log.hpp"
 #include "hatp/server/store.hpp"
 
 namespace hatp::server {
+
+enum class JobStatus : uint8_t;  // a plan job's status (server/src/service_state.hpp)
 
 struct ServiceConfig {
   size_t workers = 2;             // plan worker threads
@@ -46,38 +50,6 @@ struct Response {
   // Already serialized JSON, sent instead of `body` when set (results kept as text).
   std::shared_ptr<const std::string> raw;
   std::vector<std::pair<std::string, std::string>> headers;
-};
-
-struct Event {
-  uint64_t id;
-  std::string type;
-  nlohmann::json data;
-  // The event as a server-sent-events frame ("id:", "event:", "data:"), built once when it
-  // is published and shared by every stream that sends it.
-  std::shared_ptr<const std::string> sse;
-};
-
-// A session's event log; subscribers are called (on the publisher's thread) for each new
-// event and must only queue it.
-class EventLog {
- public:
-  explicit EventLog(size_t keep) : keep_(keep) {}
-  uint64_t publish(std::string type, nlohmann::json data);
-  // Events after `afterId`, then every new one through `listener` until unsubscribed.
-  uint64_t subscribe(uint64_t afterId, std::function<void(const Event&)> listener,
-                     std::vector<Event>& backlog);
-  void unsubscribe(uint64_t token);
-  void close();  // the session is gone: listeners get an event of type "closed"
-
- private:
-  std::mutex mutex_;
-  size_t keep_;
-  uint64_t nextId_ = 1;
-  std::deque<Event> events_;
-  // Shared so that publishing copies pointers, not functions, to call outside the lock.
-  std::map<uint64_t, std::shared_ptr<const std::function<void(const Event&)>>> listeners_;
-  uint64_t nextToken_ = 1;
-  bool closed_ = false;
 };
 
 class Service {
@@ -164,9 +136,13 @@ class Service {
   std::shared_ptr<Domain> compileDomain(const std::string& id, const std::string& name,
                                         const std::string& source, Response* error);
   std::shared_ptr<Session> buildSession(const StoredSession& stored, Response* error);
-  // Applies an update to the session; returns an error response or nullopt.
+  // Applies an update to the session; returns an error response or nullopt (what it changed
+  // then is for the caller's Session::Savepoint to undo).
   std::optional<Response> applyUpdate(Session& s, const nlohmann::json& body, bool replaying,
                                       nlohmann::json* summary);
+  // Every update goes this way (the route, `update`, `updateGroup`): one answer per body.
+  std::vector<Response> applyUpdates(const std::string& sessionId,
+                                     std::span<const nlohmann::json> bodies);
   std::shared_ptr<Job> submit(std::shared_ptr<Session> session, std::shared_ptr<const Model> model,
                               std::unique_ptr<State> state, Goal goal, std::string goalText,
                               const nlohmann::json& options, Response* error,
@@ -176,7 +152,7 @@ class Service {
   void runJob(const std::shared_ptr<Job>& job);
   // The job's end (status succeeded, failed or cancelled): the session's current plan, the
   // stored record, events, then the waiters.
-  void finishJob(const std::shared_ptr<Job>& job, const std::string& status);
+  void finishJob(const std::shared_ptr<Job>& job, JobStatus status);
   nlohmann::json jobJson(const Job& job, bool withResult = true) const;
   // jobJson as an answer; a finished job's result is spliced in from its serialized text.
   Response jobResponse(const Job& job) const;
