@@ -1,7 +1,15 @@
 #include "hatp/dds/dds_common.hpp"
 
+#include <arpa/inet.h>
+#include <net/if.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <cerrno>
 #include <chrono>
 #include <cstdlib>
+#include <cstring>
+#include <filesystem>
 #include <map>
 #include <mutex>
 
@@ -38,12 +46,63 @@ dds_return_t check(dds_return_t rc, const char* what) {
 
 namespace {
 
+bool operatorConfig() {
+  const char* uri = std::getenv("CYCLONEDDS_URI");
+  return uri && *uri;
+}
+
+// Cyclone 0.10 binds a participant's receiving unicast sockets (discovery and user data) to
+// the wildcard address whatever interface its configuration names (ddsi_udp_create_conn binds
+// "to any" for receiving sockets; only the transmit socket gets the interface's address), so
+// the loopback configuration alone still takes packets from every interface (issue 16,
+// defect 8). There is no configuration element for it in 0.10, so the process binds those
+// sockets to the loopback device itself: the kernel then hands them only packets that came
+// in on lo. Sockets are recognised as this domain's by their port (Cyclone's default mapping:
+// 7400 + 250 x domain + 0..249).
+void pinDomainSocketsToLoopback(uint32_t domain) {
+  const int low = 7400 + 250 * static_cast<int>(domain), high = low + 250;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator("/proc/self/fd", ec)) {
+    int fd = -1;
+    try {
+      fd = std::stoi(entry.path().filename().string());
+    } catch (const std::exception&) {
+      continue;
+    }
+    int type = 0;
+    socklen_t len = sizeof(type);
+    if (getsockopt(fd, SOL_SOCKET, SO_TYPE, &type, &len) != 0 || type != SOCK_DGRAM) continue;
+    sockaddr_storage addr{};
+    len = sizeof(addr);
+    if (getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) continue;
+    int port = 0;
+    bool wildcard = false;
+    if (addr.ss_family == AF_INET) {
+      const auto& a4 = reinterpret_cast<const sockaddr_in&>(addr);
+      port = ntohs(a4.sin_port);
+      wildcard = a4.sin_addr.s_addr == htonl(INADDR_ANY);
+    } else if (addr.ss_family == AF_INET6) {
+      const auto& a6 = reinterpret_cast<const sockaddr_in6&>(addr);
+      port = ntohs(a6.sin6_port);
+      wildcard = std::memcmp(&a6.sin6_addr, &in6addr_any, sizeof(in6addr_any)) == 0;
+    }
+    if (!wildcard || port < low || port >= high) continue;
+    char device[IFNAMSIZ + 1] = {0};
+    len = sizeof(device) - 1;
+    if (getsockopt(fd, SOL_SOCKET, SO_BINDTODEVICE, device, &len) == 0 && device[0]) continue;
+    static const char kLoopback[] = "lo";
+    if (setsockopt(fd, SOL_SOCKET, SO_BINDTODEVICE, kLoopback, sizeof(kLoopback)) != 0)
+      throw DdsError("cannot restrict the DDS socket on port " + std::to_string(port) +
+                     " to the loopback interface (SO_BINDTODEVICE): " + std::strerror(errno) +
+                     "; set CYCLONEDDS_URI to choose the network configuration explicitly");
+  }
+}
+
 // A domain is created once per process; its handle must outlive every participant on it.
 void ensureDomain(uint32_t domain) {
   static std::mutex mutex;
   static std::map<uint32_t, dds_entity_t> created;
-  const char* uri = std::getenv("CYCLONEDDS_URI");
-  if (uri && *uri) return;  // the operator's configuration wins
+  if (operatorConfig()) return;  // the operator's configuration wins
   std::lock_guard lock(mutex);
   if (created.count(domain)) return;
   std::string xml = loopbackConfig();
@@ -65,9 +124,24 @@ using Qos = std::unique_ptr<dds_qos_t, QosDeleter>;
 // the last sample per instance is all that matters.
 Qos topicQos(Topic t, bool writer) {
   Qos q(dds_create_qos());
-  dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE, DDS_SECS(10));
+  // hatpd's acknowledgements must never hold its bridge thread up: a writer of a sample that
+  // is not answered in time gives up (and can publish it again, which is then a duplicate).
+  dds_qset_reliability(q.get(), DDS_RELIABILITY_RELIABLE,
+                       t == Topic::UpdateAck ? DDS_MSECS(100) : DDS_SECS(10));
   dds_qset_durability(q.get(), DDS_DURABILITY_TRANSIENT_LOCAL);
   switch (t) {
+    case Topic::UpdateAck:
+      // One answer per sample (the key includes its source_seq and timestamp); kept for a
+      // writer whose reader matched hatpd's writer only after the answer was written (hatpd
+      // unregisters old answers, DdsBridge::kAcksKept). The writer's reader keeps them all.
+      if (writer) {
+        dds_qset_history(q.get(), DDS_HISTORY_KEEP_LAST, 1);
+        dds_qset_durability_service(q.get(), 0, DDS_HISTORY_KEEP_LAST, 1, DDS_LENGTH_UNLIMITED,
+                                    DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+      } else {
+        dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
+      }
+      break;
     case Topic::WorldUpdate:
     case Topic::ActionStatus:
       dds_qset_history(q.get(), DDS_HISTORY_KEEP_ALL, 0);
@@ -94,6 +168,8 @@ const dds_topic_descriptor_t* descriptor(Topic t) {
       return &hatp_dds_PlanVersion_desc;
     case Topic::PlanDispatch:
       return &hatp_dds_PlanDispatch_desc;
+    case Topic::UpdateAck:
+      return &hatp_dds_UpdateAck_desc;
   }
   return nullptr;
 }
@@ -108,18 +184,64 @@ const char* topicName(Topic t) {
       return "hatp_PlanVersion";
     case Topic::PlanDispatch:
       return "hatp_PlanDispatch";
+    case Topic::UpdateAck:
+      return "hatp_UpdateAck";
   }
   return "";
 }
 
 }  // namespace
 
+std::vector<std::pair<std::string, std::string>> securityProperties(const std::string& dir) {
+  namespace fs = std::filesystem;
+  const char* env = std::getenv("HATP_DDS_SECURITY_PLUGINS");
+  fs::path plugins = env && *env ? env : HATP_DDS_SECURITY_PLUGIN_DIR;
+  std::vector<std::pair<std::string, std::string>> props;
+  auto plugin = [&](const char* kind, const char* file, const char* name) {
+    fs::path lib = plugins / file;
+    if (!fs::exists(lib))
+      throw DdsError("DDS Security plugin " + lib.string() +
+                     " not found (Debian: libddsc0debian; or set HATP_DDS_SECURITY_PLUGINS)");
+    std::string prefix = std::string("dds.sec.") + kind + ".library.";
+    props.emplace_back(prefix + "path", lib.string());
+    props.emplace_back(prefix + "init", std::string("init_") + name);
+    props.emplace_back(prefix + "finalize", std::string("finalize_") + name);
+  };
+  plugin("auth", "libdds_security_auth.so", "authentication");
+  plugin("crypto", "libdds_security_crypto.so", "crypto");
+  plugin("access", "libdds_security_ac.so", "access_control");
+  auto file = [&](const char* key, const char* name) {
+    fs::path f = fs::absolute(fs::path(dir) / name);
+    if (!fs::exists(f)) throw DdsError("DDS Security: " + f.string() + " is missing");
+    props.emplace_back(key, "file:" + f.string());
+  };
+  file("dds.sec.auth.identity_ca", "identity_ca.pem");
+  file("dds.sec.auth.identity_certificate", "identity.pem");
+  file("dds.sec.auth.private_key", "identity_key.pem");
+  file("dds.sec.access.permissions_ca", "permissions_ca.pem");
+  file("dds.sec.access.governance", "governance.p7s");
+  file("dds.sec.access.permissions", "permissions.p7s");
+  return props;
+}
+
 Participant::Participant(const DdsOptions& options) {
   ensureDomain(options.domain);
-  participant_ = dds_create_participant(options.domain, nullptr, nullptr);
+  Qos pq(dds_create_qos());
+  if (!options.securityDir.empty())
+    for (const auto& [key, value] : securityProperties(options.securityDir))
+      dds_qset_prop(pq.get(), key.c_str(), value.c_str());
+  participant_ = dds_create_participant(options.domain, pq.get(), nullptr);
   if (participant_ < 0)
     throw DdsError("creating a DDS participant on domain " + std::to_string(options.domain) + ": " +
                    dds_strretcode(participant_));
+  if (!operatorConfig()) {
+    try {
+      pinDomainSocketsToLoopback(options.domain);
+    } catch (...) {
+      dds_delete(participant_);
+      throw;
+    }
+  }
   Qos q(dds_create_qos());
   if (!options.partition.empty()) dds_qset_partition1(q.get(), options.partition.c_str());
   try {
@@ -465,6 +587,113 @@ json planDispatchToJson(const hatp_dds_PlanDispatch& s) {
           {"remaining", s.remaining},
           {"dispatch_seq", s.dispatch_seq},
           {"timestamp_ns", s.timestamp_ns}};
+}
+
+// ------------------------------------------------------------------ acknowledgements
+
+std::string describeAckKey(const AckKey& k) {
+  const std::string prefix = "action ";
+  if (k.source.compare(0, prefix.size(), prefix) == 0) {
+    size_t hash = k.source.rfind('#');
+    if (hash != std::string::npos)
+      return "ActionStatus(plan " + k.source.substr(prefix.size(), hash - prefix.size()) +
+             ", action " + k.source.substr(hash + 1) + ", " +
+             (k.sourceSeq == 1 ? "started" : "outcome") + ")";
+  }
+  return "WorldUpdate(session " + k.session + ", source " + k.source + ", source_seq " +
+         std::to_string(k.sourceSeq) + ")";
+}
+
+std::string actionSource(const std::string& plan, int64_t action) {
+  return "action " + plan + "#" + std::to_string(action);
+}
+
+int64_t actionSourceSeq(hatp_dds_ActionState s) {
+  return s == hatp_dds_ACTION_STARTED ? 1 : 2;
+}
+
+AckKey ackKeyOf(const hatp_dds_WorldUpdate& s) {
+  return {text(s.session), text(s.source), s.source_seq, s.timestamp_ns};
+}
+
+AckKey ackKeyOf(const hatp_dds_ActionStatus& s) {
+  return {text(s.session), actionSource(text(s.plan), s.action), actionSourceSeq(s.state),
+          s.timestamp_ns};
+}
+
+AckKey worldUpdateAckKey(const json& u) {
+  return {u.value("session", ""), u.value("source", ""), u.value("source_seq", int64_t(0)),
+          u.value("timestamp_ns", int64_t(0))};
+}
+
+AckKey actionStatusAckKey(const json& st) {
+  std::string status = st.value("status", "");
+  return {st.value("session", ""), actionSource(st.value("plan", ""), st.value("action", 0)),
+          status == "started" ? 1 : 2, st.value("timestamp_ns", int64_t(0))};
+}
+
+const char* outcomeName(hatp_dds_UpdateOutcome o) {
+  switch (o) {
+    case hatp_dds_UPDATE_APPLIED:
+      return "applied";
+    case hatp_dds_UPDATE_DUPLICATE:
+      return "duplicate";
+    case hatp_dds_UPDATE_REJECTED:
+      return "rejected";
+  }
+  return "unknown";
+}
+
+namespace {
+void fillAckKey(hatp_dds_UpdateAck& s, SampleArena& arena, const AckKey& k) {
+  s.session = arena.str(k.session);
+  s.source = arena.str(k.source);
+  s.source_seq = k.sourceSeq;
+  s.sample_timestamp_ns = k.sampleTimestampNs;
+}
+}  // namespace
+
+void writeUpdateAck(dds_entity_t writer, const Ack& a) {
+  SampleArena arena;
+  hatp_dds_UpdateAck s{};
+  fillAckKey(s, arena, a.key);
+  s.outcome = a.outcome;
+  s.seq = a.seq;
+  s.last_source_seq = a.lastSourceSeq;
+  s.reason = arena.str(a.reason);
+  s.timestamp_ns = nowNs();
+  check(dds_write(writer, &s), "dds_write UpdateAck");
+}
+
+void unregisterUpdateAck(dds_entity_t writer, const AckKey& key) {
+  SampleArena arena;
+  hatp_dds_UpdateAck s{};
+  fillAckKey(s, arena, key);
+  s.reason = arena.str("");
+  dds_unregister_instance(writer, &s);
+}
+
+Ack ackFrom(const hatp_dds_UpdateAck& s) {
+  Ack a;
+  a.key = {text(s.session), text(s.source), s.source_seq, s.sample_timestamp_ns};
+  a.outcome = s.outcome;
+  a.seq = s.seq;
+  a.lastSourceSeq = s.last_source_seq;
+  a.reason = text(s.reason);
+  return a;
+}
+
+json ackToJson(const Ack& a) {
+  json j = {{"topic", "UpdateAck"},
+            {"session", a.key.session},
+            {"source", a.key.source},
+            {"source_seq", a.key.sourceSeq},
+            {"sample_timestamp_ns", a.key.sampleTimestampNs},
+            {"outcome", outcomeName(a.outcome)},
+            {"seq", a.seq}};
+  if (a.outcome == hatp_dds_UPDATE_DUPLICATE) j["last_source_seq"] = a.lastSourceSeq;
+  if (!a.reason.empty()) j["reason"] = a.reason;
+  return j;
 }
 
 }  // namespace hatp::dds

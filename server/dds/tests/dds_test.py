@@ -38,6 +38,9 @@ DOMAINS = {
     "test_carried_action_fails": 190,
     "test_restart_running_not_redispatched": 191,
     "test_break_and_repair_together": 192,
+    "test_update_answered_by_hatpd": 193,
+    "test_sockets_loopback_only": 194,
+    "test_security_authenticates": 195,
 }
 # C2 carried to P22 by hand: the DWR plan's Take(K1,C2,P12) no longer applies.
 C2_BY_HAND = {"changes": [
@@ -154,6 +157,124 @@ class Events:
 def goal_reached(s):
     w = s["world"]
     return w["C1"]["pile"] == "P21" and w["C2"]["pile"] == "P22"
+
+
+def udp_sockets(pid):
+    """{inode: (local address, port)} of the UDP sockets process `pid` holds, from its fds and
+    /proc/net/udp{,6}."""
+    inodes = set()
+    for fd in os.listdir("/proc/%d/fd" % pid):
+        try:
+            target = os.readlink("/proc/%d/fd/%s" % (pid, fd))
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = {}
+    for table, family in (("/proc/net/udp", socket.AF_INET), ("/proc/net/udp6", socket.AF_INET6)):
+        with open(table) as f:
+            for line in f.readlines()[1:]:
+                fields = line.split()
+                if fields[9] not in inodes:
+                    continue
+                hexaddr, hexport = fields[1].split(":")
+                raw = bytes.fromhex(hexaddr)
+                # The kernel prints each 32-bit word in host (little-endian) order.
+                raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+                found[fields[9]] = (socket.inet_ntop(family, raw), int(hexport, 16))
+    return found
+
+
+def ss_udp(pid):
+    """{inode: "local address:port" as `ss` prints it (with %DEVICE when bound to one)}."""
+    out = subprocess.run(["ss", "-ulpne"], capture_output=True, text=True, check=True).stdout
+    found = {}
+    for line in out.splitlines()[1:]:
+        if "pid=%d," % pid not in line:
+            continue
+        fields = line.split()
+        inode = next(f[4:] for f in fields if f.startswith("ino:"))
+        found[inode] = fields[3]
+    return found
+
+
+GOVERNANCE = """<?xml version="1.0" encoding="UTF-8"?>
+<dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
+     xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_governance.xsd">
+  <domain_access_rules><domain_rule>
+    <domains><id>%(domain)d</id></domains>
+    <allow_unauthenticated_participants>false</allow_unauthenticated_participants>
+    <enable_join_access_control>true</enable_join_access_control>
+    <discovery_protection_kind>ENCRYPT</discovery_protection_kind>
+    <liveliness_protection_kind>ENCRYPT</liveliness_protection_kind>
+    <rtps_protection_kind>SIGN</rtps_protection_kind>
+    <topic_access_rules><topic_rule>
+      <topic_expression>*</topic_expression>
+      <enable_discovery_protection>true</enable_discovery_protection>
+      <enable_liveliness_protection>true</enable_liveliness_protection>
+      <enable_read_access_control>true</enable_read_access_control>
+      <enable_write_access_control>true</enable_write_access_control>
+      <metadata_protection_kind>ENCRYPT</metadata_protection_kind>
+      <data_protection_kind>ENCRYPT</data_protection_kind>
+    </topic_rule></topic_access_rules>
+  </domain_rule></domain_access_rules>
+</dds>
+"""
+
+PERMISSIONS = """<?xml version="1.0" encoding="UTF-8"?>
+<dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
+     xsi:noNamespaceSchemaLocation="http://www.omg.org/spec/DDS-SECURITY/20170901/omg_shared_ca_permissions.xsd">
+  <permissions><grant name="%(name)s">
+    <subject_name>CN=%(name)s</subject_name>
+    <validity><not_before>2020-01-01T00:00:00</not_before><not_after>2100-01-01T00:00:00</not_after></validity>
+    <allow_rule>
+      <domains><id>%(domain)d</id></domains>
+      <publish><topics>%(publish)s</topics><partitions><partition>*</partition></partitions></publish>
+      <subscribe><topics><topic>*</topic></topics><partitions><partition>*</partition></partitions></subscribe>
+    </allow_rule>
+    <default>DENY</default>
+  </grant></permissions>
+</dds>
+"""
+
+
+def openssl(*args, cwd):
+    subprocess.run(["openssl"] + list(args), cwd=cwd, check=True, capture_output=True)
+
+
+def make_ca(root, name):
+    """A certificate authority (EC P-256) in root/name-ca.pem, root/name-ca-key.pem."""
+    openssl("req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+            "-keyout", name + "-ca-key.pem", "-out", name + "-ca.pem", "-days", "2",
+            "-subj", "/CN=%s test CA" % name, cwd=root)
+    return os.path.join(root, name + "-ca.pem"), os.path.join(root, name + "-ca-key.pem")
+
+
+def make_identity(root, name, ca, domain, publish=("*",)):
+    """Directory root/name for --dds-security / --security: an identity signed by `ca`, the
+    test CA's governance and this identity's permissions (publishing `publish`), signed by the
+    test CA (identity and permissions CA at once)."""
+    d = os.path.join(root, name)
+    os.makedirs(d)
+    ca_cert, ca_key = ca
+    shutil.copy(ca_cert, os.path.join(d, "identity_ca.pem"))
+    shutil.copy(TEST_CA[0], os.path.join(d, "permissions_ca.pem"))
+    openssl("req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+            "-keyout", "identity_key.pem", "-out", "identity.csr", "-subj", "/CN=" + name, cwd=d)
+    openssl("x509", "-req", "-in", "identity.csr", "-CA", ca_cert, "-CAkey", ca_key,
+            "-CAcreateserial", "-out", "identity.pem", "-days", "2", cwd=d)
+    with open(os.path.join(d, "governance.xml"), "w") as f:
+        f.write(GOVERNANCE % {"domain": domain})
+    topics = "".join("<topic>%s</topic>" % t for t in publish)
+    with open(os.path.join(d, "permissions.xml"), "w") as f:
+        f.write(PERMISSIONS % {"name": name, "domain": domain, "publish": topics})
+    for doc in ("governance", "permissions"):
+        openssl("smime", "-sign", "-in", doc + ".xml", "-text", "-out", doc + ".p7s",
+                "-signer", TEST_CA[0], "-inkey", TEST_CA[1], cwd=d)
+    return d
+
+
+TEST_CA = None
 
 
 class DdsTest(unittest.TestCase):
@@ -362,15 +483,19 @@ class DdsTest(unittest.TestCase):
             self.execute(srv)
             srv.wait_session(lambda s: s["current_plan"] is not None)
             # Unknown entity, a value that is not JSON (raw sample), an unknown session.
+            # hatpd answers each rejection: the tool exits 4 with the reason.
             r = self.run_tool("update", "--session", "s2", "--source", "t", "--source-seq", "1",
                               "--set", "NOPE.at=L2")
-            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(r.returncode, 4, r.stderr)
+            self.assertIn("unknown entity 'NOPE'", r.stderr)
             r = self.run_tool("update", "--session", "s9", "--source", "t", "--source-seq", "1",
                               "--set", "R1.at=L2")
-            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(r.returncode, 4, r.stderr)
+            self.assertIn("no session s9", r.stderr)
             r = self.run_tool("status", "--session", "s2", "--plan", "p5", "--action", "99",
                               "--status", "succeeded")
-            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(r.returncode, 4, r.stderr)
+            self.assertIn("hatpd rejected ActionStatus(plan p5, action 99, outcome)", r.stderr)
             # The tool itself refuses malformed input with the JSON path.
             r = self.run_tool("update", "--session", "s2", "--json", '{"changes": [{"entity": 3}]}')
             self.assertEqual(r.returncode, 2)
@@ -595,6 +720,122 @@ class DdsTest(unittest.TestCase):
             # after the repair, invalidated in turn: the current one fits the repaired world.
             self.assertGreaterEqual(len(events.of("plan_invalidated")), 1)
             events.close()
+        finally:
+            srv.stop()
+
+    def test_update_answered_by_hatpd(self):
+        """Issue 16, defect 3: another WorldUpdate subscriber (a watcher) must not stand in for
+        hatpd. The tool waits for hatpd's own answer (UpdateAck) to each sample."""
+        watcher = subprocess.Popen(self.tool("--timeout-ms", "60000", "watch", "--topics", "update"),
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.procs.append(watcher)
+        lines = [{"topic": "update", "session": "s2", "source": "tracker", "source_seq": n,
+                  "changes": [{"entity": "R1", "attribute": "at", "value": "L%d" % (1 + n % 2)}]}
+                 for n in range(1, 21)]
+        stdin = "\n".join(json.dumps(l) for l in lines)
+        # No hatpd: the watcher matches and acknowledges at the DDS level, nobody answers.
+        r = subprocess.run(self.tool("--timeout-ms", "1500", "--wait-readers", "1", "publish"),
+                           input=stdin, capture_output=True, text=True, timeout=20)
+        self.assertEqual(r.returncode, 3, r.stderr)
+        self.assertIn("no answer from hatpd", r.stderr)
+        self.assertIn("20 of 20 samples", r.stderr)
+        self.assertIn("WorldUpdate(session s2, source tracker, source_seq 7)", r.stderr)
+        srv = self.server()
+        try:
+            # With hatpd (and the watcher still there): every sample answered, all journaled.
+            r = subprocess.run(self.tool("--timeout-ms", "10000", "--wait-readers", "2", "publish"),
+                               input=stdin, capture_output=True, text=True, timeout=20)
+            self.assertEqual(r.returncode, 0, r.stderr)
+            acks = [json.loads(l) for l in r.stdout.splitlines()]
+            self.assertEqual(sorted(a["source_seq"] for a in acks), list(range(1, 21)))
+            self.assertEqual({a["outcome"] for a in acks}, {"applied"})
+            self.assertEqual(sorted(a["seq"] for a in acks), list(range(1, 21)))
+            self.assertEqual(srv.session()["seq"], 20)
+            # The same number again: answered as a duplicate, exit 0, nothing journaled.
+            r = self.run_tool("update", "--session", "s2", "--source", "tracker", "--source-seq", "20",
+                              "--set", "R1.at=L2")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(json.loads(r.stdout)["outcome"], "duplicate")
+            self.assertIn("already applied or superseded", r.stderr)
+            # Refused by hatpd: exit 4 with the sample and the reason.
+            r = self.run_tool("update", "--session", "s2", "--source", "tracker", "--source-seq", "21",
+                              "--set", "NOPE.at=L2")
+            self.assertEqual(r.returncode, 4, r.stderr)
+            self.assertIn("hatpd rejected WorldUpdate(session s2, source tracker, source_seq 21)", r.stderr)
+            self.assertIn("unknown entity 'NOPE'", r.stderr)
+            self.assertEqual(srv.session()["seq"], 20)
+            # --no-ack keeps the old behaviour: any reader's DDS acknowledgement suffices.
+            r = self.run_tool("--no-ack", "update", "--session", "s2", "--source", "tracker",
+                              "--source-seq", "22", "--set", "R1.at=L1")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(r.stdout, "")
+        finally:
+            srv.stop()
+
+    def test_sockets_loopback_only(self):
+        """Issue 16, defect 8: with the default (loopback) configuration, no UDP socket of hatpd
+        takes packets from another interface: each is bound to 127.0.0.1 or to the device lo."""
+        srv = self.server()
+        try:
+            pid = srv.hatpd.proc.pid
+            sockets = udp_sockets(pid)
+            low = 7400 + 250 * self.domain
+            domain_ports = [port for addr, port in sockets.values() if low <= port < low + 250]
+            # Discovery and data, unicast (and Cyclone's transmit socket).
+            self.assertGreaterEqual(len(domain_ports), 2, sockets)
+            listed = ss_udp(pid)
+            self.assertEqual(sorted(listed), sorted(sockets), (listed, sockets))
+            for inode, local in listed.items():
+                addr, port = sockets[inode]
+                on_loopback = addr in ("127.0.0.1", "::1") or "%lo:" in local
+                self.assertTrue(on_loopback, "UDP socket %s (%s:%d) of hatpd accepts other "
+                                "interfaces: %s" % (inode, addr, port, local))
+            # Pinned, they still work: hatpd answers an update over loopback.
+            r = self.run_tool("update", "--session", "s2", "--source", "t", "--source-seq", "1",
+                              "--set", "R1.at=L2")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(json.loads(r.stdout)["outcome"], "applied")
+        finally:
+            srv.stop()
+
+    def test_security_authenticates(self):
+        """Issue 16, defect 8: --dds-security (Cyclone's plugins): only participants with an
+        identity of the lab's CA and permissions it signed talk to hatpd; the permissions
+        decide what each may publish."""
+        global TEST_CA
+        pki = os.path.join(self.dir, "pki")
+        os.makedirs(pki)
+        TEST_CA = make_ca(pki, "lab")
+        rogue_ca = make_ca(pki, "rogue")
+        server_dir = make_identity(pki, "hatpd", TEST_CA, self.domain)
+        robot_dir = make_identity(pki, "robot", TEST_CA, self.domain)
+        monitor_dir = make_identity(pki, "monitor", TEST_CA, self.domain, publish=("hatp_PlanVersion",))
+        intruder_dir = make_identity(pki, "intruder", rogue_ca, self.domain)
+        srv = Server(self.dir, self.domain, self.partition)
+        srv.hatpd.extra = list(srv.hatpd.extra) + ["--dds-security", server_dir]
+        srv.start()
+        try:
+            self.assertIn("security " + server_dir, srv.logtext())
+            # An authenticated robot allowed to publish: answered by hatpd.
+            r = self.run_tool("--security", robot_dir, "update", "--session", "s2", "--source", "t",
+                              "--source-seq", "1", "--set", "R1.at=L2")
+            self.assertEqual(r.returncode, 0, r.stderr)
+            self.assertEqual(json.loads(r.stdout)["outcome"], "applied")
+            # Without security, or with an identity of another CA: never matched.
+            r = self.run_tool("--timeout-ms", "2500", "update", "--session", "s2", "--source", "t",
+                              "--source-seq", "2", "--set", "R1.at=L1")
+            self.assertEqual(r.returncode, 3, r.stderr)
+            r = self.run_tool("--timeout-ms", "2500", "--security", intruder_dir, "update", "--session",
+                              "s2", "--source", "t", "--source-seq", "3", "--set", "R1.at=L1")
+            self.assertEqual(r.returncode, 3, r.stderr)
+            # Authenticated but not permitted to publish WorldUpdate: its writer is refused.
+            r = self.run_tool("--timeout-ms", "2500", "--security", monitor_dir, "update", "--session",
+                              "s2", "--source", "t", "--source-seq", "4", "--set", "R1.at=L1")
+            self.assertEqual(r.returncode, 1, r.stderr)
+            self.assertIn("Not Allowed By Security", r.stderr)
+            s = srv.session()
+            self.assertEqual(s["seq"], 1)
+            self.assertEqual(s["world"]["R1"]["at"], "L2")
         finally:
             srv.stop()
 
