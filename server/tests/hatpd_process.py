@@ -14,6 +14,7 @@ Its output goes to <data_dir>/log.txt, appended across restarts.
 `with Hatpd(...) as server:` starts it and cleans up. A process left running when the test
 program ends is killed."""
 import atexit
+import json
 import os
 import shutil
 import signal
@@ -139,3 +140,30 @@ class Hatpd:
     def __exit__(self, *exc):
         self.cleanup()
         return False
+
+
+def sse_blocks(sock):
+    """The server-sent events read from `sock` (a stream whose request was sent), as
+    (type, id, data) tuples; id is None where the block has none, data the parsed JSON. Ends
+    when the connection closes or fails. Comment blocks (heartbeats) are skipped."""
+    buf = b""
+    while True:
+        try:
+            chunk = sock.recv(65536)
+        except OSError:
+            return
+        if not chunk:
+            return
+        buf += chunk
+        while b"\n\n" in buf:
+            block, buf = buf.split(b"\n\n", 1)
+            kind, ident, data = None, None, None
+            for line in block.decode().split("\n"):
+                if line.startswith("event: "):
+                    kind = line[7:]
+                elif line.startswith("id: "):
+                    ident = int(line[4:])
+                elif line.startswith("data: "):
+                    data = json.loads(line[6:])
+            if kind:
+                yield kind, ident, data

@@ -29,7 +29,7 @@ import uuid
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.join(HERE, "..", "..")
 sys.path.insert(0, os.path.join(ROOT, "server", "tests"))
-from hatpd_process import Hatpd  # noqa: E402
+from hatpd_process import Hatpd, sse_blocks  # noqa: E402
 
 HATPD = HATP_DDS = None
 DDS_DOMAIN = None
@@ -65,31 +65,12 @@ class EventStream:
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self):
-        buf = b""
         try:
-            while True:
-                chunk = self.sock.recv(65536)
-                if not chunk:
-                    return
-                buf += chunk
-                while b"\n\n" in buf:
-                    block, buf = buf.split(b"\n\n", 1)
-                    kind, ident, data = None, None, None
-                    for line in block.decode().split("\n"):
-                        if line.startswith("event: "):
-                            kind = line[7:]
-                        elif line.startswith("id: "):
-                            ident = int(line[4:])
-                        elif line.startswith("data: "):
-                            data = json.loads(line[6:])
-                    if kind:
-                        with self.lock:
-                            self.events.append((kind, ident, data))
-                            if self.keep is not None and len(self.events) >= self.keep:
-                                self.done.set()
-                                return
-        except OSError:
-            return
+            for event in sse_blocks(self.sock):
+                with self.lock:
+                    self.events.append(event)
+                    if self.keep is not None and len(self.events) >= self.keep:
+                        return
         finally:
             self.done.set()
 

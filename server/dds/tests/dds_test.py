@@ -19,7 +19,7 @@ import unittest
 import uuid
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests"))
-from hatpd_process import Hatpd  # noqa: E402
+from hatpd_process import Hatpd, sse_blocks  # noqa: E402
 
 HATPD = None
 HATP_DDS = None
@@ -111,26 +111,9 @@ class Events:
         threading.Thread(target=self._run, daemon=True).start()
 
     def _run(self):
-        buf = b""
-        try:
-            while True:
-                chunk = self.sock.recv(65536)
-                if not chunk:
-                    return
-                buf += chunk
-                while b"\n\n" in buf:
-                    block, buf = buf.split(b"\n\n", 1)
-                    ev, data = None, None
-                    for line in block.decode().split("\n"):
-                        if line.startswith("event: "):
-                            ev = line[7:]
-                        elif line.startswith("data: "):
-                            data = json.loads(line[6:])
-                    if ev:
-                        with self.lock:
-                            self.events.append((ev, data))
-        except OSError:
-            return
+        for ev, _, data in sse_blocks(self.sock):
+            with self.lock:
+                self.events.append((ev, data))
 
     def of(self, kind):
         with self.lock:
@@ -815,10 +798,16 @@ class DdsTest(unittest.TestCase):
         srv.hatpd.extra = list(srv.hatpd.extra) + ["--dds-security", server_dir]
         srv.start()
         try:
+            # The log line may follow the port file: waited for, not read at once.
+            deadline = time.time() + 10
+            while "security " + server_dir not in srv.logtext() and time.time() < deadline:
+                time.sleep(0.05)
             self.assertIn("security " + server_dir, srv.logtext())
-            # An authenticated robot allowed to publish: answered by hatpd.
-            r = self.run_tool("--security", robot_dir, "update", "--session", "s2", "--source", "t",
-                              "--source-seq", "1", "--set", "R1.at=L2")
+            # An authenticated robot allowed to publish: answered by hatpd (the handshake can
+            # take seconds on a loaded machine: a long timeout, the answer ends the wait).
+            r = self.run_tool("--timeout-ms", "20000", "--security", robot_dir, "update",
+                              "--session", "s2", "--source", "t", "--source-seq", "1",
+                              "--set", "R1.at=L2", timeout=30)
             self.assertEqual(r.returncode, 0, r.stderr)
             self.assertEqual(json.loads(r.stdout)["outcome"], "applied")
             # Without security, or with an identity of another CA: never matched.
