@@ -92,17 +92,7 @@ Value BeliefEvaluator::eval(uint32_t index, Value* frame) {
       Value av = eval(n.a, frame), bv = eval(n.b, frame);
       if (av == kUnknown || bv == kUnknown) return kUnknown;
       if (av == kNull || bv == kNull) return 0;
-      double a = valueAsDouble(l.type.kind, av), b = valueAsDouble(r.type.kind, bv);
-      switch (n.op) {
-        case Op::Lt:
-          return a < b;
-        case Op::Le:
-          return a <= b;
-        case Op::Gt:
-          return a > b;
-        default:
-          return a >= b;
-      }
+      return compareNumbers(n.op, valueAsDouble(l.type.kind, av), valueAsDouble(r.type.kind, bv));
     }
     case Op::Add:
     case Op::Sub:

@@ -36,6 +36,20 @@ inline double valueAsDouble(BaseKind kind, Value v) {
 }
 inline Value doubleAsValue(double d) { return std::bit_cast<Value>(d); }
 
+// `a op b` for the ordering comparisons (Lt, Le, Gt, Ge) of two numbers.
+inline bool compareNumbers(Op op, double a, double b) {
+  switch (op) {
+    case Op::Lt:
+      return a < b;
+    case Op::Le:
+      return a <= b;
+    case Op::Gt:
+      return a > b;
+    default:
+      return a >= b;
+  }
+}
+
 class Evaluator {
  public:
   Evaluator(const Model& model, State& state) : model_(model), state_(state) {}
