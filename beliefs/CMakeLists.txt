@@ -1,5 +1,7 @@
 # Belief-aware planning: per-agent belief states, observability rules, belief-synchronisation
 # actions. Plugs into the planner through ActionHook and PlanningExtension.
+set_property(DIRECTORY PROPERTY LABELS beliefs)
+
 add_library(hatp_beliefs
   src/belief_model.cpp
   src/tracker.cpp

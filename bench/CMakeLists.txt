@@ -1,3 +1,5 @@
+set_property(DIRECTORY PROPERTY LABELS bench)
+
 # hatp_bench: generated DWR and clean-table problems of growing size; time to the first and to
 # the least-cost plan, nodes per second and peak memory. `scripts/setup.sh bench` runs it.
 add_executable(hatp_bench hatp_bench.cpp generators.cpp)
@@ -23,7 +25,11 @@ add_subdirectory(ipc)
 add_subdirectory(beliefs)
 
 # hatp_dds_bench: execution over DDS against hatpd --dds (bench/dds).
-add_subdirectory(dds)
+if(HATP_BUILD_DDS)
+  add_subdirectory(dds)
+endif()
 
 # gtp_bench: the geometric task planner (bench/gtp).
-add_subdirectory(gtp)
+if(HATP_BUILD_GTP)
+  add_subdirectory(gtp)
+endif()

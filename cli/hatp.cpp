@@ -16,11 +16,11 @@
 #include "hatp/plan_io.hpp"
 #include "hatp/plan_render.hpp"
 #include "hatp/planning.hpp"
-#include "hatp/gtp/planner_adapter.hpp"
 #include "hatp/search.hpp"
 #include "hatp/social_rules.hpp"
 #include "hatp/streams.hpp"
 #include "hatp/verify.hpp"
+#include "scene_geometry.hpp"
 
 namespace {
 
@@ -404,29 +404,14 @@ int runPlan(LoadOptions lo, const PlanOptions& po) {
   }
   if (!parseSocialRules(po, lo.socialRules)) return 2;
   hatp::FunctionRegistry registry;
-  std::unique_ptr<hatp::gtp::PlannerAdapter> geometry;
+  std::unique_ptr<hatp::PlanningExtension> geometry;
   if (!po.scene.empty()) {
-    try {
-      hatp::gtp::AdapterOptions go;
-      go.strategy = po.geometricStrategy;
-      go.alternatives = po.alternatives;
-      geometry = hatp::gtp::loadPlannerAdapter(po.scene, go);
-    } catch (const std::exception& e) {
-      std::cerr << "hatp: " << po.scene << ": " << e.what() << "\n";
+    std::string error;
+    geometry = hatp::cli::loadSceneGeometry(
+        {po.sceneFiles, po.geometricStrategy, po.alternatives}, error);
+    if (!geometry) {
+      std::cerr << "hatp: " << error << "\n";
       return 2;
-    }
-    // Recorded maps after the scene: OctoMap files and point clouds, added to its occupancy.
-    for (size_t i = 1; i < po.sceneFiles.size(); ++i) {
-      hatp::gtp::GeometricWorld& world = geometry->world();
-      try {
-        world.occupancy().addFile(po.sceneFiles[i], world.occupancyLimits());
-      } catch (const hatp::gtp::OccupancyInputError& e) {
-        std::cerr << "hatp: " << e.what() << "\n";  // names file:line:column
-        return 2;
-      } catch (const std::exception& e) {
-        std::cerr << "hatp: " << po.sceneFiles[i] << ": " << e.what() << "\n";
-        return 2;
-      }
     }
     geometry->registerFunctions(registry);
   }

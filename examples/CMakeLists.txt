@@ -1,3 +1,5 @@
+set_property(DIRECTORY PROPERTY LABELS examples)
+
 # The examples are embedded so `hatp demo` and `hatpd` need no files at run time.
 set(EMBED_HEADER ${CMAKE_CURRENT_BINARY_DIR}/embedded_examples.hpp)
 set(EMBED_INPUTS

@@ -18,6 +18,8 @@ if(CMAKE_SOURCE_DIR STREQUAL CMAKE_CURRENT_SOURCE_DIR)
   include(GoogleTest)
 endif()
 
+set_property(DIRECTORY PROPERTY LABELS gtp)
+
 # Debian 12: libeigen3-dev libbullet-dev libompl-dev liboctomap-dev liburdfdom-dev
 # libboost-serialization-dev libboost-filesystem-dev libboost-system-dev (OMPL links them).
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)

@@ -1,3 +1,5 @@
+set_property(DIRECTORY PROPERTY LABELS planner)
+
 add_library(hatp_planner
   src/diagnostics.cpp
   src/parser.cpp

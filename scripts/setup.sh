@@ -5,18 +5,25 @@
 #   scripts/setup.sh test   install what is missing, build, run the whole test suite
 #   scripts/setup.sh build  install and build only
 #   scripts/setup.sh bench  install, build (Release) and run the benchmarks
+#   scripts/setup.sh planner  install the planner's few packages, build the planner core alone
+#                           (planner, beliefs, the hatp command line, its benchmarks) in
+#                           build-planner and run its tests: no GTP, server, DDS or clients
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 BUILD_DIR=${BUILD_DIR:-$ROOT/build}
 JOBS=${JOBS:-$(nproc)}
 
+# What the planner core needs (scripts/setup.sh planner installs only these).
+PLANNER_PACKAGES=(
+  build-essential cmake pkg-config git python3
+  libgtest-dev libgmock-dev nlohmann-json3-dev libcli11-dev
+)
 PACKAGES=(
-  build-essential cmake pkg-config git
-  libgtest-dev libgmock-dev libbenchmark-dev
-  nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
+  "${PLANNER_PACKAGES[@]}"
+  libbenchmark-dev libspdlog-dev libfmt-dev
   libboost-dev libsqlite3-dev libvalijson-dev libjemalloc-dev rapidjson-dev
-  python3 curl wrk
+  curl wrk
   libeigen3-dev libbullet-dev libompl-dev liboctomap-dev liburdfdom-dev
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
   cyclonedds-dev cyclonedds-tools iproute2 openssl
@@ -28,7 +35,9 @@ command -v node >/dev/null 2>&1 || PACKAGES+=(nodejs npm)
 
 install_packages() {
   local missing=()
-  for p in "${PACKAGES[@]}"; do
+  local wanted=("${PACKAGES[@]}")
+  [ "$cmd" = planner ] && wanted=("${PLANNER_PACKAGES[@]}")
+  for p in "${wanted[@]}"; do
     if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
       missing+=("$p")
     fi
@@ -56,7 +65,8 @@ install_browser_test_deps() {
 
 build() {
   local type=${1:-RelWithDebInfo}
-  cmake -S "$ROOT" -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE="$type" >/dev/null
+  shift || true
+  cmake -S "$ROOT" -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE="$type" "$@" >/dev/null
   cmake --build "$BUILD_DIR" -j "$JOBS"
 }
 
@@ -82,5 +92,11 @@ case "$cmd" in
     build Release
     "$BUILD_DIR/bench/hatp_bench" "$@"
     ;;
-  *) echo "usage: scripts/setup.sh run|test|build|bench" >&2; exit 2 ;;
+  planner)
+    BUILD_DIR=${BUILD_DIR}-planner
+    build RelWithDebInfo -DHATP_BUILD_GTP=OFF -DHATP_BUILD_SERVER=OFF -DHATP_BUILD_DDS=OFF \
+      -DHATP_BUILD_CLIENTS=OFF -DHATP_BUILD_BROWSER_TESTS=OFF -DHATP_BUILD_BENCH=ON
+    ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$JOBS" "$@"
+    ;;
+  *) echo "usage: scripts/setup.sh run|test|build|bench|planner" >&2; exit 2 ;;
 esac

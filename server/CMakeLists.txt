@@ -1,3 +1,5 @@
+set_property(DIRECTORY PROPERTY LABELS server)
+
 find_package(Boost 1.74 REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(spdlog REQUIRED)
@@ -70,7 +72,11 @@ target_compile_definitions(hatp_server PRIVATE
 add_subdirectory(dds)
 
 add_executable(hatpd src/main.cpp)
-target_link_libraries(hatpd PRIVATE hatp_server hatp_dds hatp_examples CLI11::CLI11)
+target_link_libraries(hatpd PRIVATE hatp_server hatp_exec hatp_examples CLI11::CLI11)
+if(HATP_BUILD_DDS)
+  target_link_libraries(hatpd PRIVATE hatp_dds)
+  target_compile_definitions(hatpd PRIVATE HATP_WITH_DDS=1)
+endif()
 # jemalloc: a request builds and frees many small JSON nodes; glibc's malloc spent a third of
 # the server's CPU consolidating them (bench/server/README.md). Optional for other builds.
 find_package(PkgConfig)

@@ -2,17 +2,24 @@
 # the Cyclone DDS bridge of hatpd, the hatp-dds command-line tool, and their tests.
 # Cyclone DDS 0.10 has only a C API; idlc generates C.
 # enable_language(C) is in the top-level CMakeLists.txt (needed by every directory linking it).
+set_property(DIRECTORY APPEND PROPERTY LABELS dds)
+
+# Execution of plans (independent of DDS: HTTP sessions use it too, through events).
+add_library(hatp_exec src/executor.cpp)
+target_include_directories(hatp_exec PUBLIC include)
+target_link_libraries(hatp_exec PUBLIC hatp_server)
+
+if(NOT HATP_BUILD_DDS)
+  add_subdirectory(tests)
+  return()
+endif()
+
 find_package(CycloneDDS 0.10 REQUIRED)
 
 # Types of schemas/hatp.idl. Appendable: fields can be added at the end without breaking
 # older peers.
 idlc_generate(TARGET hatp_dds_types FILES ${PROJECT_SOURCE_DIR}/schemas/hatp.idl
               DEFAULT_EXTENSIBILITY appendable)
-
-# Execution of plans (independent of DDS: HTTP sessions use it too, through events).
-add_library(hatp_exec src/executor.cpp)
-target_include_directories(hatp_exec PUBLIC include)
-target_link_libraries(hatp_exec PUBLIC hatp_server)
 
 # Participant (pinned to loopback), topics, QoS and sample conversions: shared by hatpd, the
 # command-line tool and the benchmark.

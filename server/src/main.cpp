@@ -11,7 +11,9 @@
 #include <thread>
 
 #include "embedded_examples.hpp"
+#ifdef HATP_WITH_DDS
 #include "hatp/dds/dds_bridge.hpp"
+#endif
 #include "hatp/dds/executor.hpp"
 #include "hatp/server/http.hpp"
 #include "hatp/server/service.hpp"
@@ -65,6 +67,7 @@ int main(int argc, char** argv) {
   app.add_option("--port-file", portFile, "write the bound port to this file once listening");
   app.add_flag("--no-defaults", noDefaults, "do not load the embedded example sessions");
   app.add_flag("--log-requests", hc.logRequests, "log every request");
+#ifdef HATP_WITH_DDS
   bool dds = false;
   hatp::dds::DdsOptions ddsOptions;
   app.add_flag("--dds", dds, "also serve on Cyclone DDS (updates, statuses, plan dispatch)");
@@ -73,6 +76,7 @@ int main(int argc, char** argv) {
   app.add_option("--dds-security", ddsOptions.securityDir,
                  "DDS Security: authenticate and check access with the certificates and signed "
                  "governance/permissions in this directory (docs/dds.md)");
+#endif
   CLI11_PARSE(app, argc, argv);
 
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e level=%l msg=\"%v\"");
@@ -123,6 +127,7 @@ int main(int argc, char** argv) {
   }
   // Execute mode works over HTTP and events alone; DDS adds the bridge's topics.
   hatp::dds::Executor executor(service);
+#ifdef HATP_WITH_DDS
   std::unique_ptr<hatp::dds::DdsBridge> bridge;
   if (dds) {
     try {
@@ -137,8 +142,11 @@ int main(int argc, char** argv) {
                  ddsOptions.partition, uri && *uri ? "CYCLONEDDS_URI" : "loopback",
                  ddsOptions.securityDir.empty() ? "off" : ddsOptions.securityDir);
   }
+#endif
   executor.start();
+#ifdef HATP_WITH_DDS
   if (bridge) bridge->start();
+#endif
   HttpServer server(io, service, hc);
   if (rlimit limit{}; getrlimit(RLIMIT_NOFILE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY &&
                       server.maxConnections() + 32 > limit.rlim_cur)
@@ -175,7 +183,9 @@ int main(int argc, char** argv) {
     threads.emplace_back([&] { io.run(); });
   io.run();
   for (auto& t : threads) t.join();
+#ifdef HATP_WITH_DDS
   if (bridge) bridge->stop();
+#endif
   executor.stop();
   service.shutdown();
   spdlog::info("stopped");

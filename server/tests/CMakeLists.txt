@@ -1,6 +1,6 @@
 add_executable(server_tests store_test.cpp json_body_test.cpp event_log_test.cpp)
 target_link_libraries(server_tests PRIVATE hatp_server SQLite::SQLite3 GTest::gtest_main)
-gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 TEST_PREFIX "server.")
 
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_test(NAME server_integration

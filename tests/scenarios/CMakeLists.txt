@@ -1,5 +1,6 @@
 # Multi-agent human-robot scenario tests (issue 18): each file tells one story against a real
 # hatpd with SQLite and simulated agents over Cyclone DDS (story.py). One DDS domain id each.
+set_property(DIRECTORY PROPERTY LABELS scenario)
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 set(HATP_SCENARIOS sally_anne:210 kitchen:211 cleantable:212 event_stream:213)
 foreach(entry ${HATP_SCENARIOS})

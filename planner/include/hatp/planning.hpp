@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "hatp/functions.hpp"
 #include "hatp/model.hpp"
 #include "hatp/search.hpp"
 #include "hatp/state.hpp"
@@ -23,6 +24,12 @@ class SocialRulesJudge;
 class PlanningExtension {
  public:
   virtual ~PlanningExtension() = default;
+  // The lifecycle, in this order: registerFunctions before the domain is compiled (the
+  // evaluable functions the extension answers), bind once the model is compiled, then per
+  // search prepare and annotate. Extensions that add no functions keep the defaults.
+  virtual void registerFunctions(FunctionRegistry& registry) { (void)registry; }
+  // Throws std::invalid_argument when the model cannot be served (the message names why).
+  virtual void bind(const Model& model) { (void)model; }
   // Called once before the search starts from `initial`: add hooks (or a judge, if none is
   // set) to `options`. The extension outlives the search.
   virtual void prepare(SearchOptions& options, const State& initial) = 0;

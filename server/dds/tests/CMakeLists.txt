@@ -2,6 +2,7 @@
 # agent) in separate processes. One CTest test per case; each case has its own DDS domain id
 # (dds_test.py, DOMAINS) and a random partition.
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
+if(HATP_BUILD_DDS)
 foreach(case team_executes_dwr failed_action_replans world_update_breaks_plan late_joining_agent
         restart_resumes bad_samples_rejected execute_over_http_only cleantable_team
         running_action_carried carried_action_fails restart_running_not_redispatched
@@ -12,11 +13,12 @@ foreach(case team_executes_dwr failed_action_replans world_update_breaks_plan la
                    $<TARGET_FILE:hatpd> $<TARGET_FILE:hatp-dds> DdsTest.test_${case})
   set_tests_properties(dds_${case} PROPERTIES TIMEOUT 90 LABELS dds)
 endforeach()
+endif()
 
 add_executable(executor_tests executor_test.cpp)
 target_link_libraries(executor_tests PRIVATE hatp_exec GTest::gtest_main)
-gtest_discover_tests(executor_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(executor_tests DISCOVERY_TIMEOUT 60 TEST_PREFIX "server.")
 
 add_executable(group_commit_tests group_commit_test.cpp)
 target_link_libraries(group_commit_tests PRIVATE hatp_server GTest::gtest_main)
-gtest_discover_tests(group_commit_tests DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(group_commit_tests DISCOVERY_TIMEOUT 60 TEST_PREFIX "server.")

@@ -123,12 +123,12 @@ class PlannerAdapter : public hatp::ActionHook,
 
   // Adds the predicates (names above) to the registry; they refer to this adapter, which must
   // outlive the models compiled with them.
-  void registerFunctions(hatp::FunctionRegistry& registry);
+  void registerFunctions(hatp::FunctionRegistry& registry) override;
 
   // Maps the model's entities to the scene and finds the actions' geometric calls; done by the
   // first call too. Throws std::invalid_argument naming the action when one calls two
   // predicates that move the world.
-  void bind(const hatp::Model& model);
+  void bind(const hatp::Model& model) override;
 
   // Before a search from `initial`: adds the hook, sets maxAlternatives for the strategy and
   // keeps the geometric solutions of each plan the search reports. The world must not change
