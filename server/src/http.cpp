@@ -102,6 +102,29 @@ constexpr size_t kRefusalSlots = 64;
 constexpr auto kLinger = std::chrono::seconds(2);
 constexpr auto kRefusalLinger = std::chrono::milliseconds(500);
 
+// A body's share of HttpConfig::maxBodyMemoryBytes, from its headers until its answer.
+class BodyReservation {
+ public:
+  // Null when the budget has no room for `bytes`.
+  static std::shared_ptr<BodyReservation> take(const std::shared_ptr<ConnectionCounts>& counts,
+                                               size_t bytes, size_t budget) {
+    size_t used = counts->bodyBytes.load();
+    do {
+      if (used + bytes > budget) return nullptr;
+    } while (!counts->bodyBytes.compare_exchange_weak(used, used + bytes));
+    return std::shared_ptr<BodyReservation>(new BodyReservation(counts, bytes));
+  }
+  ~BodyReservation() { counts_->bodyBytes -= bytes_; }
+  BodyReservation(const BodyReservation&) = delete;
+  BodyReservation& operator=(const BodyReservation&) = delete;
+
+ private:
+  BodyReservation(std::shared_ptr<ConnectionCounts> counts, size_t bytes)
+      : counts_(std::move(counts)), bytes_(bytes) {}
+  std::shared_ptr<ConnectionCounts> counts_;
+  size_t bytes_;
+};
+
 class Connection : public std::enable_shared_from_this<Connection> {
  public:
   enum class Role { serve, refuse };
@@ -168,6 +191,16 @@ class Connection : public std::enable_shared_from_this<Connection> {
   void onHeader(beast::error_code ec, size_t) {
     if (ec) return onReadError(ec);
     if (parser_->is_done()) return onRead();
+    // Many large bodies at once would hold their sum in memory (and more while parsed): the
+    // budget refuses one before reading it.
+    const size_t bodyBytes = parser_->content_length().value_or(config_.maxBodyBytes);
+    reservation_ = BodyReservation::take(counts_, bodyBytes, config_.maxBodyMemoryBytes);
+    if (!reservation_)
+      return sendRaw(503,
+                     errorBody("server_busy", "request bodies being handled fill the " +
+                                                  std::to_string(config_.maxBodyMemoryBytes) +
+                                                  " bytes allowed; try again later"),
+                     {{"Retry-After", "1"}});
     if (buffer_.capacity() < kReadChunk) buffer_.reserve(kReadChunk);
     stream_.expires_after(std::chrono::seconds(config_.bodyTimeoutS));
     auto& msg = parser_->get();
@@ -193,6 +226,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   }
 
   void onReadError(beast::error_code ec) {
+    reservation_.reset();
     if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
         ec == asio::error::connection_reset || ec == asio::error::eof ||
         ec == asio::error::operation_aborted) {
@@ -210,6 +244,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
 
   void onRead() {
     served_ = true;
+    auto reservation = std::move(reservation_);
     auto& msg = parser_->get();
     Request req;
     req.method = std::string(msg.method_string());
@@ -224,7 +259,9 @@ class Connection : public std::enable_shared_from_this<Connection> {
     if (req.method == "GET" && isEventsRoute(req.path)) return startEvents(req);
     auto self = shared_from_this();
     started_ = std::chrono::steady_clock::now();
-    service_.handle(req, [self, method = req.method, path = req.path](Response r) {
+    // The body's reservation lasts until the answer: the handler parses and holds it.
+    service_.handle(req, [self, method = req.method, path = req.path,
+                          reservation = std::move(reservation)](Response r) {
       asio::dispatch(self->stream_.get_executor(),
                      [self, r = std::move(r), method, path]() mutable {
                        self->send(std::move(r), method, path);
@@ -442,6 +479,7 @@ class Connection : public std::enable_shared_from_this<Connection> {
   Service& service_;
   const HttpConfig& config_;
   std::shared_ptr<ConnectionCounts> counts_;
+  std::shared_ptr<BodyReservation> reservation_;  // the body being read
   Role role_;
   bool served_ = false;  // a request was read: later ones wait with the idle timeout
   bool keepAlive_ = true;

@@ -44,6 +44,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-time-limit-ms", sc.maxTimeLimitMs,
                  "largest planning time limit a request may ask");
   app.add_option("--max-body-bytes", hc.maxBodyBytes, "largest request body (413 beyond)");
+  size_t bodyMemoryMb = hc.maxBodyMemoryBytes >> 20;
+  app.add_option("--max-body-memory-mb", bodyMemoryMb,
+                 "request bodies received or handled at once, in MiB; a body beyond it is "
+                 "answered 503 before it is read (default 256)")
+      ->check(CLI::PositiveNumber);
   app.add_option("--heartbeat-ms", hc.heartbeatMs, "event-stream heartbeat period");
   app.add_option("--max-connections", hc.maxConnections,
                  "connections open at once, event streams included; beyond: 503 and close "
@@ -78,6 +83,7 @@ int main(int argc, char** argv) {
                  "governance/permissions in this directory (docs/dds.md)");
 #endif
   CLI11_PARSE(app, argc, argv);
+  hc.maxBodyMemoryBytes = bodyMemoryMb << 20;
 
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e level=%l msg=\"%v\"");
   size_t colon = listen.rfind(':');

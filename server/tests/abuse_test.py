@@ -490,6 +490,51 @@ class Abuse(unittest.TestCase):
         self.assertEqual(responses[0][0], 413, responses)
 
 
+class BodyMemoryBudget(unittest.TestCase):
+    """Bodies of many connections at once: each within --max-body-bytes, together they would
+    hold their sum in memory. With a 16 MiB budget, two 6 MiB bodies being sent are admitted,
+    a third is answered 503 before it is read, and once the two are answered the budget is
+    free again."""
+
+    def setUp(self):
+        self.server = Hatpd(HATPD, "--no-defaults", "--max-body-memory-mb", "16")
+        self.addCleanup(self.server.cleanup)
+        self.server.start()
+
+    def start_body(self, size):
+        s = socket.create_connection(("127.0.0.1", self.server.port), timeout=10)
+        s.sendall(b"POST /v1/plan HTTP/1.1\r\nHost: t\r\nContent-Type: application/json\r\n"
+                  b"Content-Length: %d\r\n\r\n[" % size)
+        return s
+
+    def test_bodies_beyond_the_budget_get_503_until_it_is_free(self):
+        size = 6 << 20
+        with HealthProbe(self.server) as probe:
+            held = [self.start_body(size), self.start_body(size)]
+            time.sleep(0.3)  # both read their headers and took their share
+            third = self.start_body(size)
+            status, headers, body = read_responses(third, 1)[0][:3]
+            third.close()
+            self.assertEqual(status, 503, body)
+            self.assertEqual(json.loads(body)["error"]["code"], "server_busy")
+            self.assertEqual(headers.get("retry-after"), "1")
+            # The two admitted bodies finish: each is a JSON error (an unclosed array), not a
+            # refusal.
+            for s in held:
+                s.sendall(b" " * (size - 1))
+                status = read_responses(s, 1, timeout=30)[0][0]
+                s.close()
+                self.assertEqual(status, 400)
+            # Their shares are returned: a body of the same size is admitted again.
+            again = self.start_body(size)
+            again.sendall(b" " * (size - 1))
+            status = read_responses(again, 1, timeout=30)[0][0]
+            again.close()
+            self.assertEqual(status, 400)
+        self.assertEqual(probe.failures, [])
+        self.assertGreater(probe.ok, 0)
+
+
 if __name__ == "__main__":
     HATPD = sys.argv[1]
     unittest.main(argv=[sys.argv[0]] + sys.argv[2:], verbosity=2)

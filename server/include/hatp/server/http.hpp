@@ -15,6 +15,9 @@ struct HttpConfig {
   std::string host = "127.0.0.1";
   uint16_t port = 8080;  // 0: an ephemeral port
   size_t maxBodyBytes = 8 * 1024 * 1024;
+  // All request bodies being received or handled at once (a chunked body counts as
+  // maxBodyBytes until it is read); a body beyond it is answered 503 before it is read.
+  size_t maxBodyMemoryBytes = 256 * 1024 * 1024;
   int heartbeatMs = 15000;  // event-stream heartbeat
   int idleTimeoutS = 120;   // between requests of a keep-alive connection; and each answer's write
   int headerTimeoutS = 10;  // from accepting (or a request's first byte) to the end of its headers
@@ -30,8 +33,9 @@ size_t defaultMaxConnections();
 
 // Connections open now; shared with the connections, which may outlive the server.
 struct ConnectionCounts {
-  std::atomic<size_t> open{0};     // served
-  std::atomic<size_t> refused{0};  // being answered 503 and closed
+  std::atomic<size_t> open{0};       // served
+  std::atomic<size_t> refused{0};    // being answered 503 and closed
+  std::atomic<size_t> bodyBytes{0};  // reserved by bodies being received or handled
 };
 
 class HttpServer {
