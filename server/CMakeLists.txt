@@ -38,6 +38,7 @@ add_library(hatp_server
   src/world_json.cpp
   src/routes.cpp
   src/recovery.cpp
+  src/snapshot.cpp
   src/domains.cpp
   src/session.cpp
   src/sessions.cpp

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <thread>
 
 #include "embedded_examples.hpp"
@@ -73,7 +74,50 @@ int main(int argc, char** argv) {
   app.add_option("--dds-security", ddsOptions.securityDir,
                  "DDS Security: authenticate and check access with the certificates and signed "
                  "governance/permissions in this directory (docs/dds.md)");
+  // The store (docs/api.md, "Durability").
+  SqliteOptions sqlite;
+  app.add_option("--sqlite-sync", sqlite.synchronous,
+                 "SQLite synchronous mode: NORMAL (default; a process crash loses nothing "
+                 "acknowledged), FULL or EXTRA (every commit fsynced: survives power loss)");
+  app.add_option("--sqlite-checkpoint", sqlite.checkpoint,
+                 "WAL checkpoints: background (default, off the request path) or commit "
+                 "(SQLite's own, in the commit; for comparisons)");
+  app.add_option("--store-trace", sqlite.traceFile,
+                 "append one line per store write and checkpoint (times, WAL pages) to FILE");
+  RetentionConfig& rc = sc.retention;
+  double snapshotEveryS = static_cast<double>(rc.snapshotEveryMs) / 1000.0;
+  double planMaxAgeS = 0;
+  bool archive = false;
+  app.add_option("--snapshot-every-updates", rc.snapshotEveryUpdates,
+                 "snapshot a session after this many updates (0: not by count; default 1000)");
+  app.add_option("--snapshot-every-s", snapshotEveryS,
+                 "or this long after its first update since the last snapshot (0: not by time; "
+                 "default 60)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--journal-keep", rc.journalKeep,
+                 "updates kept in the journal behind a session's snapshot (-1: all; default "
+                 "10000)")
+      ->check(CLI::Range(int64_t(-1), std::numeric_limits<int64_t>::max()));
+  app.add_option("--plan-keep", rc.planKeep,
+                 "finished plan versions kept per session besides the current one (-1: all; "
+                 "default 100)")
+      ->check(CLI::Range(int64_t(-1), std::numeric_limits<int64_t>::max()));
+  app.add_option("--plan-max-age-s", planMaxAgeS,
+                 "also prune plan versions older than this (0: no age limit, the default)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_flag("--archive", archive,
+               "append pruned journal entries and plan versions to DATA_DIR/archive/*.jsonl "
+               "instead of dropping them");
   CLI11_PARSE(app, argc, argv);
+  rc.snapshotEveryMs = static_cast<int64_t>(snapshotEveryS * 1000.0);
+  rc.planMaxAgeMs = static_cast<int64_t>(planMaxAgeS * 1000.0);
+  if (archive) {
+    if (dataDir == "none") {
+      spdlog::error("--archive needs a data directory (not --data-dir none)");
+      return 2;
+    }
+    rc.archiveDir = (std::filesystem::path(dataDir) / "archive").string();
+  }
 
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e level=%l msg=\"%v\"");
   size_t colon = listen.rfind(':');
@@ -106,7 +150,7 @@ int main(int argc, char** argv) {
       store = openMemoryStore();
     } else {
       std::filesystem::create_directories(dataDir);
-      store = openSqliteStore((std::filesystem::path(dataDir) / "hatpd.sqlite").string());
+      store = openSqliteStore((std::filesystem::path(dataDir) / "hatpd.sqlite").string(), sqlite);
     }
   } catch (const std::exception& e) {
     spdlog::error("storage: {}", e.what());
@@ -159,9 +203,12 @@ int main(int argc, char** argv) {
     out.close();
     std::filesystem::rename(portFile + ".tmp", portFile);
   }
-  spdlog::info("listening on {}:{} data_dir={} workers={} auth={} max_connections={}", hc.host,
-               port, dataDir, sc.workers, sc.authToken.empty() ? "off" : "bearer",
-               server.maxConnections());
+  spdlog::info(
+      "listening on {}:{} data_dir={} workers={} auth={} max_connections={} snapshot_every={} "
+      "updates/{} s journal_keep={} plan_keep={}",
+      hc.host, port, dataDir, sc.workers, sc.authToken.empty() ? "off" : "bearer",
+      server.maxConnections(), rc.snapshotEveryUpdates, snapshotEveryS, rc.journalKeep,
+      rc.planKeep);
 
   asio::signal_set signals(io, SIGINT, SIGTERM);
   signals.async_wait([&](const boost::system::error_code&, int sig) {

@@ -1,7 +1,7 @@
 // In-memory implementation of Store, with the semantics of the SQLite one: creation order kept
 // (a replaced record keeps its place), duplicate (session, seq) refused, deleteSession removes
-// its updates and plans. JSON goes through the same text round trip as in SQLite (dump, then
-// parse), so values that SQLite would not store (invalid UTF-8) are refused here too and
+// its updates, plans and snapshot. JSON goes through the same text round trip as in SQLite (dump,
+// then parse), so values that SQLite would not store (invalid UTF-8) are refused here too and
 // values that SQLite would change (NaN becomes null) change the same way.
 #include <cstdint>
 #include <map>
@@ -76,6 +76,7 @@ class MemoryStore final : public Store {
   bool deleteSession(const std::string& id) override {
     std::lock_guard lock(mu_);
     updates_.erase(id);
+    snapshots_.erase(id);
     std::vector<std::string> planIds;
     for (const auto& [ord, p] : plans_.rows())
       if (p.sessionId == id) planIds.push_back(p.id);
@@ -101,6 +102,43 @@ class MemoryStore final : public Store {
       out.push_back(u->second);
     return out;
   }
+  std::vector<StoredUpdate> updatesPage(const std::string& sessionId, int64_t afterSeq,
+                                        size_t limit) override {
+    std::lock_guard lock(mu_);
+    std::vector<StoredUpdate> out;
+    auto it = updates_.find(sessionId);
+    if (it == updates_.end()) return out;
+    for (auto u = it->second.upper_bound(afterSeq); u != it->second.end() && out.size() < limit;
+         ++u)
+      out.push_back(u->second);
+    return out;
+  }
+  size_t deleteUpdates(const std::string& sessionId, int64_t uptoSeq, size_t limit) override {
+    std::lock_guard lock(mu_);
+    auto it = updates_.find(sessionId);
+    if (it == updates_.end()) return 0;
+    auto& journal = it->second;
+    size_t n = 0;
+    while (n < limit && !journal.empty() && journal.begin()->first <= uptoSeq) {
+      journal.erase(journal.begin());
+      ++n;
+    }
+    return n;
+  }
+
+  void putSnapshot(const StoredSnapshot& s) override {
+    StoredSnapshot copy{s.sessionId, s.seq, normalised(s.state, "putSnapshot"), s.geometry,
+                        s.createdMs};
+    std::lock_guard lock(mu_);
+    snapshots_[s.sessionId] = std::move(copy);
+  }
+  std::optional<StoredSnapshot> snapshot(const std::string& sessionId) override {
+    std::lock_guard lock(mu_);
+    auto it = snapshots_.find(sessionId);
+    if (it == snapshots_.end()) return std::nullopt;
+    return it->second;
+  }
+
   int64_t lastSeq(const std::string& sessionId) override {
     std::lock_guard lock(mu_);
     auto it = updates_.find(sessionId);
@@ -120,6 +158,12 @@ class MemoryStore final : public Store {
     StoredPlan copy{p.id, p.sessionId, normalised(p.record, "putPlan"), p.updatedMs};
     std::lock_guard lock(mu_);
     plans_.put(p.id, std::move(copy));
+  }
+  size_t deletePlans(const std::vector<std::string>& ids) override {
+    std::lock_guard lock(mu_);
+    size_t n = 0;
+    for (const auto& id : ids) n += plans_.erase(id);
+    return n;
   }
   std::optional<StoredPlan> plan(const std::string& id) override {
     std::lock_guard lock(mu_);
@@ -148,6 +192,7 @@ class MemoryStore final : public Store {
   OrderedTable<StoredDomain> domains_;
   OrderedTable<StoredSession> sessions_;
   std::unordered_map<std::string, std::map<int64_t, StoredUpdate>> updates_;
+  std::unordered_map<std::string, StoredSnapshot> snapshots_;
   uint64_t idCeiling_ = 0;
   OrderedTable<StoredPlan> plans_;
 };

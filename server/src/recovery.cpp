@@ -1,8 +1,11 @@
-// Recovery: domains, sessions (their journals replayed) and plan records rebuilt from the
-// store at start-up; the default domain and session of a fresh server.
+// Recovery: domains, sessions (from their newest snapshot, then the journal after it) and plan
+// records rebuilt from the store at start-up; the default domain and session of a fresh server.
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include "responses.hpp"
 #include "service_state.hpp"
@@ -45,7 +48,7 @@ void Service::recover() {
     std::vector<StoredPlan> plans = store_->plans(stored.id);
     {
       std::lock_guard lock(mutex_);
-      for (const auto& p : plans) {
+      for (auto& p : plans) {
         auto job = std::make_shared<Job>();
         job->id = p.id;
         job->sessionId = p.sessionId;
@@ -54,7 +57,7 @@ void Service::recover() {
         job->options = p.record.value("options", json::object());
         job->version = p.record.value("version", 0);
         job->status = jobStatusNamed(p.record.value("status", "failed"));
-        job->result = p.record.value("result", json());
+        if (auto r = p.record.find("result"); r != p.record.end()) job->result = std::move(*r);
         job->replaces = p.record.value("replaces", "");
         job->refused = p.record.value("refused", "");
         job->createdMs = p.record.value("created_ms", int64_t(0));
@@ -77,19 +80,39 @@ void Service::recover() {
         s->version = std::max(s->version, job->version);
       }
     }
-    for (const auto& u : store_->updates(stored.id, 0)) {
+    plans = {};  // the records' results now live in the jobs
+    // The newest snapshot, then the journal after it, page by page: neither the time nor the
+    // memory of a restart grows with the history (issue 16, defect 12).
+    int64_t after = 0;
+    std::optional<StoredSnapshot> snap;
+    try {
+      snap = store_->snapshot(stored.id);
+    } catch (const StoreError& e) {
+      spdlog::warn("recover: session {}: snapshot unreadable: {}", stored.id, e.what());
+    }
+    if (snap) {
       std::lock_guard lock(s->mutex);
-      Session::Savepoint replayed(*s);
-      if (auto e = applyUpdate(*s, u.body, true, nullptr))
-        spdlog::warn("recover: session {} update {} no longer applies: {}", stored.id, u.seq,
-                     e->body.dump());  // `replayed` undoes what it did
-      else
-        replayed.commit();
-      s->lastSeq = std::max(s->lastSeq, u.seq);
-      if (u.body.value("source_seq", int64_t(0)) > 0) {
-        int64_t& last = s->sourceSeqs[u.body.value("source", "")];
-        last = std::max(last, u.body["source_seq"].get<int64_t>());
-      }
+      if (std::string why = restoreSnapshot(*s, *snap); why.empty())
+        after = snap->seq;
+      else  // restoreSnapshot changed nothing
+        spdlog::warn(
+            "recover: session {}: snapshot at seq {} not used ({}): replaying the whole "
+            "journal",
+            stored.id, snap->seq, why);
+    }
+    uint64_t replayed = replayJournal(*s, after);
+    if (after == 0 && snap && snap->seq > 0 && replayed < static_cast<uint64_t>(snap->seq))
+      spdlog::error(
+          "recover: session {}: the journal before seq {} was pruned and its snapshot "
+          "cannot be used: the session is rebuilt from what is left",
+          stored.id, snap->seq);
+    {
+      std::lock_guard lock(s->mutex);
+      // What the replay rebuilt goes into the next snapshot (soon: "since" is long ago); a
+      // session with more plan versions than kept is snapshotted, and so pruned, soon too.
+      s->unsnapshotted = replayed;
+      s->unsnapshottedSinceMs = 0;
+      s->snapshotSeq = after;
     }
     // Execution state (rebuilt by the replay: which actions started, succeeded, failed). A
     // failure in the current plan means its replacement was never made: the plan is invalid.
@@ -107,9 +130,41 @@ void Service::recover() {
     spdlog::info("recovered {} domains, {} sessions, {} plans", domains_.size(), sessions_.size(),
                  jobs_.size());
   }
+#if defined(__GLIBC__)
+  // What recovery freed (pages of the journal, the plan records read) goes back to the system
+  // rather than staying in the heap as the resident size of a restarted server.
+  malloc_trim(0);
+#endif
   // Plans in execution are checked against the recovered world (a replan interrupted by the
   // restart is made again).
   for (const auto& s : executed) checkPlanStillValid(s, "an action failed before the restart");
+}
+
+uint64_t Service::replayJournal(Session& s, int64_t afterSeq) {
+  constexpr size_t kPage = 512;
+  uint64_t replayed = 0;
+  for (;;) {
+    std::vector<StoredUpdate> page = store_->updatesPage(s.id, afterSeq, kPage);
+    if (page.empty()) break;
+    afterSeq = page.back().seq;
+    std::lock_guard lock(s.mutex);
+    for (const auto& u : page) {
+      Session::Savepoint replaying(s);
+      if (auto e = applyUpdate(s, u.body, true, nullptr))
+        spdlog::warn("recover: session {} update {} no longer applies: {}", s.id, u.seq,
+                     e->body.dump());  // `replaying` undoes what it did
+      else
+        replaying.commit();
+      s.lastSeq = std::max(s.lastSeq, u.seq);
+      if (u.body.value("source_seq", int64_t(0)) > 0) {
+        int64_t& last = s.sourceSeqs[u.body.value("source", "")];
+        last = std::max(last, u.body["source_seq"].get<int64_t>());
+      }
+      ++replayed;
+    }
+    if (page.size() < kPage) break;
+  }
+  return replayed;
 }
 
 void Service::ensureDefault(const std::string& name, const std::string& domain,

@@ -18,6 +18,7 @@ Service::Service(boost::asio::io_context& io, std::unique_ptr<Store> store, Serv
   started_ = std::chrono::steady_clock::now();
   for (size_t i = 0; i < std::max<size_t>(1, config_.workers); ++i)
     workers_.emplace_back([this] { workerLoop(); });
+  snapshotter_ = std::thread([this] { snapshotLoop(); });
 }
 
 Service::~Service() {
@@ -51,6 +52,7 @@ void Service::shutdown() {
     }
     finishJob(job, JobStatus::Cancelled);
   }
+  stopSnapshots();
 }
 
 size_t Service::queuedJobs() const {

@@ -60,6 +60,12 @@ struct Service::Session {
     ++updatesApplied;
     replansLeft = kReplansPerUpdate;
   }
+  // Snapshots (snapshot.cpp): updates journaled since the last one and since when, the seq of
+  // the last one, and the plan version at the last pruning of plan versions.
+  uint64_t unsnapshotted = 0;
+  int64_t unsnapshottedSinceMs = 0;
+  int64_t snapshotSeq = 0;
+  int versionAtPrune = 0;
   // Per source, the last `source_seq` applied: each (source, source_seq) is applied once.
   std::map<std::string, int64_t> sourceSeqs;
   void setSourceSeq(const std::string& source, int64_t seq);

@@ -281,6 +281,7 @@ std::vector<Response> Service::applyUpdates(const std::string& id, std::span<con
       }
     }
     group.commit();
+    noteJournaled(*s, entries.size());  // towards the next snapshot (snapshot.cpp)
   }
   for (Applied& a : applied) {
     json event = {{"seq", a.seq}};

@@ -1,4 +1,5 @@
 // The Store operations of the SQLite store (sqlite_store.cpp: opening, schema, checkpoints).
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -47,6 +48,7 @@ bool SqliteStore::deleteSession(const std::string& id) {
   Transaction tx(*this, op);
   Query(*this, kDeleteSessionUpdates, op).bind(1, id).run();
   Query(*this, kDeleteSessionPlans, op).bind(1, id).run();
+  Query(*this, kDeleteSessionSnapshot, op).bind(1, id).run();
   Query(*this, kDeleteSession, op).bind(1, id).run();
   bool existed = sqlite3_changes(db_) > 0;
   tx.commit();
@@ -101,6 +103,60 @@ std::vector<StoredUpdate> SqliteStore::updates(const std::string& sessionId, int
   q.bind(1, sessionId).bind(2, afterSeq);
   while (q.step()) out.push_back({sessionId, q.integer(0), q.jsonColumn(1), q.integer(2)});
   return out;
+}
+
+std::vector<StoredUpdate> SqliteStore::updatesPage(const std::string& sessionId, int64_t afterSeq,
+                                                   size_t limit) {
+  std::lock_guard lock(mu_);
+  std::vector<StoredUpdate> out;
+  out.reserve(std::min<size_t>(limit, 4096));
+  Query q(*this, kListUpdatesPage, "updatesPage");
+  q.bind(1, sessionId).bind(2, afterSeq).bind(3, static_cast<int64_t>(limit));
+  while (q.step()) out.push_back({sessionId, q.integer(0), q.jsonColumn(1), q.integer(2)});
+  return out;
+}
+
+size_t SqliteStore::deleteUpdates(const std::string& sessionId, int64_t uptoSeq, size_t limit) {
+  Writing w(*this, "deleteUpdates", std::to_string(limit));
+  Query(*this, kDeleteUpdates, "deleteUpdates")
+      .bind(1, sessionId)
+      .bind(2, uptoSeq)
+      .bind(3, static_cast<int64_t>(limit))
+      .run();
+  return static_cast<size_t>(sqlite3_changes(db_));
+}
+
+void SqliteStore::putSnapshot(const StoredSnapshot& s) {
+  std::string state = toText(s.state, "putSnapshot");
+  Writing w(*this, "putSnapshot", std::to_string(state.size() + s.geometry.size()));
+  Query(*this, kPutSnapshot, "putSnapshot")
+      .bind(1, s.sessionId)
+      .bind(2, s.seq)
+      .bind(3, state)
+      .bindBlob(4, s.geometry)
+      .bind(5, s.createdMs)
+      .run();
+}
+
+std::optional<StoredSnapshot> SqliteStore::snapshot(const std::string& sessionId) {
+  std::lock_guard lock(mu_);
+  Query q(*this, kGetSnapshot, "snapshot");
+  q.bind(1, sessionId);
+  if (!q.step()) return std::nullopt;
+  return StoredSnapshot{sessionId, q.integer(0), q.jsonColumn(1), q.blob(2), q.integer(3)};
+}
+
+size_t SqliteStore::deletePlans(const std::vector<std::string>& ids) {
+  const char* op = "deletePlans";
+  Writing w(*this, op, std::to_string(ids.size()));
+  Transaction tx(*this, op);
+  size_t n = 0;
+  for (const auto& id : ids) {
+    Query(*this, kDeletePlan, op).bind(1, id).run();
+    n += static_cast<size_t>(sqlite3_changes(db_));
+  }
+  tx.commit();
+  return n;
 }
 
 int64_t SqliteStore::lastSeq(const std::string& sessionId) {

@@ -6,8 +6,8 @@
 // interface promises. A power loss or a kernel crash may lose the transactions committed since
 // the last checkpoint (which fsyncs the WAL, then the database), without corrupting the
 // database; the background checkpointer (below) runs at most kCheckpointDelay after a commit,
-// so that window is about half a second of writes. Setting the environment variable
-// HATP_SQLITE_SYNC=FULL makes every commit fsync the WAL and so survive power loss too, at the
+// so that window is about half a second of writes. SqliteOptions::synchronous "FULL" (hatpd
+// --sqlite-sync FULL) makes every commit fsync the WAL and so survive power loss too, at the
 // cost measured by server/tests/store_bench.cpp.
 //
 // Checkpoints. SQLite's automatic checkpoint runs inside the commit that takes the WAL past 1000
@@ -22,10 +22,11 @@
 // the WAL over. Should the checkpointer still fall behind (starved, or a
 // reader holding an old snapshot), a commit that leaves kWalLimitPages or more checkpoints
 // itself, as SQLite would, so the WAL stays bounded at any write rate. At close the writer runs
-// a TRUNCATE checkpoint. HATP_SQLITE_CHECKPOINT=commit restores SQLite's automatic checkpoint in
-// the commit (for comparisons). HATP_STORE_TRACE=FILE appends one line per write (time spent
+// a TRUNCATE checkpoint. SqliteOptions::checkpoint "commit" (hatpd --sqlite-checkpoint commit)
+// restores SQLite's automatic checkpoint in the commit (for comparisons). A trace file
+// (SqliteOptions::traceFile, hatpd --store-trace FILE) gets one line per write (time spent
 // waiting for the store, in the statement and commit, in a checkpoint run by that commit, WAL
-// pages after it) and per background checkpoint to FILE.
+// pages after it) and per background checkpoint.
 //
 // Concurrency. One writer connection, used under a mutex; every statement is prepared once and
 // reused. The checkpointer's connection is only used by its thread.
@@ -103,6 +104,16 @@ CREATE TABLE meta(
   value INTEGER NOT NULL
 );
 )sql",
+    // 2 -> 3: one snapshot per session (recovery replays only the journal after it).
+    R"sql(
+CREATE TABLE snapshots(
+  session_id TEXT PRIMARY KEY,
+  seq INTEGER NOT NULL,
+  state TEXT NOT NULL,
+  geometry BLOB NOT NULL,
+  created_ms INTEGER NOT NULL
+);
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -135,32 +146,39 @@ constexpr const char* kSql[] = {
     "SELECT value FROM meta WHERE key = ?1",
     "INSERT INTO meta(key, value) VALUES(?1, ?2) ON CONFLICT(key) DO UPDATE SET value = "
     "max(value, excluded.value)",
+    "SELECT seq, body, received_ms FROM updates WHERE session_id = ?1 AND seq > ?2 ORDER BY seq "
+    "LIMIT ?3",
+    "DELETE FROM updates WHERE session_id = ?1 AND seq IN (SELECT seq FROM updates WHERE "
+    "session_id = ?1 AND seq <= ?2 ORDER BY seq LIMIT ?3)",
+    "INSERT INTO snapshots(session_id, seq, state, geometry, created_ms) VALUES(?1, ?2, ?3, ?4, "
+    "?5) ON CONFLICT(session_id) DO UPDATE SET seq = excluded.seq, state = excluded.state, "
+    "geometry = excluded.geometry, created_ms = excluded.created_ms",
+    "SELECT seq, state, geometry, created_ms FROM snapshots WHERE session_id = ?1",
+    "DELETE FROM snapshots WHERE session_id = ?1",
+    "DELETE FROM plans WHERE id = ?1",
 };
 static_assert(std::size(kSql) == kStmtCount);
 
 }  // namespace
 
-std::string synchronousMode() {
-  const char* env = std::getenv("HATP_SQLITE_SYNC");
-  std::string mode = env && *env ? env : "NORMAL";
+std::string synchronousMode(const SqliteOptions& options) {
+  std::string mode = options.synchronous.empty() ? "NORMAL" : options.synchronous;
   std::transform(mode.begin(), mode.end(), mode.begin(),
                  [](unsigned char c) { return static_cast<char>(std::toupper(c)); });
   if (mode != "NORMAL" && mode != "FULL" && mode != "EXTRA")
-    throw StoreError("openSqliteStore: HATP_SQLITE_SYNC must be NORMAL, FULL or EXTRA, not '" +
-                     mode + "'");
+    throw StoreError("openSqliteStore: synchronous must be NORMAL, FULL or EXTRA, not '" +
+                     options.synchronous + "'");
   return mode;
 }
 
-CheckpointMode checkpointMode() {
-  const char* env = std::getenv("HATP_SQLITE_CHECKPOINT");
-  std::string mode = env ? env : "";
+CheckpointMode checkpointMode(const SqliteOptions& options) {
+  const std::string& mode = options.checkpoint;
   if (mode.empty() || mode == "background") return CheckpointMode::Background;
   if (mode == "commit") return CheckpointMode::Commit;
-  throw StoreError("openSqliteStore: HATP_SQLITE_CHECKPOINT must be background or commit, not '" +
-                   mode + "'");
+  throw StoreError("openSqliteStore: checkpoint must be background or commit, not '" + mode + "'");
 }
 
-SqliteStore::SqliteStore(const std::string& path) : path_(path) {
+SqliteStore::SqliteStore(const std::string& path, const SqliteOptions& options) : path_(path) {
   const char* op = "openSqliteStore";
   if (path.empty()) throw StoreError("openSqliteStore: empty database path");
   // SQLite creates the file but never its directory; say so plainly rather than "unable to open
@@ -170,13 +188,12 @@ SqliteStore::SqliteStore(const std::string& path) : path_(path) {
   if (!dir.empty() && !std::filesystem::is_directory(dir, ec))
     throw StoreError("openSqliteStore: directory '" + dir.string() + "' of database '" + path +
                      "' does not exist");
-  std::string sync = synchronousMode();
-  checkpointMode_ = checkpointMode();
-  if (const char* trace = std::getenv("HATP_STORE_TRACE"); trace && *trace) {
-    trace_ = std::fopen(trace, "a");
+  std::string sync = synchronousMode(options);
+  checkpointMode_ = checkpointMode(options);
+  if (!options.traceFile.empty()) {
+    trace_ = std::fopen(options.traceFile.c_str(), "a");
     if (!trace_)
-      throw StoreError(std::string("openSqliteStore: cannot open HATP_STORE_TRACE file '") + trace +
-                       "'");
+      throw StoreError("openSqliteStore: cannot open the trace file '" + options.traceFile + "'");
   }
 
   // NOMUTEX: the connection is only used under mu_. EXRESCODE: extended result codes.
@@ -440,8 +457,8 @@ void SqliteStore::migrate() {
 
 }  // namespace sqlite_store
 
-std::unique_ptr<Store> openSqliteStore(const std::string& path) {
-  return std::make_unique<sqlite_store::SqliteStore>(path);
+std::unique_ptr<Store> openSqliteStore(const std::string& path, const SqliteOptions& options) {
+  return std::make_unique<sqlite_store::SqliteStore>(path, options);
 }
 
 }  // namespace hatp::server

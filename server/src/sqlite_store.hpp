@@ -58,6 +58,12 @@ enum Stmt : int {
   kDeleteSessionPlans,
   kGetMeta,
   kPutMeta,
+  kListUpdatesPage,
+  kDeleteUpdates,
+  kPutSnapshot,
+  kGetSnapshot,
+  kDeleteSessionSnapshot,
+  kDeletePlan,
   kStmtCount
 };
 
@@ -82,7 +88,7 @@ enum class CheckpointMode { Background, Commit };
 
 class SqliteStore final : public Store {
  public:
-  explicit SqliteStore(const std::string& path);
+  SqliteStore(const std::string& path, const SqliteOptions& options);
   ~SqliteStore() override;
   SqliteStore(const SqliteStore&) = delete;
   SqliteStore& operator=(const SqliteStore&) = delete;
@@ -96,6 +102,12 @@ class SqliteStore final : public Store {
   bool appendUpdate(const StoredUpdate& u) override;
   std::vector<bool> appendUpdates(const std::vector<StoredUpdate>& us) override;
   std::vector<StoredUpdate> updates(const std::string& sessionId, int64_t afterSeq) override;
+  std::vector<StoredUpdate> updatesPage(const std::string& sessionId, int64_t afterSeq,
+                                        size_t limit) override;
+  size_t deleteUpdates(const std::string& sessionId, int64_t uptoSeq, size_t limit) override;
+  void putSnapshot(const StoredSnapshot& s) override;
+  std::optional<StoredSnapshot> snapshot(const std::string& sessionId) override;
+  size_t deletePlans(const std::vector<std::string>& ids) override;
   int64_t lastSeq(const std::string& sessionId) override;
   uint64_t idCeiling() override;
   void raiseIdCeiling(uint64_t ceiling) override;
@@ -146,11 +158,11 @@ class SqliteStore final : public Store {
   int ckBase_ = 0;        // of which the last checkpoint copied (0 once the WAL starts over)
   Clock::time_point ckDirtySince_;
 
-  std::FILE* trace_ = nullptr;  // HATP_STORE_TRACE
+  std::FILE* trace_ = nullptr;  // SqliteOptions::traceFile
   std::mutex traceMu_;
 };
 
-// Holds the store's lock for one write; with HATP_STORE_TRACE, writes its trace line.
+// Holds the store's lock for one write; with a trace file, writes its trace line.
 class Writing {
  public:
   Writing(SqliteStore& store, const char* op, std::string detail = {})
@@ -208,6 +220,10 @@ class Query {
     check(sqlite3_bind_int64(st_, i, v));
     return *this;
   }
+  Query& bindBlob(int i, const std::string& v) {
+    check(sqlite3_bind_blob64(st_, i, v.data(), v.size(), SQLITE_STATIC));
+    return *this;
+  }
   // True when a row is available, false when the statement is done.
   bool step() {
     int rc = sqlite3_step(st_);
@@ -225,6 +241,11 @@ class Query {
     return p ? std::string(p, static_cast<size_t>(n)) : std::string();
   }
   int64_t integer(int col) const { return sqlite3_column_int64(st_, col); }
+  std::string blob(int col) const {
+    auto* p = static_cast<const char*>(sqlite3_column_blob(st_, col));
+    int n = sqlite3_column_bytes(st_, col);
+    return p ? std::string(p, static_cast<size_t>(n)) : std::string();
+  }
   json jsonColumn(int col) const { return fromText(text(col), op_); }
 
  private:

@@ -34,3 +34,9 @@ set_tests_properties(server_hostile_input PROPERTIES TIMEOUT 300)
 add_test(NAME server_live_loop
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/live_loop_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_live_loop PROPERTIES TIMEOUT 300)
+
+# Session snapshots and retention (issue 16, defect 12): a restart from a snapshot and the
+# journal's tail rebuilds the same session; pruning and --archive.
+add_test(NAME server_snapshots
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/snapshot_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_snapshots PROPERTIES TIMEOUT 120)

@@ -1,5 +1,5 @@
 // Throughput of Store::appendUpdate with 1 KiB bodies, single-threaded: the SQLite store with
-// synchronous=NORMAL and FULL (through HATP_SQLITE_SYNC), the memory store for reference, and
+// synchronous=NORMAL and FULL (SqliteOptions::synchronous), the memory store for reference, and
 // raw SQLite inserts grouped N per transaction to size a group-commit design.
 //
 // Usage: store_bench [directory] [seconds per row]   (defaults: the temp directory, 2 s). The
@@ -140,12 +140,12 @@ int main(int argc, char** argv) {
     int n = 0;
     for (const char* sync : {"NORMAL", "FULL"}) {
       std::string path = dir + "/bench-" + std::to_string(n++) + ".db";
-      setenv("HATP_SQLITE_SYNC", sync, 1);
-      auto store = hatp::server::openSqliteStore(path);
+      hatp::server::SqliteOptions options;
+      options.synchronous = sync;
+      auto store = hatp::server::openSqliteStore(path, options);
       rows.push_back(measureStore(*store, "SqliteStore::appendUpdate", sync, seconds));
       std::fflush(stdout);
     }
-    unsetenv("HATP_SQLITE_SYNC");
     for (const char* sync : {"NORMAL", "FULL"}) {
       for (int batch : {1, 10, 100}) {
         std::string path = dir + "/bench-" + std::to_string(n++) + ".db";

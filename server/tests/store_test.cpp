@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <numeric>
 #include <ostream>
 #include <random>
 #include <string>
@@ -295,6 +296,84 @@ TEST_P(StoreTest, DeleteSessionCascades) {
   EXPECT_TRUE(store_->updates("ghost", 0).empty());
 }
 
+TEST_P(StoreTest, UpdatesPageReadsTheJournalInPieces) {
+  for (int64_t seq = 1; seq <= 25; ++seq) ASSERT_TRUE(store_->appendUpdate(update("s", seq)));
+  ASSERT_TRUE(store_->appendUpdate(update("other", 3)));
+  std::vector<int64_t> read;
+  int64_t after = 0;
+  size_t pages = 0;
+  for (;;) {
+    auto page = store_->updatesPage("s", after, 10);
+    if (page.empty()) break;
+    EXPECT_LE(page.size(), 10u);
+    ++pages;
+    for (const auto& u : page) {
+      EXPECT_TRUE(same(u, update("s", u.seq)));
+      read.push_back(u.seq);
+    }
+    after = page.back().seq;
+  }
+  EXPECT_EQ(pages, 3u);
+  std::vector<int64_t> expected(25);
+  std::iota(expected.begin(), expected.end(), 1);
+  EXPECT_EQ(read, expected);
+  EXPECT_EQ(seqs(store_->updatesPage("s", 20, 100)), (std::vector<int64_t>{21, 22, 23, 24, 25}));
+  EXPECT_TRUE(store_->updatesPage("nobody", 0, 10).empty());
+}
+
+TEST_P(StoreTest, SnapshotsReplaceAndKeepBinaryGeometry) {
+  EXPECT_FALSE(store_->snapshot("s").has_value());
+  std::string geometry = "oct\0tree\xff\x01"s;  // bytes, not text
+  store_->putSnapshot({"s", 10, {{"world", {{"n", 10}}}}, geometry, 100});
+  store_->putSnapshot({"t", 3, {{"world", {{"n", 3}}}}, "", 101});
+  auto a = store_->snapshot("s");
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->sessionId, "s");
+  EXPECT_EQ(a->seq, 10);
+  EXPECT_EQ(a->state, json({{"world", {{"n", 10}}}}));
+  EXPECT_EQ(a->geometry, geometry);
+  EXPECT_EQ(a->createdMs, 100);
+  // One snapshot per session: the newer replaces it.
+  store_->putSnapshot({"s", 20, {{"world", {{"n", 20}}}}, "", 200});
+  a = store_->snapshot("s");
+  ASSERT_TRUE(a.has_value());
+  EXPECT_EQ(a->seq, 20);
+  EXPECT_EQ(a->state["world"]["n"], 20);
+  EXPECT_TRUE(a->geometry.empty());
+  EXPECT_EQ(store_->snapshot("t")->seq, 3);
+  EXPECT_THROW(store_->putSnapshot({"s", 21, json::value_t::discarded, "", 1}), StoreError);
+  EXPECT_EQ(store_->snapshot("s")->seq, 20);
+}
+
+TEST_P(StoreTest, DeleteUpdatesRemovesTheOldestInRounds) {
+  for (int64_t seq = 1; seq <= 30; ++seq) ASSERT_TRUE(store_->appendUpdate(update("s", seq)));
+  for (int64_t seq = 1; seq <= 5; ++seq) ASSERT_TRUE(store_->appendUpdate(update("t", seq)));
+  EXPECT_EQ(store_->deleteUpdates("s", 20, 8), 8u);  // 1..8
+  EXPECT_EQ(seqs(store_->updates("s", 0)).front(), 9);
+  EXPECT_EQ(store_->deleteUpdates("s", 20, 8), 8u);  // 9..16
+  EXPECT_EQ(store_->deleteUpdates("s", 20, 8), 4u);  // 17..20: done
+  EXPECT_EQ(store_->deleteUpdates("s", 20, 8), 0u);
+  std::vector<int64_t> rest(10);
+  std::iota(rest.begin(), rest.end(), 21);
+  EXPECT_EQ(seqs(store_->updates("s", 0)), rest);
+  EXPECT_EQ(store_->lastSeq("s"), 30);
+  EXPECT_EQ(store_->updates("t", 0).size(), 5u);  // other sessions untouched
+  EXPECT_EQ(store_->deleteUpdates("nobody", 100, 10), 0u);
+}
+
+TEST_P(StoreTest, DeletePlansAndSessionCascadeToSnapshot) {
+  store_->putSession({"s", "d", {{"n", 1}}, 1});
+  for (const char* id : {"p1", "p2", "p3"}) store_->putPlan({id, "s", {{"status", "done"}}, 1});
+  EXPECT_EQ(store_->deletePlans({"p1", "p3", "missing"}), 2u);
+  ASSERT_EQ(store_->plans("s").size(), 1u);
+  EXPECT_EQ(store_->plans("s")[0].id, "p2");
+  EXPECT_EQ(store_->deletePlans({}), 0u);
+  store_->putSnapshot({"s", 4, {{"k", 1}}, "g", 5});
+  EXPECT_TRUE(store_->deleteSession("s"));
+  EXPECT_FALSE(store_->snapshot("s").has_value());
+  EXPECT_TRUE(store_->plans("s").empty());
+}
+
 TEST_P(StoreTest, PlansPutGetList) {
   EXPECT_FALSE(store_->plan("p1").has_value());
   StoredPlan p1{"p1", "s", {{"status", "queued"}}, 10};
@@ -549,7 +628,7 @@ TEST_F(SqliteStoreTest, DataSurvivesCloseAndReopen) {
 TEST_F(SqliteStoreTest, UsesWalModeAndSchemaVersion) {
   openSqliteStore(dbPath());
   EXPECT_EQ(rawQuery("PRAGMA journal_mode"), "wal");  // WAL mode is persistent
-  EXPECT_EQ(rawQuery("PRAGMA user_version"), "2");
+  EXPECT_EQ(rawQuery("PRAGMA user_version"), "3");
   EXPECT_EQ(rawQuery("PRAGMA application_id"), std::to_string(0x48415450));
 }
 
@@ -611,14 +690,14 @@ TEST_F(SqliteStoreTest, ForeignDatabaseIsRefused) {
 
 TEST_F(SqliteStoreTest, NewerSchemaVersionIsRefused) {
   { openSqliteStore(dbPath())->putDomain({"d", "n", "s", 1}); }
-  rawExec("PRAGMA user_version=3");
+  rawExec("PRAGMA user_version=4");
   try {
     openSqliteStore(dbPath());
     FAIL() << "expected StoreError";
   } catch (const StoreError& e) {
-    EXPECT_NE(std::string(e.what()).find("schema version 3"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("schema version 4"), std::string::npos) << e.what();
   }
-  rawExec("PRAGMA user_version=2");
+  rawExec("PRAGMA user_version=3");
   EXPECT_EQ(openSqliteStore(dbPath())->domains().size(), 1u);
 }
 
@@ -626,13 +705,33 @@ TEST_F(SqliteStoreTest, NewerSchemaVersionIsRefused) {
 TEST_F(SqliteStoreTest, SchemaOneIsMigrated) {
   { openSqliteStore(dbPath())->putDomain({"d7", "n", "s", 1}); }
   rawExec("DROP TABLE meta");
+  rawExec("DROP TABLE snapshots");
   rawExec("PRAGMA user_version=1");
   auto store = openSqliteStore(dbPath());
-  EXPECT_EQ(rawQuery("PRAGMA user_version"), "2");
+  EXPECT_EQ(rawQuery("PRAGMA user_version"), "3");
   EXPECT_EQ(store->domains().size(), 1u);
   EXPECT_EQ(store->idCeiling(), 0u);
   store->raiseIdCeiling(64);
   EXPECT_EQ(openSqliteStore(dbPath())->idCeiling(), 64u);
+}
+
+// A data directory of schema 2 (before snapshots) is migrated on open.
+TEST_F(SqliteStoreTest, SchemaTwoIsMigratedAndSnapshotsSurviveReopen) {
+  { openSqliteStore(dbPath())->appendUpdate(update("s", 1)); }
+  rawExec("DROP TABLE snapshots");
+  rawExec("PRAGMA user_version=2");
+  {
+    auto store = openSqliteStore(dbPath());
+    EXPECT_EQ(rawQuery("PRAGMA user_version"), "3");
+    EXPECT_FALSE(store->snapshot("s").has_value());
+    store->putSnapshot({"s", 1, {{"n", 1}}, "\x00\x01"s, 7});
+  }
+  auto store = openSqliteStore(dbPath());
+  auto snap = store->snapshot("s");
+  ASSERT_TRUE(snap.has_value());
+  EXPECT_EQ(snap->seq, 1);
+  EXPECT_EQ(snap->geometry, "\x00\x01"s);
+  EXPECT_EQ(store->updates("s", 0).size(), 1u);
 }
 
 TEST_F(SqliteStoreTest, ErrorsNameTheOperationAndTheSqliteMessage) {
@@ -722,15 +821,37 @@ TEST_F(SqliteStoreTest, CloseEmptiesTheWal) {
   EXPECT_EQ(other->lastSeq("s"), 200);
 }
 
-TEST_F(SqliteStoreTest, UnknownCheckpointModeIsRefused) {
-  setenv("HATP_SQLITE_CHECKPOINT", "sometimes", 1);
-  try {
-    openSqliteStore(dbPath());
-    ADD_FAILURE() << "no error";
-  } catch (const StoreError& e) {
-    EXPECT_NE(std::string(e.what()).find("HATP_SQLITE_CHECKPOINT"), std::string::npos) << e.what();
+TEST_F(SqliteStoreTest, UnknownOptionValuesAreRefused) {
+  SqliteOptions checkpoint;
+  checkpoint.checkpoint = "sometimes";
+  SqliteOptions sync;
+  sync.synchronous = "OFF";
+  for (const auto& [options, word] :
+       {std::pair(checkpoint, "sometimes"), std::pair(sync, "'OFF'")}) {
+    try {
+      openSqliteStore(dbPath(), options);
+      ADD_FAILURE() << "no error for " << word;
+    } catch (const StoreError& e) {
+      EXPECT_NE(std::string(e.what()).find(word), std::string::npos) << e.what();
+    }
   }
-  unsetenv("HATP_SQLITE_CHECKPOINT");
+  EXPECT_FALSE(std::filesystem::exists(dbPath()));
+}
+
+// The options replace the environment variables of earlier versions: the library reads none.
+TEST_F(SqliteStoreTest, OptionsSetSynchronousModeAndTrace) {
+  SqliteOptions options;
+  options.synchronous = "full";
+  options.traceFile = dir_.path() + "/trace.txt";
+  setenv("HATP_SQLITE_SYNC", "EXTRA", 1);  // ignored
+  {
+    auto store = openSqliteStore(dbPath(), options);
+    ASSERT_TRUE(store->appendUpdate(update("s", 1)));
+  }
+  unsetenv("HATP_SQLITE_SYNC");
+  std::ifstream in(options.traceFile);
+  std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(all.find("write appendUpdate"), std::string::npos) << all;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -832,6 +953,113 @@ TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
     stored = static_cast<int64_t>(us.size());
     // The store is healthy: it takes new updates and refuses old ones.
     EXPECT_FALSE(store->appendUpdate({"s", 1, crashBody(1), 1}));
+  }
+}
+
+// The same with snapshots and pruning: every 40 updates the child writes a snapshot (whose state
+// is a function of its seq) and deletes the journal up to 10 behind it, acknowledging only
+// appends. After the kill, the snapshot plus the journal after it must hold every acknowledged
+// update exactly once: the state a recovery would rebuild.
+[[noreturn]] void snapshottingChild(const std::string& path, int fd) {
+  int code = 0;
+  try {
+    auto store = openSqliteStore(path);
+    int64_t seq =
+        std::max(store->lastSeq("s"), store->snapshot("s") ? store->snapshot("s")->seq : 0);
+    for (;;) {
+      ++seq;
+      if (!store->appendUpdate({"s", seq, crashBody(seq), seq})) {
+        code = 4;
+        break;
+      }
+      std::string line = std::to_string(seq) + "\n";
+      if (write(fd, line.data(), line.size()) != static_cast<ssize_t>(line.size())) {
+        code = 5;
+        break;
+      }
+      if (seq % 40 == 0) {
+        store->putSnapshot(
+            {"s", seq, {{"sum", seq * (seq + 1) / 2}}, std::string(seq % 5000, 'g'), seq});
+        while (store->deleteUpdates("s", seq - 10, 7) > 0) {
+        }
+      }
+    }
+  } catch (...) {
+    code = 3;
+  }
+  _exit(code);
+}
+
+TEST_F(SqliteStoreTest, SnapshotAndJournalTailHoldEveryAcknowledgedUpdateAfterKill9) {
+  unsigned seed = std::random_device{}();
+  SCOPED_TRACE("seed " + std::to_string(seed));
+  std::mt19937 rng(seed);
+  int64_t known = 0;  // the last seq present after the previous round
+  for (int round = 0; round < 4; ++round) {
+    SCOPED_TRACE("round " + std::to_string(round));
+    int fds[2];
+    ASSERT_EQ(pipe(fds), 0);
+    pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      close(fds[0]);
+      snapshottingChild(dbPath(), fds[1]);
+    }
+    close(fds[1]);
+    const int killAfter = 150 + static_cast<int>(rng() % 300);
+    const int delayUs = static_cast<int>(rng() % 3000);
+    int64_t lastAcked = known;
+    std::string pending;
+    bool killed = false;
+    int acks = 0;
+    char buf[4096];
+    for (;;) {
+      ssize_t n = read(fds[0], buf, sizeof buf);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) break;
+      pending.append(buf, static_cast<size_t>(n));
+      size_t nl;
+      while ((nl = pending.find('\n')) != std::string::npos) {
+        int64_t seq = std::stoll(pending.substr(0, nl));
+        ASSERT_EQ(seq, lastAcked + 1);
+        lastAcked = seq;
+        ++acks;
+        pending.erase(0, nl + 1);
+      }
+      if (!killed && acks >= killAfter) {
+        usleep(static_cast<useconds_t>(delayUs));
+        kill(pid, SIGKILL);
+        killed = true;
+      }
+    }
+    close(fds[0]);
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "status " << status;
+
+    auto store = openSqliteStore(dbPath());
+    auto snap = store->snapshot("s");
+    ASSERT_TRUE(snap.has_value());
+    const int64_t S = snap->seq;
+    EXPECT_EQ(S % 40, 0);
+    EXPECT_EQ(snap->state["sum"], S * (S + 1) / 2);
+    EXPECT_EQ(snap->geometry, std::string(S % 5000, 'g'));
+    ASSERT_LE(S, lastAcked + 1);
+    // The journal after the snapshot: S+1, S+2, ... without a gap, up to the last acknowledged
+    // (or the one in flight).
+    int64_t expect = S;
+    for (const auto& u : store->updates("s", S)) {
+      ASSERT_EQ(u.seq, ++expect);
+      ASSERT_TRUE(u.body == crashBody(u.seq)) << "seq " << u.seq;
+    }
+    ASSERT_GE(expect, lastAcked);
+    ASSERT_LE(expect, lastAcked + 1);
+    // The retention never went past the snapshot: at most 10 kept behind it, and they are whole.
+    auto all = store->updates("s", 0);
+    ASSERT_FALSE(all.empty());
+    EXPECT_GE(all.front().seq, std::max<int64_t>(1, S - 50));  // the previous prune's bound
+    EXPECT_LE(all.front().seq, S + 1);
+    known = expect;
   }
 }
 

@@ -24,6 +24,17 @@ namespace hatp::server {
 
 enum class JobStatus : uint8_t;  // a plan job's status (server/src/service_state.hpp)
 
+// Snapshots of sessions and the retention of what they make redundant (docs/api.md,
+// "Durability"; hatpd's --snapshot-*, --journal-keep, --plan-keep, --plan-max-age-s, --archive).
+struct RetentionConfig {
+  uint64_t snapshotEveryUpdates = 1000;  // a snapshot after this many updates (0: not by count)
+  int64_t snapshotEveryMs = 60000;       // or this long after an update (0: not by time)
+  int64_t journalKeep = 10000;           // updates kept behind a session's snapshot (-1: all)
+  int64_t planKeep = 100;    // finished plan versions kept per session, newest first (-1: all)
+  int64_t planMaxAgeMs = 0;  // plan versions older than this are pruned too (0: no limit)
+  std::string archiveDir;    // pruned records appended here (JSON lines) first; empty: dropped
+};
+
 struct ServiceConfig {
   size_t workers = 2;             // plan worker threads
   size_t maxQueuedJobs = 64;      // beyond: 503 with Retry-After
@@ -33,6 +44,7 @@ struct ServiceConfig {
   int64_t maxWaitMs = 60000;    // long-poll cap
   size_t maxEventsKept = 1000;  // per session, for Last-Event-ID resume
   std::string authToken;        // empty: no authentication
+  RetentionConfig retention;
 };
 
 struct Request {
@@ -177,6 +189,24 @@ class Service {
   // replaced plans, and with `current` those of the current plan too.
   void assumeRunning(Session& s, State& world, const std::map<EntityId, State*>& beliefs,
                      bool current);
+  // Snapshots and retention (snapshot.cpp).
+  StoredSnapshot encodeSnapshot(Session& s);  // under the session's lock
+  bool snapshotRestorable(const Session& s) const;
+  // Under the session's lock, on a session fresh from buildSession whose plan records are
+  // loaded: its state as the snapshot says. Why not, or empty (then nothing is to be used).
+  std::string restoreSnapshot(Session& s, const StoredSnapshot& snap);
+  // A snapshot of the session if one is due (or, `force`, if anything changed since the last);
+  // then the retention behind it. True when one was written.
+  bool takeSnapshot(const std::shared_ptr<Session>& s, bool force);
+  void prunePlans(Session& s);
+  void pruneJournal(const std::string& sessionId, int64_t seq);
+  // At recovery: the session's journal after `afterSeq`, page by page; how many entries.
+  uint64_t replayJournal(Session& s, int64_t afterSeq);
+  void snapshotLoop();
+  void snapshotAll(bool force);
+  void stopSnapshots();
+  // Under the session's lock, after updates were journaled: counts them towards a snapshot.
+  void noteJournaled(Session& s, size_t updates);
   std::string newId(char prefix);
   std::shared_ptr<const Model> cachedModel(const std::string& key);
   void cacheModel(const std::string& key, std::shared_ptr<const Model> model);
@@ -200,6 +230,10 @@ class Service {
   bool stopping_ = false;
   std::vector<std::thread> workers_;
   std::chrono::steady_clock::time_point started_;
+  std::mutex snapshotMutex_;
+  std::condition_variable snapshotCv_;
+  bool snapshotWake_ = false, snapshotStop_ = false;
+  std::thread snapshotter_;
   std::mutex cacheMutex_;
   std::deque<std::pair<std::string, std::shared_ptr<const Model>>> modelCache_;  // stateless plans
 };
