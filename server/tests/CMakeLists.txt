@@ -40,3 +40,9 @@ set_tests_properties(server_live_loop PROPERTIES TIMEOUT 300)
 add_test(NAME server_snapshots
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/snapshot_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_snapshots PROPERTIES TIMEOUT 120)
+
+# Crash cycles (issue 16): writers post numbered updates, plan jobs and domains while hatpd is
+# killed with SIGKILL, 24 times, across snapshots; nothing acknowledged is lost or applied twice.
+add_test(NAME server_crash_cycles
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/crash_cycle_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_crash_cycles PROPERTIES TIMEOUT 180)
