@@ -34,3 +34,15 @@ set_tests_properties(server_hostile_input PROPERTIES TIMEOUT 300)
 add_test(NAME server_live_loop
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/live_loop_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_live_loop PROPERTIES TIMEOUT 300)
+
+# Session snapshots and retention (issue 16, defect 12): a restart from a snapshot and the
+# journal's tail rebuilds the same session; pruning and --archive.
+add_test(NAME server_snapshots
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/snapshot_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_snapshots PROPERTIES TIMEOUT 120)
+
+# Crash cycles (issue 16): writers post numbered updates, plan jobs and domains while hatpd is
+# killed with SIGKILL, 24 times, across snapshots; nothing acknowledged is lost or applied twice.
+add_test(NAME server_crash_cycles
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/crash_cycle_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_crash_cycles PROPERTIES TIMEOUT 180)
