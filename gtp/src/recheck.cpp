@@ -408,6 +408,7 @@ RecheckReport recheckPlan(GeometricWorld& world, const StoredPlan& plan,
   Restore restore(world);
   for (size_t k = o.from; k < plan.steps.size(); ++k) {
     const StoredSolution& s = plan.steps[k];
+    if (s.action < o.executed.size() && o.executed[s.action]) continue;
     bool named = false;
     for (int a : s.agents) named = named || contains(change.agents, a);
     for (int x : s.objects) named = named || contains(change.objects, x);

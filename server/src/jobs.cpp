@@ -186,13 +186,23 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
       gs = findIn(sessions_, job->sessionId);
     }
     if (gs && gs->geometry) {
-      geometrySearch = gs->geometry->trySearch(GeometryOptions::from(job->options), [this, job] {
-        {
-          std::lock_guard lock(queueMutex_);
-          queue_.push_front(job);
-        }
-        queueCv_.notify_one();
-      });
+      // A replan starts where the running actions will have brought the world, in its
+      // geometry as in its state (invalidation()).
+      std::vector<SessionGeometry::Running> running;
+      if (!job->replaces.empty()) {
+        std::lock_guard lock(gs->mutex);
+        running = runningActions(*gs, true);
+      }
+      geometrySearch = gs->geometry->trySearch(
+          GeometryOptions::from(job->options),
+          [this, job] {
+            {
+              std::lock_guard lock(queueMutex_);
+              queue_.push_front(job);
+            }
+            queueCv_.notify_one();
+          },
+          running);
       if (!geometrySearch) return;
     }
   }
@@ -233,7 +243,8 @@ void Service::runJob(const std::shared_ptr<Job>& job) {
       run.result.error = e.what();
       run.json = resultToJson(*job->model, run.result);
     }
-    geometrySearch.reset();  // the next job of the session may search
+    if (geometrySearch && run.result.plan) geometrySearch->keep(job->id, *run.result.plan);
+    geometrySearch.reset();  // the next job of the session may search (deferred changes land)
     SearchResult& r = run.result;
     json result;
     std::shared_ptr<const std::string> text;
@@ -305,8 +316,11 @@ void Service::finishJob(const std::shared_ptr<Job>& job, JobStatus status) {
         // A what-if plan ("adopt": false) is only an answer: the plan executed stays.
         const bool adopt = job->options.value("adopt", true);
         if (adopt && (!current || current->version < job->version)) {
-          refused =
-              replayPlan(*session, job->result["actions"], {}, beliefAware(job->options), true);
+          // Symbolically, and geometrically where the world changed while it was planned.
+          refused = replayPlan(*session, job->id, job->result["actions"], {},
+                               beliefAware(job->options), true);
+          if (refused.empty())
+            refused = geometricCheck(*session, job->id, job->result["actions"], {}, true, nullptr);
           if (refused.empty()) {
             session->currentPlan = job->id;
             session->goalText = job->goalText;

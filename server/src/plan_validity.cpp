@@ -17,10 +17,12 @@ namespace hatp::server {
 // action that does not apply fails, or empty. The semantics are the planner's: the world for
 // every plan; with `beliefAware`, the beliefs of the agents the observability block tracks, by
 // its rules (an untracked agent, a robot say, is modelled as seeing the world).
-std::string Service::replayPlan(Session& s, const json& actions, const std::vector<bool>& done,
-                                bool withBeliefs, bool candidate) {
+std::string Service::replayPlan(Session& s, const std::string& planId, const json& actions,
+                                const std::vector<bool>& done, bool withBeliefs, bool candidate) {
   const Model& m = *s.model;
   std::string why;
+  // canNavigate, canGive...: the plan's stored solutions, not true (issue 19).
+  if (s.geometry) s.geometry->useStoredAnswers(planId);
   State& world = *s.world;
   std::map<EntityId, State*> all, tracked;
   size_t worldMark = world.mark();
@@ -88,12 +90,70 @@ std::unique_ptr<Service::Invalidation> Service::planCheck(Session& s, const std:
     job = findIn(jobs_, s.currentPlan);
   }
   if (!job || !job->result.contains("actions")) return nullptr;
-  std::string why =
-      s.invalid ? reason
-                : replayPlan(s, job->result["actions"], s.done, beliefAware(s.planOptions), false);
+  std::string why = s.invalid ? reason
+                              : replayPlan(s, s.currentPlan, job->result["actions"], s.done,
+                                           beliefAware(s.planOptions), false);
   if (why.empty()) return nullptr;
   s.invalid = true;
   return invalidation(s, s.currentPlan, s.goalText, s.planOptions, why);
+}
+
+std::vector<SessionGeometry::Running> Service::runningActions(Session& s, bool current) {
+  std::vector<SessionGeometry::Running> out;
+  for (const auto& [planId, index] : s.running) {
+    if (!current && planId == s.currentPlan) continue;
+    std::shared_ptr<Job> job;
+    {
+      std::lock_guard lock(mutex_);
+      job = findIn(jobs_, planId);
+    }
+    if (!job || !job->finished() || !job->result.contains("actions")) continue;
+    const json& actions = job->result["actions"];
+    uint32_t id;
+    std::vector<Value> frame;
+    if (index >= actions.size() || !planActionFrame(*s.model, actions[index], id, frame)) continue;
+    const size_t params = s.model->actions[id].params.size();
+    out.push_back({s.model.get(), id, std::vector<Value>(frame.begin(), frame.begin() + params),
+                   actions[index]});
+  }
+  return out;
+}
+
+std::string Service::geometricCheck(Session& s, const std::string& planId, const json& actions,
+                                    const std::vector<bool>& done, bool candidate, json* report) {
+  if (!s.geometry) return "";
+  auto broken = s.geometry->recheck(planId, done, runningActions(s, candidate));
+  if (!broken) return "";
+  if (report) *report = broken->report;
+  std::string named = "action " + std::to_string(broken->action);
+  if (broken->action < actions.size()) {
+    const json& a = actions[broken->action];
+    std::string args;
+    for (const auto& x : a.value("args", json::array()))
+      args += (args.empty() ? "" : ", ") + (x.is_string() ? x.get<std::string>() : x.dump());
+    named += " (" + a.value("name", std::string("?")) + "(" + args + "))";
+  }
+  return named + " is no longer geometrically possible: " + broken->reason;
+}
+
+// After the updates of a group are journaled and applied to the geometry (their occupancy
+// updates are applied only then): the current plan's stored solutions where something changed.
+std::unique_ptr<Service::Invalidation> Service::geometricPlanCheck(Session& s) {
+  if (!s.geometry || s.currentPlan.empty() || s.replanPending || s.invalid) return nullptr;
+  std::shared_ptr<Job> job;
+  {
+    std::lock_guard l2(mutex_);
+    job = findIn(jobs_, s.currentPlan);
+  }
+  if (!job || !job->result.contains("actions")) return nullptr;
+  json report;
+  std::string why =
+      geometricCheck(s, s.currentPlan, job->result["actions"], s.done, false, &report);
+  if (why.empty()) return nullptr;
+  s.invalid = true;
+  auto inv = invalidation(s, s.currentPlan, s.goalText, s.planOptions, why);
+  inv->geometry = std::move(report);
+  return inv;
 }
 
 // What replan() needs: the plan given up, its goal and options, and the world to plan from.
@@ -136,8 +196,9 @@ void Service::publishStall(Session& s, const std::string& planId, const std::str
 }
 
 void Service::replan(const std::shared_ptr<Session>& s, std::unique_ptr<Invalidation> inv) {
-  s->events->publish("plan_invalidated",
-                     {{"plan", inv->planId}, {"version", inv->version}, {"reason", inv->why}});
+  json event = {{"plan", inv->planId}, {"version", inv->version}, {"reason", inv->why}};
+  if (!inv->geometry.is_null()) event["geometry"] = inv->geometry;  // the obstacle, its voxels
+  s->events->publish("plan_invalidated", event);
   auto notPending = [&] {
     std::lock_guard lock(s->mutex);
     s->replanPending = false;

@@ -123,6 +123,16 @@ void Service::handle(const Request& req, std::function<void(Response)> done) {
        nullptr,
        false,
        [](Service& s, RouteCall& c) { c.done(s.getDivergences(c.params[0])); }},
+      {"GET",
+       {"sessions", ":", "occupancy"},
+       nullptr,
+       false,
+       [](Service& s, RouteCall& c) {
+         auto it = c.request.query.find("keys");
+         const bool keys =
+             it != c.request.query.end() && (it->second == "true" || it->second == "1");
+         c.done(s.getOccupancy(c.params[0], keys));
+       }},
       {"POST",
        {"sessions", ":", "updates"},
        "update_request",

@@ -84,6 +84,7 @@ struct Service::Invalidation {
   int version = 0;
   std::unique_ptr<State> snapshot;  // the world to replan from
   uint64_t snapshotUpdates = 0;     // the session's updatesApplied when it was taken
+  json geometry;                    // a geometric invalidation: the re-check's report
 };
 
 // The entry of `m` named `id`, or null.

@@ -77,6 +77,8 @@ void Service::Session::Savepoint::commit() {
   for (auto& [agent, belief] : s_.beliefs) belief->commit();
   s_.runUndo_.clear();
   s_.sourceUndo_.clear();
+  // Occupancy updates are applied once journaled (the octree has no cheap undo).
+  if (s_.geometry) s_.geometry->commit();
 }
 
 void Service::Session::Savepoint::rollback() {

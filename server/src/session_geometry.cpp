@@ -12,7 +12,9 @@
 #include <optional>
 #include <stdexcept>
 
+#include "hatp/gtp/occupancy.hpp"
 #include "hatp/gtp/planner_adapter.hpp"
+#include "hatp/gtp/recheck.hpp"
 #include "hatp/gtp/scene.hpp"
 #include "hatp/gtp/world.hpp"
 
@@ -31,9 +33,17 @@ GeometryOptions GeometryOptions::from(const json& o) {
 
 namespace {
 
-// A scene change or an executed action, applied to the world in order.
+// A scene change, an executed action or an occupancy update, applied to the world in order.
 struct Op {
   bool executed = false;
+  // Occupancy update: held until the update is journaled (commit()).
+  enum class Occupancy : uint8_t { None, Cloud, Occupied, Free, Clear };
+  Occupancy occupancy = Occupancy::None;
+  bool held = false;
+  std::vector<float> xyz;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  double maxRange = -1;
+  Eigen::AlignedBox3d box;
   // Scene change.
   int agent = -1, object = -1;
   std::optional<gtp::Pose2> base;
@@ -58,6 +68,26 @@ bool movesWorld(const std::string& predicate) {
       return gtp::movesWorld(gtp::Predicate(p));
   return false;
 }
+
+// The geometric alternative the plan chose for an action (its attachment of a predicate
+// that moves the world), 0 when none.
+uint32_t alternativeOf(const json& planAction) {
+  uint32_t alternative = 0;
+  if (planAction.contains("attachments") && planAction["attachments"].is_array())
+    for (const auto& a : planAction["attachments"])
+      if (a.is_object() && movesWorld(a.value("predicate", "")))
+        alternative = a.value("alternative", 0u);
+  return alternative;
+}
+
+// A plan's stored geometric solutions, and what changed since they were last checked.
+struct Kept {
+  std::string planId;
+  gtp::StoredPlan plan;
+  gtp::ChangedRegion pending;
+  gtp::RecheckReport report;
+};
+constexpr size_t kPlansKept = 8;  // the current plan, its replacement, a few what-ifs
 
 // A scene file name: relative, without "..".
 void checkFileName(const json& scene, const json& name, const std::string& path) {
@@ -114,13 +144,44 @@ struct SessionGeometry::Core {
   size_t opsBase = 0;  // index of ops.front()
   size_t next = 0;     // first op not yet applied (absolute index)
   uint64_t changesApplied = 0;
+  uint64_t pointsInserted = 0;
+  size_t occupiedLeaves = 0;
   json state;
+  std::deque<Kept> kept;  // newest last
+
+  Kept* find(const std::string& planId) {
+    for (Kept& k : kept)
+      if (k.planId == planId) return &k;
+    return nullptr;
+  }
+  // Every kept plan is to be re-checked against `region`.
+  void changed(const gtp::ChangedRegion& region) {
+    if (region.empty()) return;
+    for (Kept& k : kept) k.pending.merge(region);
+  }
+  // The effects of actions under way (the world is ours: no search runs, or it is the search's
+  // own start). Failures are logged: the world then lacks that effect.
+  void applyRunning(const std::vector<SessionGeometry::Running>& running) {
+    for (const auto& r : running) {
+      if (!r.model) continue;
+      std::string why =
+          adapter->applyExecuted(*r.model, r.action, r.args, alternativeOf(r.planAction));
+      if (!why.empty())
+        spdlog::warn("geometry of running action {}: not assumed: {}",
+                     r.planAction.value("name", "?"), why);
+    }
+  }
 
   size_t end() const { return opsBase + ops.size(); }
   // Under `mutex`, no search running.
   void drain() {
     for (; next < end(); ++next) {
       Op& op = ops[next - opsBase];
+      if (op.held) break;  // not journaled yet
+      if (op.occupancy != Op::Occupancy::None) {
+        applyOccupancy(op);
+        continue;
+      }
       op.before = world->snapshot();
       op.applied = true;
       ++changesApplied;
@@ -139,12 +200,44 @@ struct SessionGeometry::Core {
         if (world->object(op.object).heldBy) world->detach(op.object);
         world->setObjectPose(op.object, *op.pose);
       }
+      if (!kept.empty()) changed(gtp::changedSince(*world, *op.before));
     }
     while (ops.size() > kOpsKept && opsBase < next) {
       ops.pop_front();
       ++opsBase;
     }
     refresh();
+  }
+  // An occupancy update: applied for good (the octree is not in snapshots, and a held op is
+  // only released once journaled, so it is never rolled back).
+  void applyOccupancy(Op& op) {
+    op.applied = true;
+    ++changesApplied;
+    gtp::OccupancyMap& map = world->occupancy();
+    try {
+      gtp::OccupancyChange change;
+      switch (op.occupancy) {
+        case Op::Occupancy::Cloud:
+          change = map.insertPointCloud(std::span<const float>(op.xyz), op.origin, op.maxRange);
+          pointsInserted += op.xyz.size() / 3;
+          break;
+        case Op::Occupancy::Occupied:
+        case Op::Occupancy::Free:
+          change = map.setBox(op.box, op.occupancy == Op::Occupancy::Occupied);
+          break;
+        case Op::Occupancy::Clear:
+          change = map.clearBox(op.box);
+          break;
+        case Op::Occupancy::None:
+          break;
+      }
+      changed(gtp::ChangedRegion::fromOccupancy(change));
+    } catch (const std::exception& e) {  // checked before: not expected
+      spdlog::error("occupancy update not applied: {}", e.what());
+    }
+    op.xyz = {};  // the points are in the map (and the journal) now
+    op.xyz.shrink_to_fit();
+    occupiedLeaves = map.occupiedCount();
   }
   void refresh() {
     json agents = json::object(), objects = json::object(), furniture = json::object();
@@ -166,11 +259,17 @@ struct SessionGeometry::Core {
       }
       objects[o.name] = j;
     }
+    const gtp::OccupancyMap& map = world->occupancy();
     state = {{"name", world->name()},
              {"agents", agents},
              {"objects", objects},
              {"furniture", furniture},
-             {"changes_applied", changesApplied}};
+             {"changes_applied", changesApplied},
+             {"occupancy",
+              {{"resolution", map.resolution()},
+               {"occupied", occupiedLeaves},
+               {"version", map.version()},
+               {"points_inserted", pointsInserted}}}};
   }
 };
 
@@ -213,6 +312,7 @@ SessionGeometry::SessionGeometry(const json& scene) : core_(std::make_shared<Cor
   // Geometric only on the thread of this session's search.
   const Core* core = core_.get();
   core_->adapter->setGate([core] { return tlsActive == core; });
+  core_->occupiedLeaves = core_->world->occupancy().occupiedCount();
   core_->refresh();
 }
 
@@ -237,7 +337,8 @@ void SessionGeometry::bind(const Model& model) {
 
 struct SessionGeometry::Search::State {
   std::shared_ptr<Core> core;
-  gtp::GeometricSnapshot start;
+  gtp::GeometricSnapshot start;    // the world as it was
+  gtp::GeometricSnapshot planned;  // ... with the running actions' effects: the plan's start
 };
 
 SessionGeometry::Search::Search(std::unique_ptr<State> state) : state_(std::move(state)) {}
@@ -265,8 +366,20 @@ PlanningExtension* SessionGeometry::Search::extension() {
   return state_->core->adapter.get();
 }
 
-std::unique_ptr<SessionGeometry::Search> SessionGeometry::trySearch(const GeometryOptions& o,
-                                                                    std::function<void()> resume) {
+void SessionGeometry::Search::keep(const std::string& planId, const Plan& plan) {
+  Core& c = *state_->core;
+  c.world->restore(state_->planned);  // the world the plan starts from
+  Kept k;
+  k.planId = planId;
+  k.plan = c.adapter->storedPlan(plan);
+  if (k.plan.steps.empty()) return;
+  std::lock_guard lock(c.mutex);
+  c.kept.push_back(std::move(k));
+  while (c.kept.size() > kPlansKept) c.kept.pop_front();
+}
+
+std::unique_ptr<SessionGeometry::Search> SessionGeometry::trySearch(
+    const GeometryOptions& o, std::function<void()> resume, const std::vector<Running>& running) {
   Core& c = *core_;
   {
     std::lock_guard lock(c.mutex);
@@ -280,6 +393,8 @@ std::unique_ptr<SessionGeometry::Search> SessionGeometry::trySearch(const Geomet
   auto st = std::make_unique<Search::State>();
   st->core = core_;
   st->start = c.world->snapshot();
+  c.applyRunning(running);
+  st->planned = c.world->snapshot();
   gtp::AdapterOptions& ao = c.adapter->options();
   ao.strategy = o.strategy == 1 ? 1 : 2;
   ao.alternatives = std::max<uint32_t>(1, o.alternatives);
@@ -352,8 +467,9 @@ json SessionGeometry::applyScene(const json& changes) {
   }
   std::lock_guard lock(c.mutex);
   for (Op& op : parsed) c.ops.push_back(std::move(op));
-  if (c.searching) return {{"deferred", parsed.size()}};
-  c.drain();
+  if (!c.searching) c.drain();
+  // Behind a running search, or an occupancy update of the same group not journaled yet.
+  if (c.next < c.end()) return {{"deferred", parsed.size()}};
   return {{"applied", parsed.size()}};
 }
 
@@ -366,16 +482,13 @@ json SessionGeometry::applyExecuted(const Model& model, uint32_t action,
   op.action = action;
   op.args = args;
   op.name = planAction.value("name", "?");
-  if (planAction.contains("attachments") && planAction["attachments"].is_array())
-    for (const auto& a : planAction["attachments"])
-      if (a.is_object() && movesWorld(a.value("predicate", "")))
-        op.alternative = a.value("alternative", 0u);
+  op.alternative = alternativeOf(planAction);
   std::lock_guard lock(c.mutex);
-  if (c.searching) {
+  if (!c.searching) c.drain();
+  if (c.searching || c.next < c.end()) {  // behind a search or a held occupancy update
     c.ops.push_back(std::move(op));
     return {{"deferred", true}};
   }
-  c.drain();
   c.ops.push_back(std::move(op));
   // Applied now (drain's loop, with the answer kept).
   Op& mine = c.ops.back();
@@ -389,6 +502,176 @@ json SessionGeometry::applyExecuted(const Model& model, uint32_t action,
   if (!why.empty()) return {{"applied", false}, {"reason", why}};
   if (c.adapter->stats().applied == before) return nullptr;
   return {{"applied", true}};
+}
+
+namespace {
+
+// [x, y, z] at `path` (the schema checked the shape; the values are checked here).
+Eigen::Vector3d vec3(const json& v, const std::string& path) {
+  if (!v.is_array() || v.size() != 3) throw gtp::SceneError(path, "expected [x, y, z]");
+  Eigen::Vector3d out;
+  for (int a = 0; a < 3; ++a) {
+    if (!v[a].is_number())
+      throw gtp::SceneError(path + "/" + std::to_string(a), "expected a number");
+    out[a] = v[a].get<double>();
+  }
+  return out;
+}
+
+const json& member(const json& item, const char* key, const std::string& at) {
+  if (!item.contains(key)) throw gtp::SceneError(at, std::string("missing '") + key + "'");
+  return item[key];
+}
+
+// OccupancyInputError's field ("points[17].y", "points.origin", "box.max") as a JSON path
+// under the item at `at`, and the message with the point's index.
+gtp::SceneError inputError(const gtp::OccupancyInputError& e, const std::string& at) {
+  const std::string& f = e.field();
+  std::string message = e.what();
+  if (f == "points.origin") return gtp::SceneError(at + "/origin", message);
+  if (f.rfind("box.", 0) == 0) return gtp::SceneError(at + "/" + f.substr(4), message.substr(4));
+  return gtp::SceneError(at + "/points", message);
+}
+
+}  // namespace
+
+json SessionGeometry::applyOccupancy(const json& items) {
+  Core& c = *core_;
+  if (!items.is_array()) throw gtp::SceneError("", "expected an array");
+  const Eigen::AlignedBox3d limits = c.world->occupancyLimits();
+  std::vector<Op> parsed;
+  size_t points = 0, boxes = 0;
+  for (size_t i = 0; i < items.size(); ++i) {
+    const json& item = items[i];
+    const std::string at = "/" + std::to_string(i);
+    if (!item.is_object()) throw gtp::SceneError(at, "expected an object");
+    const json& type = member(item, "type", at);
+    const std::string t = type.is_string() ? type.get<std::string>() : "";
+    Op op;
+    op.held = true;
+    try {
+      if (t == "cloud") {
+        for (auto it = item.begin(); it != item.end(); ++it)
+          if (it.key() != "type" && it.key() != "origin" && it.key() != "points" &&
+              it.key() != "max_range")
+            throw gtp::SceneError(at + "/" + it.key(),
+                                  "unknown property of a cloud (expected origin, points, "
+                                  "max_range)");
+        op.occupancy = Op::Occupancy::Cloud;
+        const json& text = member(item, "points", at);
+        if (!text.is_string())
+          throw gtp::SceneError(at + "/points",
+                                "expected base64 of little-endian float32 x, y, z per point");
+        op.xyz = gtp::decodePointsBase64(text.get_ref<const std::string&>(), "points");
+        op.origin = vec3(member(item, "origin", at), at + "/origin");
+        if (item.contains("max_range")) {
+          const json& r = item["max_range"];
+          if (!r.is_number() || !(r.get<double>() > 0))
+            throw gtp::SceneError(at + "/max_range", "expected a positive number of metres");
+          op.maxRange = r.get<double>();
+        }
+        gtp::OccupancyMap::validatePointCloud(op.xyz, op.origin, limits, "points");
+        points += op.xyz.size() / 3;
+      } else if (t == "occupied" || t == "free" || t == "clear") {
+        for (auto it = item.begin(); it != item.end(); ++it)
+          if (it.key() != "type" && it.key() != "min" && it.key() != "max")
+            throw gtp::SceneError(at + "/" + it.key(),
+                                  "unknown property of a box (expected min, max)");
+        op.occupancy = t == "occupied" ? Op::Occupancy::Occupied
+                       : t == "free"   ? Op::Occupancy::Free
+                                       : Op::Occupancy::Clear;
+        op.box = Eigen::AlignedBox3d(vec3(member(item, "min", at), at + "/min"),
+                                     vec3(member(item, "max", at), at + "/max"));
+        gtp::OccupancyMap::validateBox(op.box, limits, "box");
+        ++boxes;
+      } else {
+        throw gtp::SceneError(at + "/type", "expected cloud, occupied, free or clear");
+      }
+    } catch (const gtp::OccupancyInputError& e) {
+      throw inputError(e, at);
+    }
+    parsed.push_back(std::move(op));
+  }
+  std::lock_guard lock(c.mutex);
+  for (Op& op : parsed) c.ops.push_back(std::move(op));
+  return {{"points", points}, {"boxes", boxes}};
+}
+
+void SessionGeometry::commit() {
+  Core& c = *core_;
+  std::lock_guard lock(c.mutex);
+  bool released = false;
+  for (Op& op : c.ops) {
+    released = released || op.held;
+    op.held = false;
+  }
+  if (released && !c.searching) c.drain();
+}
+
+// Reading the octree while a search runs is safe: searches only read it (updates wait for
+// them under `mutex`).
+std::string SessionGeometry::occupancySnapshot() {
+  Core& c = *core_;
+  std::lock_guard lock(c.mutex);
+  return c.world->occupancy().serialize(gtp::OccupancyMap::Format::Full);
+}
+
+void SessionGeometry::restoreOccupancy(const std::string& bytes) {
+  Core& c = *core_;
+  std::unique_lock lock(c.mutex);
+  c.idle.wait(lock, [&] { return !c.searching; });
+  c.world->occupancy().assign(bytes);
+  c.occupiedLeaves = c.world->occupancy().occupiedCount();
+  c.adapter->clearCache();
+  c.refresh();
+}
+
+json SessionGeometry::occupancyJson(bool keys) {
+  Core& c = *core_;
+  std::lock_guard lock(c.mutex);
+  const gtp::OccupancyMap& map = c.world->occupancy();
+  json voxels = json::array();
+  for (const auto& v : map.occupiedVoxels())
+    voxels.push_back({v.center.x(), v.center.y(), v.center.z(), v.size});
+  json out = {{"resolution", map.resolution()},      {"version", map.version()},
+              {"occupied", voxels.size()},           {"points_inserted", c.pointsInserted},
+              {"pending_changes", c.end() - c.next}, {"voxels", std::move(voxels)}};
+  if (keys) {
+    json k = json::array();
+    for (const auto& key : map.occupiedKeys()) k.push_back({key[0], key[1], key[2]});
+    out["keys"] = std::move(k);
+  }
+  return out;
+}
+
+std::optional<SessionGeometry::Broken> SessionGeometry::recheck(
+    const std::string& planId, const std::vector<bool>& done, const std::vector<Running>& running) {
+  Core& c = *core_;
+  std::lock_guard lock(c.mutex);
+  if (c.searching) return std::nullopt;  // its changes stay pending
+  c.drain();
+  Kept* k = c.find(planId);
+  if (!k || k->pending.empty()) return std::nullopt;
+  const gtp::GeometricSnapshot now = c.world->snapshot();
+  c.applyRunning(running);
+  gtp::RecheckOptions options;
+  options.executed = done;
+  k->report = gtp::recheckPlan(*c.world, k->plan, k->pending, options);
+  c.world->restore(now);
+  k->pending = {};
+  c.adapter->setStoredAnswers(k->plan, &k->report);
+  if (k->report.ok()) return std::nullopt;
+  const gtp::StepVerdict& v = k->report.broken.front();
+  return Broken{v.action, v.reason, k->report.toJson(k->plan)};
+}
+
+void SessionGeometry::useStoredAnswers(const std::string& planId) {
+  Core& c = *core_;
+  std::lock_guard lock(c.mutex);
+  if (Kept* k = c.find(planId))
+    c.adapter->setStoredAnswers(k->plan, k->report.checked.empty() ? nullptr : &k->report);
+  else
+    c.adapter->clearStoredAnswers();
 }
 
 size_t SessionGeometry::mark() {

@@ -172,8 +172,20 @@ std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool 
       }
     }
   }
+  // Occupancy updates last: checked whole here, applied to the octree when the update is
+  // journaled (Savepoint::commit), so nothing before them needs undoing in the map.
+  json occupancyInfo = nullptr;
+  if (body.contains("occupancy")) {
+    if (!s.geometry) return fail("/occupancy", "a session created with a scene");
+    try {
+      occupancyInfo = s.geometry->applyOccupancy(body["occupancy"]);
+    } catch (const gtp::SceneError& e) {
+      return fail("/occupancy" + e.path(), e.message());
+    }
+  }
   if (summary) *summary = {{"changes", changes}, {"action_status", statusInfo}};
   if (summary && !sceneInfo.is_null()) (*summary)["scene"] = sceneInfo;
+  if (summary && !occupancyInfo.is_null()) (*summary)["occupancy"] = occupancyInfo;
   s.updateApplied();
   return std::nullopt;
 }
@@ -281,6 +293,13 @@ std::vector<Response> Service::applyUpdates(const std::string& id, std::span<con
       }
     }
     group.commit();
+    // The geometry has the group's occupancy updates now: the plan's stored solutions where
+    // the scene or the map changed (one re-check for the group).
+    if (!applied.empty())
+      if (auto inv = geometricPlanCheck(*s)) {
+        Applied& last = applied.back();
+        if (!last.invalidation) last.invalidation = std::move(inv);
+      }
   }
   for (Applied& a : applied) {
     json event = {{"seq", a.seq}};

@@ -173,6 +173,19 @@ Response Service::getSession(const std::string& id) {
              {"stalled", s->stalled.empty() ? json(nullptr) : json(s->stalled)}});
 }
 
+// The session's occupied voxels (GET /v1/sessions/{id}/occupancy[?keys=true]).
+Response Service::getOccupancy(const std::string& id, bool keys) {
+  std::shared_ptr<Session> s;
+  {
+    std::lock_guard lock(mutex_);
+    s = findIn(sessions_, id);
+  }
+  if (!s) return errorResponse(404, "not_found", "no session " + id);
+  if (!s->geometry)
+    return errorResponse(404, "not_found", "session " + id + " has no scene (no occupancy map)");
+  return ok(s->geometry->occupancyJson(keys));
+}
+
 Response Service::deleteSession(const std::string& id) {
   std::shared_ptr<Session> s;
   {

@@ -1,5 +1,7 @@
-add_executable(server_tests store_test.cpp json_body_test.cpp event_log_test.cpp)
-target_link_libraries(server_tests PRIVATE hatp_server SQLite::SQLite3 GTest::gtest_main)
+add_executable(server_tests store_test.cpp json_body_test.cpp event_log_test.cpp
+                            session_geometry_test.cpp)
+target_link_libraries(server_tests PRIVATE hatp_server hatp_gtp SQLite::SQLite3 GTest::gtest_main)
+target_compile_definitions(server_tests PRIVATE HATP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60)
 
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
@@ -10,6 +12,10 @@ set_tests_properties(server_integration PROPERTIES TIMEOUT 300)
 add_test(NAME server_geometry
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/geometry_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_geometry PROPERTIES TIMEOUT 300)
+# Occupancy updates (issue 19): clouds, boxes, errors naming the field, kill -9 between clouds.
+add_test(NAME server_occupancy
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/occupancy_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_occupancy PROPERTIES TIMEOUT 300)
 add_test(NAME server_hddl_route
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/hddl_route_test.py
                  $<TARGET_FILE:hatpd> $<TARGET_FILE:hatp>)

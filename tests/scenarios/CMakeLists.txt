@@ -1,7 +1,7 @@
 # Multi-agent human-robot scenario tests (issue 18): each file tells one story against a real
 # hatpd with SQLite and simulated agents over Cyclone DDS (story.py). One DDS domain id each.
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
-set(HATP_SCENARIOS sally_anne:210 kitchen:211 cleantable:212 event_stream:213)
+set(HATP_SCENARIOS sally_anne:210 kitchen:211 cleantable:212 event_stream:213 geonav:214 library:215)
 foreach(entry ${HATP_SCENARIOS})
   string(REPLACE ":" ";" parts ${entry})
   list(GET parts 0 name)

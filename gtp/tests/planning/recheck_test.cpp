@@ -132,6 +132,13 @@ TEST(RecheckPlan, SomethingWhereTheBookIsHandedOverBreaksTheGiveAndAnotherIsChos
   EXPECT_EQ(report.broken[0].obstacles.at(0).body, "occupancy map");
   EXPECT_NE(report.broken[0].reason.find("canGive(PR2, book1, H1): "), std::string::npos);
   EXPECT_FALSE(report.broken[0].obstacles[0].voxels.empty());
+  // The same by the executed set (a team plan is executed in partial order): steps of
+  // executed actions are skipped and their changes not replayed, whatever `from` says.
+  RecheckReport byDone = recheckPlan(*g.world, stored, ChangedRegion::fromOccupancy(c),
+                                     RecheckOptions{.executed = {true, true, true}});
+  EXPECT_EQ(byDone.checked, std::vector<size_t>{3});
+  ASSERT_EQ(byDone.broken.size(), 1u);
+  EXPECT_EQ(byDone.broken[0].reason, report.broken[0].reason);
 
   // Planning again from there chooses another hand-over, clear of the obstacle.
   ModelInput in;

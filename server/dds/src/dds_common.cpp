@@ -5,6 +5,7 @@
 #include <netinet/in.h>
 #include <sys/socket.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstdlib>
@@ -345,6 +346,159 @@ const char* opKey(hatp_dds_ChangeOp op) {
   }
 }
 
+// The wire form of the HTTP field `occupancy`'s points: base64 of little-endian float32.
+constexpr char kBase64Digits[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+
+std::string floatsToBase64(const float* xyz, size_t n) {
+  std::string bytes(n * 4, '\0');
+  for (size_t i = 0; i < n; ++i) {
+    uint32_t u;
+    std::memcpy(&u, &xyz[i], 4);
+    for (int b = 0; b < 4; ++b) bytes[4 * i + b] = char((u >> (8 * b)) & 0xFF);
+  }
+  std::string out;
+  out.reserve((bytes.size() + 2) / 3 * 4);
+  for (size_t i = 0; i < bytes.size(); i += 3) {
+    const size_t left = bytes.size() - i;
+    uint32_t group = uint32_t(uint8_t(bytes[i])) << 16;
+    if (left > 1) group |= uint32_t(uint8_t(bytes[i + 1])) << 8;
+    if (left > 2) group |= uint32_t(uint8_t(bytes[i + 2]));
+    out += kBase64Digits[(group >> 18) & 63];
+    out += kBase64Digits[(group >> 12) & 63];
+    out += left > 1 ? kBase64Digits[(group >> 6) & 63] : '=';
+    out += left > 2 ? kBase64Digits[group & 63] : '=';
+  }
+  return out;
+}
+
+std::vector<float> base64ToFloats(const std::string& text, const std::string& path) {
+  std::vector<uint8_t> bytes;
+  uint32_t acc = 0;
+  int bits = 0;
+  for (char ch : text) {
+    if (ch == '=') break;
+    const char* at = std::strchr(kBase64Digits, ch);
+    if (!ch || !at) throw std::invalid_argument(path + ": not base64");
+    acc = (acc << 6) | uint32_t(at - kBase64Digits);
+    bits += 6;
+    if (bits >= 8) {
+      bits -= 8;
+      bytes.push_back(uint8_t((acc >> bits) & 0xFF));
+    }
+  }
+  if (bytes.size() % 12 != 0)
+    throw std::invalid_argument(path + ": " + std::to_string(bytes.size()) +
+                                " bytes, expected 12 (float32 x, y, z) per point");
+  std::vector<float> out(bytes.size() / 4);
+  for (size_t i = 0; i < out.size(); ++i) {
+    uint32_t u = 0;
+    for (int b = 0; b < 4; ++b) u |= uint32_t(bytes[4 * i + b]) << (8 * b);
+    std::memcpy(&out[i], &u, 4);
+  }
+  return out;
+}
+
+void vec3At(const json& item, const char* key, const std::string& path, double* out) {
+  if (!item.contains(key)) {
+    out[0] = out[1] = out[2] = 0;
+    return;
+  }
+  const json& v = item[key];
+  if (!v.is_array() || v.size() != 3)
+    throw std::invalid_argument(path + "/" + key + ": must be [x, y, z]");
+  for (int a = 0; a < 3; ++a) {
+    if (!v[a].is_number())
+      throw std::invalid_argument(path + "/" + key + "/" + std::to_string(a) +
+                                  ": must be a number");
+    out[a] = v[a].get<double>();
+  }
+}
+
+const char* occupancyKindName(hatp_dds_OccupancyKind k) {
+  switch (k) {
+    case hatp_dds_OCCUPANCY_CLOUD:
+      return "cloud";
+    case hatp_dds_OCCUPANCY_OCCUPIED:
+      return "occupied";
+    case hatp_dds_OCCUPANCY_FREE:
+      return "free";
+    case hatp_dds_OCCUPANCY_CLEAR:
+      return "clear";
+  }
+  return "";
+}
+
+// The JSON form's `occupancy` items (as the HTTP field; points as base64 or as an array of
+// numbers) into the sample.
+void occupancyToSample(SampleArena& arena, const json& items, hatp_dds_WorldUpdate& s) {
+  if (!items.is_array()) throw std::invalid_argument("/occupancy: must be an array");
+  auto* out = arena.buffer<hatp_dds_OccupancyItem>(items.size());
+  for (size_t i = 0; i < items.size(); ++i) {
+    const json& item = items[i];
+    const std::string path = "/occupancy/" + std::to_string(i);
+    if (!item.is_object()) throw std::invalid_argument(path + ": must be an object");
+    hatp_dds_OccupancyItem& o = out[i];
+    o = hatp_dds_OccupancyItem{};
+    const std::string type = stringAt(item, "type", path, true);
+    bool known = false;
+    for (auto k : {hatp_dds_OCCUPANCY_CLOUD, hatp_dds_OCCUPANCY_OCCUPIED, hatp_dds_OCCUPANCY_FREE,
+                   hatp_dds_OCCUPANCY_CLEAR})
+      if (type == occupancyKindName(k)) o.kind = k, known = true;
+    if (!known) throw std::invalid_argument(path + "/type: cloud, occupied, free or clear");
+    vec3At(item, "origin", path, o.origin);
+    vec3At(item, "min", path, o.min);
+    vec3At(item, "max", path, o.max);
+    if (item.contains("max_range")) {
+      if (!item["max_range"].is_number())
+        throw std::invalid_argument(path + "/max_range: must be a number");
+      o.max_range = item["max_range"].get<double>();
+    }
+    std::vector<float> xyz;
+    if (item.contains("points")) {
+      const json& p = item["points"];
+      if (p.is_string()) {
+        xyz = base64ToFloats(p.get<std::string>(), path + "/points");
+      } else if (p.is_array()) {
+        for (size_t k = 0; k < p.size(); ++k) {
+          if (!p[k].is_number())
+            throw std::invalid_argument(path + "/points/" + std::to_string(k) +
+                                        ": must be a number");
+          xyz.push_back(p[k].get<float>());
+        }
+      } else {
+        throw std::invalid_argument(path + "/points: base64 float32 x, y, z, or numbers");
+      }
+    }
+    float* buf = arena.buffer<float>(xyz.size());
+    std::copy(xyz.begin(), xyz.end(), buf);
+    o.points._buffer = buf;
+    o.points._length = o.points._maximum = static_cast<uint32_t>(xyz.size());
+  }
+  s.occupancy._buffer = out;
+  s.occupancy._length = s.occupancy._maximum = static_cast<uint32_t>(items.size());
+}
+
+// The sample's occupancy items in the update_request form. The values are checked by the
+// service (its JSON paths are the same).
+json occupancyToRequest(const hatp_dds_WorldUpdate& s) {
+  json items = json::array();
+  auto vec = [](const double* v) { return json::array({v[0], v[1], v[2]}); };
+  for (uint32_t i = 0; i < s.occupancy._length; ++i) {
+    const hatp_dds_OccupancyItem& o = s.occupancy._buffer[i];
+    json item = {{"type", occupancyKindName(o.kind)}};
+    if (o.kind == hatp_dds_OCCUPANCY_CLOUD) {
+      item["origin"] = vec(o.origin);
+      item["points"] = floatsToBase64(o.points._buffer, o.points._length);
+      if (o.max_range > 0) item["max_range"] = o.max_range;
+    } else {
+      item["min"] = vec(o.min);
+      item["max"] = vec(o.max);
+    }
+    items.push_back(std::move(item));
+  }
+  return items;
+}
+
 }  // namespace
 
 void writeWorldUpdate(dds_entity_t writer, const json& u) {
@@ -403,6 +557,7 @@ void writeWorldUpdate(dds_entity_t writer, const json& u) {
   }
   s.observations._buffer = os;
   s.observations._length = s.observations._maximum = static_cast<uint32_t>(observations.size());
+  if (u.contains("occupancy")) occupancyToSample(arena, u["occupancy"], s);
   check(dds_write(writer, &s), "dds_write WorldUpdate");
 }
 
@@ -452,6 +607,8 @@ bool worldUpdateToRequest(const hatp_dds_WorldUpdate& s, json& body, std::string
     }
     body["observations"] = observations;
   }
+  // An unknown kind becomes "type": "", which the update_request schema refuses.
+  if (s.occupancy._length) body["occupancy"] = occupancyToRequest(s);
   return true;
 }
 
@@ -466,6 +623,15 @@ json worldUpdateToJson(const hatp_dds_WorldUpdate& s) {
   if (worldUpdateToRequest(s, body, error)) {
     out["changes"] = body.value("changes", json::array());
     out["observations"] = body.value("observations", json::array());
+    // Watchers see the items' kinds and sizes, not megabytes of base64.
+    if (body.contains("occupancy")) {
+      json summary = json::array();
+      for (uint32_t i = 0; i < s.occupancy._length; ++i) {
+        const hatp_dds_OccupancyItem& o = s.occupancy._buffer[i];
+        summary.push_back({{"type", occupancyKindName(o.kind)}, {"points", o.points._length / 3}});
+      }
+      out["occupancy"] = summary;
+    }
   } else {
     out["error"] = error;
   }

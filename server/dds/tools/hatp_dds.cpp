@@ -335,7 +335,8 @@ int main(int argc, char** argv) {
   update->add_option("--remove", removes, "ENTITY.ATTRIBUTE=ELEMENT (sets)");
   update->add_option("--observe", observe, "AGENT:ENTITY.ATTRIBUTE=VALUE (a belief)");
   update->add_option("--json", jsonBody,
-                     "the update as JSON: {\"changes\": [...], \"observations\": [...]}");
+                     "the update as JSON: {\"changes\": [...], \"observations\": [...], "
+                     "\"occupancy\": [...]} (big clouds: use publish, one JSON line on stdin)");
 
   auto* status = app.add_subcommand("status", "publish an ActionStatus");
   std::string plan, state, reason, agentName;

@@ -98,7 +98,11 @@ struct RecheckReport {
 };
 
 struct RecheckOptions {
-  size_t from = 0;               // the first step not executed yet
+  size_t from = 0;  // the first step not executed yet
+  // By plan action index: actions already executed (a team's plan is executed in partial
+  // order, so not always a prefix): their steps are skipped and their changes not replayed
+  // (the world has them).
+  std::vector<bool> executed;
   bool all = false;              // re-check every step whatever the change (replay, restart)
   bool stopAtFirst = false;      // stop at the first broken step
   double pathResolution = 0.02;  // m along base paths

@@ -18,6 +18,7 @@
 #include "hatp/model.hpp"
 #include "hatp/search.hpp"
 #include "hatp/server/event_log.hpp"
+#include "hatp/server/session_geometry.hpp"
 #include "hatp/server/store.hpp"
 
 namespace hatp::server {
@@ -122,6 +123,7 @@ class Service {
   Response deleteSession(const std::string& id);
   Response getBeliefs(const std::string& id, const std::string& agent);
   Response getDivergences(const std::string& id);
+  Response getOccupancy(const std::string& id, bool keys);
   Response postUpdate(const std::string& id, const nlohmann::json& body);
   void postPlan(const std::string& sessionId, const nlohmann::json& body,
                 std::function<void(Response)> done);
@@ -161,8 +163,22 @@ class Service {
   struct Invalidation;
   // Under the session's lock: why `actions` (those not `done`) do not apply to the session's
   // world now (and, `withBeliefs`, to the tracked agents' beliefs), or empty.
-  std::string replayPlan(Session& s, const nlohmann::json& actions, const std::vector<bool>& done,
-                         bool withBeliefs, bool candidate);
+  // The geometric predicates answer from the stored solutions of plan `planId` (when it has
+  // them: SessionGeometry::useStoredAnswers).
+  std::string replayPlan(Session& s, const std::string& planId, const nlohmann::json& actions,
+                         const std::vector<bool>& done, bool withBeliefs, bool candidate);
+  // Under the session's lock, after updates were applied to its geometry: the stored geometric
+  // solutions of plan `planId` (the current one, or with `candidate` one about to replace it)
+  // re-checked where the scene or the occupancy changed; why the first broken one breaks the
+  // plan ("action 1 (Navigate(R1, WA, L3)): canNavigate(R1, WA, L3): base path at ... in
+  // collision with occupancy map ..."), or empty; `report` gets the re-check's JSON.
+  std::string geometricCheck(Session& s, const std::string& planId, const nlohmann::json& actions,
+                             const std::vector<bool>& done, bool candidate, nlohmann::json* report);
+  // The current plan checked geometrically (geometricCheck) and marked invalid if broken.
+  std::unique_ptr<Invalidation> geometricPlanCheck(Session& s);
+  // The running actions (those of replaced plans, and with `current` those of the current
+  // plan too) as the session's geometry assumes them.
+  std::vector<SessionGeometry::Running> runningActions(Session& s, bool current);
   // Under the session's lock: checks the current plan (remaining actions replayed after the
   // running actions of replaced plans) and marks it invalid; what to announce and replan then.
   std::unique_ptr<Invalidation> planCheck(Session& s, const std::string& reason);

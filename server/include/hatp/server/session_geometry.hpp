@@ -19,6 +19,7 @@
 #include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -54,6 +55,17 @@ class SessionGeometry {
   // one calls two predicates that move the world.
   void bind(const Model& model);
 
+  // An action started in the world and not reported done yet (of the current plan or of one
+  // it replaced): a replan starts where it will have brought the world, and re-checks assume
+  // its effect, as the symbolic ones do (Service::assumeRunning). `planAction` is the plan's
+  // action (its attachments tell which geometric alternative the plan chose).
+  struct Running {
+    const Model* model = nullptr;
+    uint32_t action = 0;
+    std::vector<Value> args;  // the action's parameters
+    nlohmann::json planAction;
+  };
+
   // A geometric search: holds the session's geometry until destroyed (then applies the
   // changes that came meanwhile and resumes the next parked job). Create and destroy it on the
   // thread that searches.
@@ -63,6 +75,10 @@ class SessionGeometry {
     Search(const Search&) = delete;
     Search& operator=(const Search&) = delete;
     PlanningExtension* extension();
+    // After the search found `plan` (the job `planId`): its stored geometric solutions (base
+    // paths, arm motions, grasps, placements, hand-overs) with their swept volumes, kept for
+    // recheck() and for the replay's answers (useStoredAnswers).
+    void keep(const std::string& planId, const Plan& plan);
 
    private:
     friend class SessionGeometry;
@@ -72,7 +88,28 @@ class SessionGeometry {
   };
   // Null when another search of this session runs: `resume` is kept and called (on that
   // search's thread, after it ended) so that the caller queues its job again.
-  std::unique_ptr<Search> trySearch(const GeometryOptions& options, std::function<void()> resume);
+  // The search starts from the world with the effects of `running` applied.
+  std::unique_ptr<Search> trySearch(const GeometryOptions& options, std::function<void()> resume,
+                                    const std::vector<Running>& running = {});
+
+  // The live geometric check: the stored solutions of plan `planId` (kept by Search::keep)
+  // whose swept volume meets what changed since that plan was last checked (scene and
+  // occupancy updates; at first, what changed while it was planned), re-checked in the world
+  // as it is now with the effects of `running` assumed, skipping the actions `done`. Null when
+  // nothing is broken, nothing changed, the plan has no stored solutions (planned without
+  // geometry, or before a restart) or a search holds the world (then the changes are checked
+  // next time). The replay's answers for the plan follow the report (useStoredAnswers).
+  struct Broken {
+    size_t action = 0;      // index in the plan
+    std::string reason;     // "canNavigate(R1, WA, L3): base path at (...) is in collision ..."
+    nlohmann::json report;  // RecheckReport::toJson: the steps checked, broken, obstacles
+  };
+  std::optional<Broken> recheck(const std::string& planId, const std::vector<bool>& done,
+                                const std::vector<Running>& running);
+  // While the current plan of a session is replayed after updates (the gate closed), its
+  // can... predicates answer from the plan's stored solutions (false for one the last
+  // re-check found broken) instead of true; a plan without stored solutions stays symbolic.
+  void useStoredAnswers(const std::string& planId);
 
   // The `scene` array of an update: [{"object": name, "pose": pose3}, {"agent": name, "base":
   // pose2, "joints": {joint: value}}]. Checked at once: throws gtp::SceneError with the path
@@ -83,9 +120,32 @@ class SessionGeometry {
   // geometric effect, else {"applied": true} / {"applied": false, "reason"} / {"deferred": true}.
   nlohmann::json applyExecuted(const Model& model, uint32_t action, const std::vector<Value>& args,
                                const nlohmann::json& planAction);
-  // The changes made since mark() are undone (an update whose journal write failed).
+  // The `occupancy` array of an update (docs/api.md): point clouds seen from a sensor origin
+  // ({"type": "cloud", "origin": [x, y, z], "points": base64 little-endian float32 x, y, z,
+  // "max_range": m}), occupied or free boxes ({"type": "occupied" | "free", "min", "max"}) and
+  // forgotten regions ({"type": "clear", "min", "max"}). Everything is decoded and checked
+  // first: throws gtp::SceneError with the path under the array ("/0/points", "/1/max") and
+  // nothing is queued. The items are applied at the next commit() (after the update is
+  // journaled: the octree has no cheap undo), in order with the scene changes. Returns
+  // {"points": n, "boxes": m}.
+  nlohmann::json applyOccupancy(const nlohmann::json& items);
+  // The changes made since mark() are undone (an update whose journal write failed);
+  // occupancy items not yet committed are dropped.
   size_t mark();
   void rollback(size_t mark);
+  // The update is journaled: occupancy items queued by applyOccupancy are applied (now, or
+  // when the running search ends).
+  void commit();
+
+  // The occupancy map as an OctoMap stream (log-odds kept), for a session snapshot, and back:
+  // restoreOccupancy replaces the map's contents (throws std::runtime_error on a bad stream).
+  std::string occupancySnapshot();
+  void restoreOccupancy(const std::string& bytes);
+  // The occupied voxels: {"resolution", "version", "occupied": leaves, "voxels": [[x, y, z,
+  // size], ...] (the octree's leaves, pruned ones bigger)} and with `keys` the occupied set at
+  // the finest resolution as sorted OctoMap keys [[i, j, k], ...] (what two maps that hold the
+  // same obstacles agree on, whatever their tree's structure).
+  nlohmann::json occupancyJson(bool keys);
 
   // The current geometric state: agents' bases and what they hold, object and furniture poses.
   nlohmann::json stateJson();
