@@ -88,6 +88,7 @@ struct Kept {
   gtp::RecheckReport report;
 };
 constexpr size_t kPlansKept = 8;  // the current plan, its replacement, a few what-ifs
+constexpr size_t kPendingBoxes = 1024;
 
 // A scene file name: relative, without "..".
 void checkFileName(const json& scene, const json& name, const std::string& path) {
@@ -118,6 +119,18 @@ json pose3Json(const Eigen::Isometry3d& t) {
   return {{"xyz", {p.x(), p.y(), p.z()}}, {"quaternion", {q.x(), q.y(), q.z(), q.w()}}};
 }
 
+json shapeJson(const gtp::Shape& shape) {
+  switch (shape.type) {
+    case gtp::Shape::Type::Box:
+      return {{"type", "box"}, {"size", {shape.size.x(), shape.size.y(), shape.size.z()}}};
+    case gtp::Shape::Type::Cylinder:
+      return {{"type", "cylinder"}, {"radius", shape.radius}, {"length", shape.length}};
+    case gtp::Shape::Type::Sphere:
+      return {{"type", "sphere"}, {"radius", shape.radius}};
+  }
+  return nullptr;
+}
+
 // Parses a pose through the scene parser, with the path of `at`.
 template <class F>
 auto parseWith(const json& mini, const std::string& prefix, const std::string& at, F get) {
@@ -145,9 +158,12 @@ struct SessionGeometry::Core {
   size_t next = 0;     // first op not yet applied (absolute index)
   uint64_t changesApplied = 0;
   uint64_t pointsInserted = 0;
-  size_t occupiedLeaves = 0;
+  // The occupied leaves, counted when asked (a walk over the octree) and not after each cloud.
+  std::optional<size_t> occupiedLeaves;
   json state;
   std::deque<Kept> kept;  // newest last
+  std::string answering;  // the plan whose stored answers the adapter gives (useStoredAnswers)
+  bool answersFresh = false;
 
   Kept* find(const std::string& planId) {
     for (Kept& k : kept)
@@ -157,7 +173,18 @@ struct SessionGeometry::Core {
   // Every kept plan is to be re-checked against `region`.
   void changed(const gtp::ChangedRegion& region) {
     if (region.empty()) return;
-    for (Kept& k : kept) k.pending.merge(region);
+    for (Kept& k : kept) {
+      k.pending.merge(region);
+      // A plan not checked for long (a what-if, one whose replacement is being planned) under
+      // a stream of clouds: its boxes are folded into their bounds (conservative: more steps
+      // re-checked), so memory stays bounded.
+      for (auto* boxes : {&k.pending.boxes, &k.pending.freed})
+        if (boxes->size() > kPendingBoxes) {
+          Eigen::AlignedBox3d all;
+          for (const auto& b : *boxes) all.extend(b);
+          *boxes = {all};
+        }
+    }
   }
   // The effects of actions under way (the world is ours: no search runs, or it is the search's
   // own start). Failures are logged: the world then lacks that effect.
@@ -237,16 +264,23 @@ struct SessionGeometry::Core {
     }
     op.xyz = {};  // the points are in the map (and the journal) now
     op.xyz.shrink_to_fit();
-    occupiedLeaves = map.occupiedCount();
+    occupiedLeaves.reset();
   }
   void refresh() {
     json agents = json::object(), objects = json::object(), furniture = json::object();
-    for (const auto& a : world->agents())
+    for (const auto& a : world->agents()) {
+      // What the agent covers on the floor now (its links' bounds), for the page's map.
+      Eigen::AlignedBox3d box;
+      for (const auto& b : a.bodies) box.extend(world->collision().bounds(b.body));
+      json footprint = nullptr;
+      if (!box.isEmpty()) footprint = {box.min().x(), box.min().y(), box.max().x(), box.max().y()};
       agents[a.name] = {{"kind", a.kind},
                         {"base", {{"x", a.base.x}, {"y", a.base.y}, {"theta", a.base.theta}}},
+                        {"footprint", footprint},
                         {"holds", json::array()}};
+    }
     for (const auto& o : world->objects()) {
-      json j = {{"pose", pose3Json(o.pose)}};
+      json j = {{"pose", pose3Json(o.pose)}, {"shape", shapeJson(o.shape)}};
       if (!o.movable) {
         furniture[o.name] = j;
         continue;
@@ -259,17 +293,22 @@ struct SessionGeometry::Core {
       }
       objects[o.name] = j;
     }
-    const gtp::OccupancyMap& map = world->occupancy();
+    json locations = json::object();
+    for (const auto& l : world->locations())
+      locations[l.name] = l.pose
+                              ? json{{"x", l.pose->x}, {"y", l.pose->y}, {"theta", l.pose->theta}}
+                              : json{{"min", {l.region.min().x(), l.region.min().y()}},
+                                     {"max", {l.region.max().x(), l.region.max().y()}}};
+    const auto& bounds = world->bounds();
     state = {{"name", world->name()},
+             {"bounds",
+              {{"min", {bounds.min().x(), bounds.min().y()}},
+               {"max", {bounds.max().x(), bounds.max().y()}}}},
+             {"locations", locations},
              {"agents", agents},
              {"objects", objects},
              {"furniture", furniture},
-             {"changes_applied", changesApplied},
-             {"occupancy",
-              {{"resolution", map.resolution()},
-               {"occupied", occupiedLeaves},
-               {"version", map.version()},
-               {"points_inserted", pointsInserted}}}};
+             {"changes_applied", changesApplied}};
   }
 };
 
@@ -312,7 +351,6 @@ SessionGeometry::SessionGeometry(const json& scene) : core_(std::make_shared<Cor
   // Geometric only on the thread of this session's search.
   const Core* core = core_.get();
   core_->adapter->setGate([core] { return tlsActive == core; });
-  core_->occupiedLeaves = core_->world->occupancy().occupiedCount();
   core_->refresh();
 }
 
@@ -376,6 +414,7 @@ void SessionGeometry::Search::keep(const std::string& planId, const Plan& plan) 
   std::lock_guard lock(c.mutex);
   c.kept.push_back(std::move(k));
   while (c.kept.size() > kPlansKept) c.kept.pop_front();
+  c.answersFresh = false;  // a plan of the same id may have been dropped and kept again
 }
 
 std::unique_ptr<SessionGeometry::Search> SessionGeometry::trySearch(
@@ -621,7 +660,7 @@ void SessionGeometry::restoreOccupancy(const std::string& bytes) {
   std::unique_lock lock(c.mutex);
   c.idle.wait(lock, [&] { return !c.searching; });
   c.world->occupancy().assign(bytes);
-  c.occupiedLeaves = c.world->occupancy().occupiedCount();
+  c.occupiedLeaves.reset();
   c.adapter->clearCache();
   c.refresh();
 }
@@ -660,6 +699,8 @@ std::optional<SessionGeometry::Broken> SessionGeometry::recheck(
   c.world->restore(now);
   k->pending = {};
   c.adapter->setStoredAnswers(k->plan, &k->report);
+  c.answering = planId;
+  c.answersFresh = true;
   if (k->report.ok()) return std::nullopt;
   const gtp::StepVerdict& v = k->report.broken.front();
   return Broken{v.action, v.reason, k->report.toJson(k->plan)};
@@ -668,6 +709,11 @@ std::optional<SessionGeometry::Broken> SessionGeometry::recheck(
 void SessionGeometry::useStoredAnswers(const std::string& planId) {
   Core& c = *core_;
   std::lock_guard lock(c.mutex);
+  // Called before every replay: the answers are rebuilt only when the plan or its report
+  // changed since.
+  if (c.answering == planId && c.answersFresh) return;
+  c.answering = planId;
+  c.answersFresh = true;
   if (Kept* k = c.find(planId))
     c.adapter->setStoredAnswers(k->plan, k->report.checked.empty() ? nullptr : &k->report);
   else
@@ -698,8 +744,15 @@ void SessionGeometry::rollback(size_t mark) {
 
 json SessionGeometry::stateJson() {
   std::lock_guard lock(core_->mutex);
-  json out = core_->state;
-  out["pending_changes"] = core_->end() - core_->next;
+  Core& c = *core_;
+  json out = c.state;
+  out["pending_changes"] = c.end() - c.next;
+  const gtp::OccupancyMap& map = c.world->occupancy();  // read-only: safe beside a search
+  if (!c.occupiedLeaves) c.occupiedLeaves = map.occupiedCount();
+  out["occupancy"] = {{"resolution", map.resolution()},
+                      {"occupied", *c.occupiedLeaves},
+                      {"version", map.version()},
+                      {"points_inserted", c.pointsInserted}};
   out["searching"] = core_->searching;
   return out;
 }

@@ -4,6 +4,7 @@ import { HatpClient } from '/hatp.js';
 import {
   esc, ganttSvg, treeHtml, scheduleHtml, metricsHtml, socialRulesHtml, divergencesHtml, beliefStepHtml,
 } from '/gantt.js';
+import { mapSvg } from '/map.js';
 
 const $ = (id) => document.getElementById(id);
 const state = {
@@ -15,6 +16,10 @@ const state = {
   step: 0, // beliefs report step
   highlight: null,
   loadSeq: 0,
+  scene: null, // the session's geometric state (GET /v1/sessions/{id}'s `scene`), if it has one
+  voxels: [], // its occupied voxels
+  hit: null, // the geometry report of the latest geometric invalidation
+  mapSeq: 0,
 };
 
 function makeClient() {
@@ -68,6 +73,9 @@ async function selectSession(id) {
   state.sessionId = id;
   state.job = null;
   state.step = 0;
+  state.scene = null;
+  state.voxels = [];
+  state.hit = null;
   history.replaceState(null, '', `#${id}`);
   $('events').innerHTML = '';
   banner('');
@@ -86,6 +94,8 @@ async function loadCurrentPlan() {
   try {
     const s = await state.client.getSession(id);
     if (seq !== state.loadSeq || id !== state.sessionId) return;
+    state.scene = s.scene;
+    if (s.scene) await loadVoxels();
     if (!$('goal').value && s.current_plan) $('goal').value = s.current_plan.goal;
     if (!s.current_plan) {
       state.job = null;
@@ -120,6 +130,7 @@ async function showPlan(planId, current, seq = ++state.loadSeq) {
 function render() {
   const job = state.job;
   const r = job?.result;
+  renderMap();
   const gantt = $('gantt');
   gantt.dataset.plan = job?.id ?? '';
   gantt.dataset.version = job?.version ?? '';
@@ -135,6 +146,43 @@ function render() {
   $('metrics').innerHTML = metricsHtml(r) + (r.makespan !== undefined ? `<p>Makespan ${esc(r.makespan)}</p>` : '');
   $('social').innerHTML = socialRulesHtml(r);
   renderBeliefStep();
+}
+
+async function loadVoxels() {
+  const id = state.sessionId;
+  const seq = ++state.mapSeq;
+  try {
+    const o = await state.client.getOccupancy(id);
+    if (seq === state.mapSeq && id === state.sessionId) state.voxels = o.voxels;
+  } catch (e) {
+    state.voxels = [];
+  }
+}
+
+// The scene and its voxels again (after a scene or occupancy update, an executed action).
+async function refreshMap() {
+  const id = state.sessionId;
+  try {
+    const s = await state.client.getSession(id);
+    if (id !== state.sessionId) return;
+    state.scene = s.scene;
+    if (s.scene) await loadVoxels();
+  } catch (e) {
+    return;
+  }
+  renderMap();
+}
+
+function renderMap() {
+  const section = $('map-section');
+  const map = $('map');
+  section.hidden = !state.scene;
+  if (!state.scene) return;
+  const width = Math.max(480, Math.min(900, map.clientWidth - 2 || 640));
+  map.innerHTML = mapSvg(state.scene, state.voxels, state.job?.result, state.hit, { width });
+  map.dataset.plan = state.job?.id ?? '';
+  map.dataset.voxels = String(state.voxels.length);
+  map.dataset.hit = state.hit ? 'yes' : '';
 }
 
 function renderBeliefStep() {
@@ -201,6 +249,10 @@ async function onEvent(e) {
     case 'plan_invalidated':
       banner(`Plan ${d.plan} invalidated: ${d.reason}. Replanning…`, 'warn');
       $('gantt').classList.add('stale');
+      if (d.geometry) {
+        state.hit = d.geometry;
+        renderMap();
+      }
       break;
     case 'plan_failed':
       banner(`Plan ${d.plan} failed: ${d.result_status ?? 'no plan'}.`, 'error');
@@ -210,6 +262,7 @@ async function onEvent(e) {
       break;
     case 'update_applied':
       await refreshDivergences();
+      if (state.scene && (d.scene || d.occupancy || d.action_status?.geometry)) await refreshMap();
       break;
     case 'closed':
       banner('The session was deleted.', 'error');

@@ -4,6 +4,7 @@ set(entries
   "/index.html=${SRC}/server/web/index.html"
   "/app.js=${SRC}/server/web/app.js"
   "/gantt.js=${SRC}/server/web/gantt.js"
+  "/map.js=${SRC}/server/web/map.js"
   "/style.css=${SRC}/server/web/style.css"
   "/favicon.svg=${SRC}/server/web/favicon.svg"
   "/hatp.js=${SRC}/clients/js/src/hatp.js")

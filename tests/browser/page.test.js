@@ -191,6 +191,68 @@ test('belief-aware plan: the inform action highlighted, divergences per step', {
   await page.screenshot({ path: join(SHOTS, 'page-beliefs.png'), fullPage: true });
 });
 
+// Geonav with both corridors open: the plan drives north; a wall of points across the north
+// corridor (a lidar's cloud) breaks it; the map shows the voxels, the broken path's voxels, and
+// then the replanned path round the south.
+function wallCloud() {
+  const flat = [];
+  for (let i = 0; i <= 48; i += 1) for (let k = 0; k <= 30; k += 1) flat.push(5.6, 1.0 + 0.05 * i, 0.05 * k);
+  return { type: 'cloud', origin: [4.0, 2.3, 1.2], points: Buffer.from(new Float32Array(flat).buffer).toString('base64') };
+}
+
+test('the map: scene, voxels by height, base paths, the obstacle that broke the plan', { skip }, async () => {
+  const api = new HatpClient(server.url);
+  const read = (f) => readFileSync(new URL(`../../examples/geonav/${f}`, import.meta.url), 'utf8');
+  const scene = JSON.parse(read('scene.json'));
+  delete scene.$schema;
+  delete scene.occupancy.boxes;
+  const d = await api.createDomain(read('geonav.hatp'), 'geonav');
+  const s = await api.createSession(d.id, { name: 'geonav', state: read('problem.hatp'), scene });
+  const job = await api.requestPlan(s.id, 'Reach(L3)', { mode: 'optimal' });
+  const first = await api.waitPlan(job.id, 60000);
+  assert.equal(first.status, 'succeeded');
+  await ensureLoaded();
+  await page.click('#refresh');
+  await page.click(`#sessions li[data-session="${s.id}"]`);
+  await page.waitForSelector(`#sessions li[data-session="${s.id}"].selected`);
+  await page.waitForSelector('#live.on');
+  await page.waitForFunction((p) => document.querySelector('#map')?.dataset.plan === p, first.id, { timeout: 30000 });
+  assert.equal(await page.$eval('#map-section', (e) => e.hidden), false);
+  assert.deepEqual(await page.$$eval('#map g.furniture', (gs) => gs.map((g) => g.dataset.body)), ['warehouse']);
+  assert.deepEqual((await page.$$eval('#map g.agent', (gs) => gs.map((g) => g.dataset.agent))).sort(), ['R1', 'R2']);
+  assert.equal(await page.$$eval('#map rect.voxel', (rs) => rs.length), 0);
+  const pathsBefore = await page.$$eval('#map polyline.path[data-agent="R1"]', (ps) => ps.length);
+  assert.equal(pathsBefore, 2); // L1 -> WA -> L3
+  await page.screenshot({ path: join(SHOTS, 'page-map.png'), fullPage: true });
+
+  // The cloud: voxels appear, the plan is invalidated, the voxels that broke it are outlined.
+  // (and a low crate west of L1: another colour)
+  const crate = { type: 'occupied', min: [-1.0, 1.0, 0.0], max: [-0.5, 1.5, 0.3] };
+  const r = await api.postUpdate(s.id, { source: 'browser-test', occupancy: [wallCloud(), crate] });
+  assert.equal(r.applied, true);
+  await page.waitForFunction(() => document.querySelector('#map')?.dataset.hit === 'yes', null, { timeout: 30000 });
+  assert.ok(await page.$$eval('#map rect.hit-voxel', (rs) => rs.length) > 0);
+  // The replan: the map draws the new plan's path, round the south.
+  await page.waitForFunction((p) => {
+    const m = document.querySelector('#map');
+    return m.dataset.plan && m.dataset.plan !== p && Number(m.dataset.voxels) > 0;
+  }, first.id, { timeout: 30000 });
+  const second = await page.$eval('#map', (m) => m.dataset.plan);
+  const replan = await api.getPlan(second);
+  assert.equal(replan.replaces, first.id);
+  const voxelsShown = await page.$$eval('#map rect.voxel', (rs) => rs.map((x) => Number(x.dataset.z)));
+  assert.ok(voxelsShown.length > 10, `${voxelsShown.length} voxels drawn`);
+  assert.ok(Math.max(...voxelsShown) > 1.0, 'the wall is 1.5 m high');
+  const fills = await page.$$eval('#map rect.voxel', (rs) => new Set(rs.map((x) => x.getAttribute('fill'))).size);
+  assert.ok(fills > 1, 'one colour for every height');
+  assert.ok(Math.min(...voxelsShown) < 0.4, 'the crate is low');
+  // y grows downwards on the screen: south of the warehouse is below its bottom edge.
+  const south = await page.$eval('#map g.furniture[data-body="warehouse"] rect', (rect) => rect.getBoundingClientRect().bottom);
+  const lowest = await page.$$eval('#map polyline.path[data-agent="R1"]', (ps) => Math.max(...ps.map((p) => p.getBoundingClientRect().bottom)));
+  assert.ok(lowest > south, `the path (bottom ${lowest}) passes south of the warehouse (${south})`);
+  await page.screenshot({ path: join(SHOTS, 'page-map-replanned.png'), fullPage: true });
+});
+
 test('no request left the server, no script error', { skip }, () => {
   assert.deepEqual(foreign, []);
   assert.deepEqual(pageErrors, []);

@@ -182,6 +182,11 @@ export class HatpClient {
   getBeliefs(id, agent) { return this.request('GET', `/v1/sessions/${enc(id)}/beliefs/${enc(agent)}`); }
   async getDivergences(id) { return (await this.request('GET', `/v1/sessions/${enc(id)}/divergences`)).divergences; }
   postUpdate(id, update) { return this.request('POST', `/v1/sessions/${enc(id)}/updates`, update); }
+  // The occupied voxels of a session with a scene ({resolution, occupied, voxels: [[x, y, z,
+  // size]…]}; `keys`: also the finest-resolution key set).
+  getOccupancy(id, { keys = false } = {}) {
+    return this.request('GET', `/v1/sessions/${enc(id)}/occupancy`, undefined, { query: keys ? { keys: 'true' } : undefined });
+  }
 
   // ---- plans
   requestPlan(sessionId, goal, options) {

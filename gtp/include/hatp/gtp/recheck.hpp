@@ -102,7 +102,7 @@ struct RecheckOptions {
   // By plan action index: actions already executed (a team's plan is executed in partial
   // order, so not always a prefix): their steps are skipped and their changes not replayed
   // (the world has them).
-  std::vector<bool> executed;
+  std::vector<bool> executed = {};
   bool all = false;              // re-check every step whatever the change (replay, restart)
   bool stopAtFirst = false;      // stop at the first broken step
   double pathResolution = 0.02;  // m along base paths

@@ -8,8 +8,12 @@
 // - The geometric predicates are registered into the session's copy of the service's function
 //   registry before its model is compiled. They answer geometrically only inside a geometric
 //   search of this session (a plan job with the option `geometric` true, the default); anywhere
-//   else (plan validation after updates, `geometric: false` jobs) they answer symbolically: the
-//   can* predicates true, pathLength the straight-line distance between the two locations.
+//   else they answer symbolically: the can* predicates true, pathLength the straight-line
+//   distance between the two locations; in the replay that validates the current plan after
+//   updates, from that plan's stored solutions (useStoredAnswers).
+// - Occupancy updates are checked at once and applied at commit(), after the journal write.
+// - Live checks: the plans' stored solutions (Search::keep) are re-checked where the scene or
+//   the occupancy changed (recheck).
 // - The adapter and the world are not thread-safe: one search at a time per session
 //   (trySearch); a job that finds the session's geometry busy is parked and resumed when the
 //   running search ends, so it does not hold a worker that jobs of other sessions could use.
