@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Geonav: a sensor closes the corridor ahead. Two robots share a floor with a warehouse in the
 middle; R1 is to reach the dock L3. Both corridors are open, so the plan takes the short north
-one (L1 -> WA -> L3). While R1 drives to WA, a simulated lidar publishes a point cloud over DDS
+one (L1 -> WA -> L3). While R1 drives to WA, a glitching driver sends a cloud with a NaN in it
+(refused, naming the field, nothing applied); then the simulated lidar publishes a point cloud
+over DDS
 that shows a wall across the north corridor, between WA and the dock. The server re-checks the
 plan's stored base paths against the new voxels at once (within that one update): the drive
 from WA to L3 is broken, the plan is invalidated naming the action and the voxels, and the
@@ -60,13 +62,21 @@ class Geonav(Story):
             (e.get("action_status") or {}).get("status") == "started"
             for e in events.of("update_applied")), "R1 starting")
 
+        # A glitching driver first sends a cloud with a NaN in it: hatpd refuses the sample,
+        # naming the field, and nothing changes (hatp-dds exits 4: rejected).
+        glitch = {"topic": "update", "session": sid, "source": "lidar-glitch", "source_seq": 1,
+                  "occupancy": [{"type": "cloud", "origin": [4.0, 2.3, 1.2], "points": base64.b64encode(
+                      struct.pack("<6f", 5.6, 1.0, 0.1, 5.6, float("nan"), 0.2)).decode()}]}
+        refused = self.publish(json.dumps(glitch))
+        self.assertEqual(refused.returncode, 4, refused.stdout + refused.stderr)
+        self.assertIn("/occupancy/0/points", refused.stderr)
+        self.assertIn("points[1].y: not a finite number", refused.stderr)
+        self.assertEqual(self.ok("GET", "/v1/sessions/%s/occupancy" % sid)["occupied"], 0)
+
         # The lidar publishes its cloud over DDS (the tool waits for hatpd's acknowledgement).
         update = {"topic": "update", "session": sid, "source": "lidar", "source_seq": 1,
                   "occupancy": [wall_cloud()]}
-        sent = subprocess.run(
-            [story.HATP_DDS, "--domain", str(story.DDS_DOMAIN), "--partition", self.partition,
-             "--timeout-ms", "20000", "publish"],
-            input=json.dumps(update) + "\n", capture_output=True, text=True, timeout=60)
+        sent = self.publish(json.dumps(update))
         self.assertEqual(sent.returncode, 0, sent.stdout + sent.stderr)
 
         # Within that one update the plan is invalidated: the drive WA -> L3 meets the wall.
@@ -117,6 +127,13 @@ class Geonav(Story):
         self.assertEqual(len(events.of("plan_invalidated")), 1, events.of("plan_invalidated"))
         base = end["scene"]["agents"]["R1"]["base"]
         self.assertLess(math.hypot(base["x"] - 8.0, base["y"]), 0.05, base)
+
+    def publish(self, line):
+        """One JSON line through `hatp-dds publish` (a simulated sensor on DDS)."""
+        return subprocess.run(
+            [story.HATP_DDS, "--domain", str(story.DDS_DOMAIN), "--partition", self.partition,
+             "--timeout-ms", "20000", "publish"],
+            input=line + "\n", capture_output=True, text=True, timeout=60)
 
     def wait_for(self, events, predicate, what, timeout=30):
         deadline = time.time() + timeout
