@@ -1,13 +1,25 @@
 #include "hatp/server/json_body.hpp"
 
 // SSE2 is in every x86-64 processor: the reader then copies unescaped runs of a string 16
-// bytes at a time (most of a plan request is the domain text, one long string).
-#if defined(__SSE2__) && !defined(RAPIDJSON_SSE2)
+// bytes at a time (most of a plan request is the domain text, one long string). Those loads
+// are 16-byte aligned, so the last one may read up to 15 bytes past the text's end within
+// its aligned block (never across a page: harmless), which AddressSanitizer reports; the
+// sanitized build (fuzz/, HATP_FUZZ) reads byte by byte instead.
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define HATP_JSON_BODY_ASAN
+#endif
+#endif
+#if defined(__SSE2__) && !defined(RAPIDJSON_SSE2) && !defined(HATP_JSON_BODY_ASAN) && \
+    !defined(__SANITIZE_ADDRESS__)
 #define RAPIDJSON_SSE2
 #endif
 #include <rapidjson/error/en.h>
 #include <rapidjson/reader.h>
 
+#include <algorithm>
+#include <charconv>
+#include <cmath>
 #include <cstring>
 #include <vector>
 
@@ -61,6 +73,30 @@ class Builder : public rapidjson::BaseReaderHandler<rapidjson::UTF8<>, Builder> 
   bool Int64(int64_t i) { return add(json(i)); }
   bool Uint64(uint64_t u) { return add(json(u)); }
   bool Double(double d) { return add(json(d)); }
+  // Numbers arrive as their text (kParseNumbersAsStringsFlag) and are converted as nlohmann's
+  // lexer converts them: an integer that fits 64 bits stays one (unsigned when not negative),
+  // anything else is the correctly rounded double. RapidJSON 1.1's own conversion (Debian 12)
+  // reads past the end of its table of cached powers of ten for some long mantissas with large
+  // exponents, and calls clz(0) on zero ones (both found by fuzz/targets/json_body.cpp).
+  bool RawNumber(const char* s, rapidjson::SizeType n, bool) {
+    const char* end = s + n;
+    if (std::none_of(s, end, [](char c) { return c == '.' || c == 'e' || c == 'E'; })) {
+      if (*s == '-') {
+        int64_t v;
+        auto [ptr, ec] = std::from_chars(s, end, v);
+        if (ec == std::errc() && ptr == end) return add(json(v));
+      } else {
+        uint64_t v;
+        auto [ptr, ec] = std::from_chars(s, end, v);
+        if (ec == std::errc() && ptr == end) return add(json(v));
+      }
+    }
+    double d;
+    auto [ptr, ec] = std::from_chars(s, end, d);
+    // Out of range (1e999 overflows, 1e-999 underflows): nlohmann's parser gives the verdict.
+    if (ec != std::errc() || ptr != end || !std::isfinite(d)) return false;
+    return add(json(d));
+  }
   bool String(const char* s, rapidjson::SizeType n, bool) {
     return strictUtf8(s, n) && add(json(std::string(s, n)));
   }
@@ -130,7 +166,8 @@ std::optional<json> parseJsonBody(const std::string& text, JsonBodyError* error)
                   "NUL byte (a NUL inside a string must be written \\u0000)");
   // No encoding check here: strictUtf8 checks every string and key, and RapidJSON refuses
   // raw bytes below 0x20 anyway.
-  constexpr unsigned kFlags = rapidjson::kParseIterativeFlag | rapidjson::kParseFullPrecisionFlag;
+  constexpr unsigned kFlags =
+      rapidjson::kParseIterativeFlag | rapidjson::kParseNumbersAsStringsFlag;
   const char* start = text.c_str();
   // nlohmann's parser skips a UTF-8 byte order mark; so do we.
   if (text.size() >= 3 && std::memcmp(start, "\xEF\xBB\xBF", 3) == 0) start += 3;

@@ -72,7 +72,16 @@ std::string pointer(const std::vector<std::string>& context) {
     std::string s = part;
     if (s.size() >= 2 && s.front() == '[' && s.back() == ']') s = s.substr(1, s.size() - 2);
     if (s.size() >= 2 && s.front() == '"' && s.back() == '"') s = s.substr(1, s.size() - 2);
-    p += "/" + s;
+    // RFC 6901: a key holding '~' or '/' is written with ~0 and ~1.
+    p += '/';
+    for (char c : s) {
+      if (c == '~')
+        p += "~0";
+      else if (c == '/')
+        p += "~1";
+      else
+        p += c;
+    }
   }
   return p;
 }

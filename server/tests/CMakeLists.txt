@@ -1,5 +1,6 @@
-add_executable(server_tests store_test.cpp json_body_test.cpp event_log_test.cpp)
+add_executable(server_tests store_test.cpp json_body_test.cpp event_log_test.cpp validation_test.cpp)
 target_link_libraries(server_tests PRIVATE hatp_server SQLite::SQLite3 GTest::gtest_main)
+target_compile_definitions(server_tests PRIVATE HATP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60)
 
 find_package(Python3 REQUIRED COMPONENTS Interpreter)

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -224,4 +225,29 @@ TEST(JsonBody, ErrorNamesTheByte) {
 TEST(JsonBody, TheSchemasThemselvesParseAlike) {
   for (const char* name : {"plan_request", "update_request", "session_request", "domain_request"})
     EXPECT_TRUE(agrees(hatp::server::schemaDocument(name).dump()));
+}
+
+// Bodies the fuzzer found read differently (server/tests/json_bodies/README.md).
+TEST(JsonBody, FuzzReproducersReadAlike) {
+  namespace fs = std::filesystem;
+  size_t files = 0;
+  for (const auto& entry :
+       fs::directory_iterator(fs::path(HATP_SOURCE_DIR) / "server" / "tests" / "json_bodies")) {
+    if (entry.path().extension() != ".json") continue;
+    std::ifstream in(entry.path(), std::ios::binary);
+    std::stringstream text;
+    text << in.rdbuf();
+    SCOPED_TRACE(entry.path().filename().string());
+    agrees(text.str());
+    ++files;
+  }
+  EXPECT_GE(files, 3u);
+}
+
+TEST(JsonBody, NumbersConvertLikeNlohmann) {
+  for (const char* text : {"[0e99]", "[-0e-5]", "[1844674407370955161551615]", "[1e-400]",
+                           "[4.9e-324]", "[18446744073709551615]", "[18446744073709551616]",
+                           "[-9223372036854775808]", "[-9223372036854775809]", "[1e309]",
+                           "[123456789012345678901234567890e-350]", "[0.1]", "[-0]"})
+    agrees(text);
 }
