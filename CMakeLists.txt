@@ -13,6 +13,14 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 add_compile_options(-Wall -Wextra)
 
+# libFuzzer targets with AddressSanitizer and UBSan (fuzz/README.md), in a build directory of
+# their own: cmake -S . -B build-fuzz -DHATP_FUZZ=ON -DCMAKE_CXX_COMPILER=clang++
+#   -DCMAKE_C_COMPILER=clang. Every library the targets link is then instrumented too.
+option(HATP_FUZZ "Build the libFuzzer targets of fuzz/ (clang, ASan + UBSan)" OFF)
+if(HATP_FUZZ)
+  include(fuzz/instrument.cmake)
+endif()
+
 enable_testing()
 find_package(GTest REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
@@ -28,3 +36,6 @@ add_subdirectory(server)
 add_subdirectory(tests/scenarios)
 add_subdirectory(clients)
 add_subdirectory(bench)
+if(HATP_FUZZ)
+  add_subdirectory(fuzz)
+endif()

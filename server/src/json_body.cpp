@@ -60,6 +60,14 @@ bool strictUtf8(const char* s, size_t n) {
   return true;
 }
 
+}  // namespace
+
+bool validUtf8(std::string_view s) {
+  return strictUtf8(s.data(), s.size());
+}
+
+namespace {
+
 // Builds the nlohmann document from the reader's events. Containers being filled are kept on
 // an explicit stack (the iterative reader and this stack keep deep nesting off the C++ stack).
 class Builder : public rapidjson::BaseReaderHandler<rapidjson::UTF8<>, Builder> {

@@ -129,8 +129,7 @@ void DdsBridge::apply(const std::string& session, json body, const std::string& 
 
 void DdsBridge::onUpdate(const hatp_dds_WorldUpdate& u) {
   std::string session = u.session ? u.session : "";
-  std::string what = "WorldUpdate(session " + session + ", source " + (u.source ? u.source : "") +
-                     ", source_seq " + std::to_string(u.source_seq) + ")";
+  std::string what = describeSample(u);
   json body;
   std::string error;
   if (!worldUpdateToRequest(u, body, error)) return reject(session, what, error, ackKeyOf(u));
@@ -138,18 +137,11 @@ void DdsBridge::onUpdate(const hatp_dds_WorldUpdate& u) {
 }
 
 void DdsBridge::onStatus(const hatp_dds_ActionStatus& s) {
-  std::string session = s.session ? s.session : "", plan = s.plan ? s.plan : "";
-  std::string what = "ActionStatus(plan " + plan + ", action " + std::to_string(s.action) + ", " +
-                     actionStateName(s.state) + ")";
-  if (s.action < 0) return reject(session, what, "negative action index", ackKeyOf(s));
-  json status = {{"plan", plan}, {"action", s.action}, {"status", actionStateName(s.state)}};
-  if (s.reason && *s.reason) status["reason"] = s.reason;
-  if (s.skip_effects) status["apply_effects"] = false;
-  // One instance per (plan, action): started is its first report, the outcome its second;
-  // a restarted hatpd hears them again and applies neither twice.
-  json body = {{"source", actionSource(plan, s.action)},
-               {"source_seq", actionSourceSeq(s.state)},
-               {"action_status", status}};
+  std::string session = s.session ? s.session : "";
+  std::string what = describeSample(s);
+  json body;
+  std::string error;
+  if (!actionStatusToRequest(s, body, error)) return reject(session, what, error, ackKeyOf(s));
   apply(session, body, what, ackKeyOf(s));
 }
 

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <istream>
 #include <map>
 #include <mutex>
 
@@ -296,16 +297,55 @@ dds_sequence_string SampleArena::strings(const std::vector<std::string>& items) 
 
 // ------------------------------------------------------------------ conversions
 
+std::string printable(const char* s) {
+  std::string in = s ? s : "", out;
+  for (size_t i = 0; i < in.size();) {
+    // The longest valid sequence starting here (1 to 4 bytes), else one replaced byte.
+    size_t len = 0;
+    for (size_t n = 1; n <= 4 && i + n <= in.size() && len == 0; ++n)
+      if (hatp::server::validUtf8(std::string_view(in).substr(i, n))) len = n;
+    if (len) {
+      out.append(in, i, len);
+      i += len;
+    } else {
+      out += "\xEF\xBF\xBD";  // U+FFFD
+      ++i;
+    }
+  }
+  return out;
+}
+
+std::string describeSample(const hatp_dds_WorldUpdate& s) {
+  return "WorldUpdate(session " + printable(s.session) + ", source " + printable(s.source) +
+         ", source_seq " + std::to_string(s.source_seq) + ")";
+}
+
+std::string describeSample(const hatp_dds_ActionStatus& s) {
+  return "ActionStatus(plan " + printable(s.plan) + ", action " + std::to_string(s.action) + ", " +
+         actionStateName(s.state) + ")";
+}
+
 namespace {
 
+// A sample's string as its bytes (keys: the answer must name the sample exactly).
 std::string text(const char* s) {
   return s ? s : "";
 }
 
+// Strings for the JSON forms that are printed (watch): printable() of each.
 std::vector<std::string> texts(const dds_sequence_string& seq) {
   std::vector<std::string> out;
-  for (uint32_t i = 0; i < seq._length; ++i) out.push_back(text(seq._buffer[i]));
+  for (uint32_t i = 0; i < seq._length; ++i) out.push_back(printable(seq._buffer[i]));
   return out;
+}
+
+// A string of a sample that goes into the request body hatpd applies: DDS strings are any
+// bytes, JSON strings (the journal, the answers, the event stream) must be UTF-8.
+bool utf8Field(const char* s, const std::string& path, std::string& out, std::string& error) {
+  out = text(s);
+  if (hatp::server::validUtf8(out)) return true;
+  error = path + ": not UTF-8: '" + printable(s) + "'";
+  return false;
 }
 
 // `j[key]` as a string; throws with the JSON path.
@@ -322,6 +362,10 @@ int64_t intAt(const json& j, const char* key, const std::string& path, int64_t d
   if (!j.contains(key)) return dflt;
   if (!j[key].is_number_integer())
     throw std::invalid_argument(path + "/" + key + ": must be an integer");
+  // An unsigned value past INT64_MAX would wrap to a negative number.
+  if (j[key].is_number_unsigned() && j[key].get<uint64_t>() > uint64_t(INT64_MAX))
+    throw std::invalid_argument(path + "/" + key + ": out of range (at most " +
+                                std::to_string(INT64_MAX) + ")");
   return j[key].get<int64_t>();
 }
 
@@ -347,9 +391,8 @@ const char* opKey(hatp_dds_ChangeOp op) {
 
 }  // namespace
 
-void writeWorldUpdate(dds_entity_t writer, const json& u) {
+hatp_dds_WorldUpdate worldUpdateSample(const json& u, SampleArena& arena) {
   if (!u.is_object()) throw std::invalid_argument("/: must be an object");
-  SampleArena arena;
   hatp_dds_WorldUpdate s{};
   s.session = arena.str(stringAt(u, "session", "", true));
   s.source = arena.str(stringAt(u, "source", "", false));
@@ -403,13 +446,22 @@ void writeWorldUpdate(dds_entity_t writer, const json& u) {
   }
   s.observations._buffer = os;
   s.observations._length = s.observations._maximum = static_cast<uint32_t>(observations.size());
+  return s;
+}
+
+void writeWorldUpdate(dds_entity_t writer, const json& u) {
+  SampleArena arena;
+  hatp_dds_WorldUpdate s = worldUpdateSample(u, arena);
   check(dds_write(writer, &s), "dds_write WorldUpdate");
 }
 
 bool worldUpdateToRequest(const hatp_dds_WorldUpdate& s, json& body, std::string& error) {
   body = json::object();
-  std::string source = text(s.source);
-  if (!source.empty()) body["source"] = source;
+  std::string str;
+  // The session id is not in the body, but in the Service's answers ("no session ...").
+  if (!utf8Field(s.session, "/session", str, error)) return false;
+  if (!utf8Field(s.source, "/source", str, error)) return false;
+  if (!str.empty()) body["source"] = str;
   if (s.source_seq < 0) return error = "/source_seq: must not be negative", false;
   if (s.source_seq > 0) body["source_seq"] = s.source_seq;
   if (s.seq < 0) return error = "/seq: must not be negative", false;
@@ -418,9 +470,18 @@ bool worldUpdateToRequest(const hatp_dds_WorldUpdate& s, json& body, std::string
     auto parsed = hatp::server::parseJsonBody(text(v));
     out = parsed ? std::move(*parsed) : json();
     if (!parsed || out.is_object()) {
-      error =
-          path + ": not a JSON value (string, number, boolean, null or array): '" + text(v) + "'";
+      error = path + ": not a JSON value (string, number, boolean, null or array): '" +
+              printable(v) + "'";
       return false;
+    }
+    return true;
+  };
+  // String fields of one change or observation, by key, into `out`.
+  auto strings = [&](std::initializer_list<std::pair<const char*, const char*>> fields,
+                     const std::string& path, json& out) {
+    for (const auto& [key, value] : fields) {
+      if (!utf8Field(value, path + "/" + key, str, error)) return false;
+      out[key] = str;
     }
     return true;
   };
@@ -429,11 +490,19 @@ bool worldUpdateToRequest(const hatp_dds_WorldUpdate& s, json& body, std::string
     for (uint32_t i = 0; i < s.changes._length; ++i) {
       const hatp_dds_Change& c = s.changes._buffer[i];
       std::string path = "/changes/" + std::to_string(i);
-      json v;
+      json v, change = json::object();
       if (!parseValue(c.value, path + "/value", v)) return false;
-      json change = {{"entity", text(c.entity)}, {"attribute", text(c.attribute)}};
+      if (!strings({{"entity", c.entity}, {"attribute", c.attribute}}, path, change)) return false;
       change[opKey(c.op)] = v;
-      if (c.restrict_observers) change["observed_by"] = texts(c.observed_by);
+      if (c.restrict_observers) {
+        json observers = json::array();
+        for (uint32_t k = 0; k < c.observed_by._length; ++k) {
+          std::string at = path + "/observed_by/" + std::to_string(k);
+          if (!utf8Field(c.observed_by._buffer[k], at, str, error)) return false;
+          observers.push_back(str);
+        }
+        change["observed_by"] = observers;
+      }
       changes.push_back(change);
     }
     body["changes"] = changes;
@@ -443,10 +512,11 @@ bool worldUpdateToRequest(const hatp_dds_WorldUpdate& s, json& body, std::string
     for (uint32_t i = 0; i < s.observations._length; ++i) {
       const hatp_dds_Observation& o = s.observations._buffer[i];
       std::string path = "/observations/" + std::to_string(i);
-      json v;
+      json v, obs = json::object();
       if (!parseValue(o.value, path + "/value", v)) return false;
-      json obs = {
-          {"agent", text(o.agent)}, {"entity", text(o.entity)}, {"attribute", text(o.attribute)}};
+      if (!strings({{"agent", o.agent}, {"entity", o.entity}, {"attribute", o.attribute}}, path,
+                   obs))
+        return false;
       obs[opKey(o.op)] = v;
       observations.push_back(obs);
     }
@@ -458,8 +528,8 @@ bool worldUpdateToRequest(const hatp_dds_WorldUpdate& s, json& body, std::string
 json worldUpdateToJson(const hatp_dds_WorldUpdate& s) {
   json body;
   std::string error;
-  json out = {{"session", text(s.session)},
-              {"source", text(s.source)},
+  json out = {{"session", printable(s.session)},
+              {"source", printable(s.source)},
               {"source_seq", s.source_seq},
               {"seq", s.seq},
               {"timestamp_ns", s.timestamp_ns}};
@@ -484,9 +554,8 @@ const char* actionStateName(hatp_dds_ActionState s) {
   return "unknown";
 }
 
-void writeActionStatus(dds_entity_t writer, const json& st) {
+hatp_dds_ActionStatus actionStatusSample(const json& st, SampleArena& arena) {
   if (!st.is_object()) throw std::invalid_argument("/: must be an object");
-  SampleArena arena;
   hatp_dds_ActionStatus s{};
   s.plan = arena.str(stringAt(st, "plan", "", true));
   int64_t action = intAt(st, "action", "", -1);
@@ -509,16 +578,61 @@ void writeActionStatus(dds_entity_t writer, const json& st) {
     throw std::invalid_argument("/skip_effects: must be true or false");
   s.skip_effects = st.value("skip_effects", false);
   s.timestamp_ns = intAt(st, "timestamp_ns", "", nowNs());
+  return s;
+}
+
+void writeActionStatus(dds_entity_t writer, const json& st) {
+  SampleArena arena;
+  hatp_dds_ActionStatus s = actionStatusSample(st, arena);
   check(dds_write(writer, &s), "dds_write ActionStatus");
 }
 
+bool actionStatusToRequest(const hatp_dds_ActionStatus& s, json& body, std::string& error) {
+  if (s.action < 0) return error = "negative action index", false;
+  std::string session, plan, reason;
+  if (!utf8Field(s.session, "/session", session, error) ||
+      !utf8Field(s.plan, "/plan", plan, error) || !utf8Field(s.reason, "/reason", reason, error))
+    return false;
+  json status = {{"plan", plan}, {"action", s.action}, {"status", actionStateName(s.state)}};
+  if (!reason.empty()) status["reason"] = reason;
+  if (s.skip_effects) status["apply_effects"] = false;
+  // One instance per (plan, action): started is its first report, the outcome its second;
+  // a restarted hatpd hears them again and applies neither twice.
+  body = {{"source", actionSource(plan, s.action)},
+          {"source_seq", actionSourceSeq(s.state)},
+          {"action_status", status}};
+  return true;
+}
+
+PublishLines readPublishLines(std::istream& in) {
+  PublishLines out;
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (line.empty()) continue;
+    const std::string where = "stdin:" + std::to_string(n) + ": ";
+    auto parsed = hatp::server::parseJsonBody(line);
+    if (!parsed || !parsed->is_object()) throw std::invalid_argument(where + "not a JSON object");
+    json& j = *parsed;
+    std::string topic =
+        j.contains("topic") && j["topic"].is_string() ? j["topic"].get<std::string>() : "";
+    j.erase("topic");
+    if (topic == "update")
+      out.updates.push_back(std::move(j));
+    else if (topic == "status")
+      out.statuses.push_back(std::move(j));
+    else
+      throw std::invalid_argument(where + "/topic must be update or status");
+  }
+  return out;
+}
+
 json actionStatusToJson(const hatp_dds_ActionStatus& s) {
-  return {{"session", text(s.session)},
-          {"plan", text(s.plan)},
+  return {{"session", printable(s.session)},
+          {"plan", printable(s.plan)},
           {"action", s.action},
-          {"agent", text(s.agent)},
+          {"agent", printable(s.agent)},
           {"status", actionStateName(s.state)},
-          {"reason", text(s.reason)},
+          {"reason", printable(s.reason)},
           {"skip_effects", s.skip_effects},
           {"timestamp_ns", s.timestamp_ns}};
 }
@@ -542,7 +656,7 @@ json planVersionToJson(const hatp_dds_PlanVersion& s) {
   for (uint32_t i = 0; i < s.actions._length; ++i) {
     const hatp_dds_PlanAction& a = s.actions._buffer[i];
     actions.push_back({{"id", a.id},
-                       {"name", text(a.name)},
+                       {"name", printable(a.name)},
                        {"args", texts(a.args)},
                        {"agents", texts(a.agents)},
                        {"cost", a.cost},
@@ -552,13 +666,13 @@ json planVersionToJson(const hatp_dds_PlanVersion& s) {
     order.push_back({s.order._buffer[i].before, s.order._buffer[i].after});
   for (uint32_t i = 0; i < s.done._length; ++i) done.push_back(s.done._buffer[i]);
   return {{"topic", "PlanVersion"},
-          {"session", text(s.session)},
-          {"plan", text(s.plan)},
+          {"session", printable(s.session)},
+          {"plan", printable(s.plan)},
           {"version", s.version},
-          {"goal", text(s.goal)},
+          {"goal", printable(s.goal)},
           {"state", planStateName(s.state)},
-          {"reason", text(s.reason)},
-          {"replaces", text(s.replaces)},
+          {"reason", printable(s.reason)},
+          {"replaces", printable(s.replaces)},
           {"actions", actions},
           {"order", order},
           {"done", done},
@@ -570,16 +684,16 @@ json planDispatchToJson(const hatp_dds_PlanDispatch& s) {
   for (uint32_t i = 0; i < s.ready._length; ++i) {
     const hatp_dds_DispatchedAction& a = s.ready._buffer[i];
     ready.push_back({{"id", a.id},
-                     {"name", text(a.name)},
+                     {"name", printable(a.name)},
                      {"args", texts(a.args)},
                      {"agents", texts(a.agents)},
                      {"actor", a.actor}});
   }
   for (uint32_t i = 0; i < s.running._length; ++i) running.push_back(s.running._buffer[i]);
   return {{"topic", "PlanDispatch"},
-          {"session", text(s.session)},
-          {"agent", text(s.agent)},
-          {"plan", text(s.plan)},
+          {"session", printable(s.session)},
+          {"agent", printable(s.agent)},
+          {"plan", printable(s.plan)},
           {"version", s.version},
           {"state", planStateName(s.state)},
           {"ready", ready},

@@ -20,3 +20,11 @@ gtest_discover_tests(executor_tests DISCOVERY_TIMEOUT 60)
 add_executable(group_commit_tests group_commit_test.cpp)
 target_link_libraries(group_commit_tests PRIVATE hatp_server GTest::gtest_main)
 gtest_discover_tests(group_commit_tests DISCOVERY_TIMEOUT 60)
+
+# Received samples decoded as hatpd does, with the fuzz target's reading of the CDR
+# (fuzz/targets/dds_decode.hpp); reproducers in samples/.
+add_executable(sample_decode_tests sample_decode_test.cpp)
+target_link_libraries(sample_decode_tests PRIVATE hatp_dds_common hatp_server GTest::gtest_main)
+target_include_directories(sample_decode_tests PRIVATE ${PROJECT_SOURCE_DIR}/fuzz/targets)
+target_compile_definitions(sample_decode_tests PRIVATE HATP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(sample_decode_tests DISCOVERY_TIMEOUT 60)

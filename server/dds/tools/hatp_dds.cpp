@@ -412,32 +412,13 @@ int main(int argc, char** argv) {
       return publishAll(c, Topic::ActionStatus, {st}, writeActionStatus, actionStatusAckKey);
     }
     if (*publish) {
-      std::vector<json> updates, statuses;
-      std::string line;
-      for (int n = 1; std::getline(std::cin, line); ++n) {
-        if (line.empty()) continue;
-        auto parsed = hatp::server::parseJsonBody(line);
-        json j = parsed ? std::move(*parsed) : json();
-        if (!j.is_object()) {
-          std::cerr << "hatp-dds: stdin:" << n << ": not a JSON object\n";
-          return 2;
-        }
-        std::string topic = j.value("topic", "");
-        j.erase("topic");
-        if (topic == "update")
-          updates.push_back(j);
-        else if (topic == "status")
-          statuses.push_back(j);
-        else {
-          std::cerr << "hatp-dds: stdin:" << n << ": /topic must be update or status\n";
-          return 2;
-        }
-      }
+      PublishLines lines = readPublishLines(std::cin);  // throws std::invalid_argument
       int rc = 0;
-      if (!updates.empty())
-        rc = publishAll(c, Topic::WorldUpdate, updates, writeWorldUpdate, worldUpdateAckKey);
-      if (rc == 0 && !statuses.empty())
-        rc = publishAll(c, Topic::ActionStatus, statuses, writeActionStatus, actionStatusAckKey);
+      if (!lines.updates.empty())
+        rc = publishAll(c, Topic::WorldUpdate, lines.updates, writeWorldUpdate, worldUpdateAckKey);
+      if (rc == 0 && !lines.statuses.empty())
+        rc = publishAll(c, Topic::ActionStatus, lines.statuses, writeActionStatus,
+                        actionStatusAckKey);
       return rc;
     }
     if (*watchCmd) return watch(c, session, agentName, topics, count, untilState);

@@ -20,6 +20,10 @@ struct JsonBodyError {
 // nlohmann::json copies recursively): time, memory and stack stay bounded by the text's length.
 inline constexpr size_t kMaxJsonBodyDepth = 512;
 
+// Whether `s` is UTF-8 as RFC 3629 defines it (no surrogates, no overlong forms): what every
+// string of an accepted body is. For texts from elsewhere (DDS samples) that become JSON.
+bool validUtf8(std::string_view s);
+
 // The parsed body, or the error (nothing else: never throws on bad input).
 std::optional<nlohmann::json> parseJsonBody(const std::string& text,
                                             JsonBodyError* error = nullptr);

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <iosfwd>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
@@ -85,12 +86,23 @@ class SampleArena {
   std::deque<std::vector<unsigned char>> blocks_;
 };
 
+// A sample's string for text that becomes JSON (messages, printed samples): DDS strings are
+// any bytes; what is not UTF-8 becomes U+FFFD.
+std::string printable(const char* s);
+// "WorldUpdate(session s2, source tracker, source_seq 3)", "ActionStatus(plan p1, action 4,
+// failed)": a received sample in hatpd's log and update_rejected events (printable strings).
+std::string describeSample(const hatp_dds_WorldUpdate& s);
+std::string describeSample(const hatp_dds_ActionStatus& s);
+
 // ---- WorldUpdate. JSON form: {"session", "source", "source_seq", "seq", "timestamp_ns",
 // "changes": [update_request changes], "observations": [update_request observations]}.
 // Throws std::invalid_argument naming the JSON path of a bad field.
 void writeWorldUpdate(dds_entity_t writer, const nlohmann::json& update);
+// The sample writeWorldUpdate writes; its strings and sequences live in `arena`.
+hatp_dds_WorldUpdate worldUpdateSample(const nlohmann::json& update, SampleArena& arena);
 // The update_request body for the Service ("source", "source_seq", "seq" when > 0, "changes",
-// "observations"). Returns false with `error` ("/changes/0/value: ...") for a bad sample.
+// "observations"). Returns false with `error` ("/changes/0/value: ...") for a bad sample,
+// one whose strings are not all UTF-8 among them.
 bool worldUpdateToRequest(const hatp_dds_WorldUpdate& sample, nlohmann::json& body,
                           std::string& error);
 nlohmann::json worldUpdateToJson(const hatp_dds_WorldUpdate& sample);
@@ -98,6 +110,11 @@ nlohmann::json worldUpdateToJson(const hatp_dds_WorldUpdate& sample);
 // ---- ActionStatus. JSON form: {"session", "plan", "action", "agent", "status":
 // "started"|"succeeded"|"failed", "reason", "skip_effects", "timestamp_ns"}.
 void writeActionStatus(dds_entity_t writer, const nlohmann::json& status);
+hatp_dds_ActionStatus actionStatusSample(const nlohmann::json& status, SampleArena& arena);
+// The update_request body hatpd applies for a sample: {"source": "action <plan>#<action>",
+// "source_seq": 1 or 2, "action_status": {...}}. Returns false with `error` for a bad sample.
+bool actionStatusToRequest(const hatp_dds_ActionStatus& sample, nlohmann::json& body,
+                           std::string& error);
 nlohmann::json actionStatusToJson(const hatp_dds_ActionStatus& sample);
 const char* actionStateName(hatp_dds_ActionState s);
 
@@ -105,6 +122,14 @@ const char* actionStateName(hatp_dds_ActionState s);
 const char* planStateName(hatp_dds_PlanState s);
 nlohmann::json planVersionToJson(const hatp_dds_PlanVersion& sample);
 nlohmann::json planDispatchToJson(const hatp_dds_PlanDispatch& sample);
+
+// ---- The input of `hatp-dds publish`: one JSON object a line, {"topic": "update"|"status",
+// ...the sample's JSON form}; blank lines skipped. Throws std::invalid_argument
+// ("stdin:3: not a JSON object", "stdin:4: /topic must be update or status").
+struct PublishLines {
+  std::vector<nlohmann::json> updates, statuses;  // without "topic", in input order
+};
+PublishLines readPublishLines(std::istream& in);
 
 // ---- UpdateAck: hatpd's answer to one WorldUpdate or ActionStatus sample.
 struct AckKey {
