@@ -42,3 +42,14 @@ hatp_fuzz_target(dds_publish SOURCES targets/dds_publish.cpp
                  LIBRARIES hatp_dds_common hatp_fuzz_validation)
 hatp_fuzz_target(dds_sample SOURCES targets/dds_sample.cpp
                  LIBRARIES hatp_dds_common hatp_fuzz_validation)
+
+# Scene JSON: the GTP's scene loader alone (gtp/src/scene.cpp, geometry.cpp; Eigen), not the
+# whole hatp_gtp (Bullet, OMPL, urdfdom): building the geometric world is not fuzzed here.
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+add_library(hatp_fuzz_scene STATIC ${PROJECT_SOURCE_DIR}/gtp/src/scene.cpp
+                                   ${PROJECT_SOURCE_DIR}/gtp/src/geometry.cpp)
+target_include_directories(hatp_fuzz_scene PUBLIC ${PROJECT_SOURCE_DIR}/gtp/include)
+target_link_libraries(hatp_fuzz_scene PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json)
+hatp_fuzz_target(scene_json SOURCES targets/scene_json.cpp LIBRARIES hatp_fuzz_scene)
+target_compile_definitions(fuzz_scene_json
+                           PRIVATE HATP_FUZZ_GTP_MODELS="${PROJECT_SOURCE_DIR}/gtp/models")

@@ -2,7 +2,8 @@
 # One entry point for a fresh Debian 12 machine (run as root):
 #   scripts/setup.sh run    install what is missing, build, plan the embedded DWR example,
 #                           then start hatpd on 127.0.0.1:8080 with the example sessions
-#   scripts/setup.sh test   install what is missing, build, run the whole test suite
+#   scripts/setup.sh test   install what is missing, build, run the whole test suite, then
+#                           build the fuzz targets (clang, build-fuzz) and smoke-run each 30 s
 #   scripts/setup.sh build  install and build only
 #   scripts/setup.sh bench  install, build (Release) and run the benchmarks
 set -euo pipefail
@@ -20,6 +21,7 @@ PACKAGES=(
   libeigen3-dev libbullet-dev libompl-dev liboctomap-dev liburdfdom-dev
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev
   cyclonedds-dev cyclonedds-tools iproute2 openssl
+  clang libclang-rt-14-dev
   chromium
 )
 # Node.js 20 (clients/js and the browser test); machines of this kind ship it, Debian 12's
@@ -60,6 +62,21 @@ build() {
   cmake --build "$BUILD_DIR" -j "$JOBS"
 }
 
+# The libFuzzer targets (fuzz/README.md): clang with ASan + UBSan in build-fuzz, only the
+# libraries they link, then a smoke run of each (HATP_FUZZ_SMOKE_SECONDS, 30 s; ctest -L fuzz)
+# that fails on any finding. HATP_FUZZ_SMOKE=0 skips it.
+fuzz_smoke() {
+  [ "${HATP_FUZZ_SMOKE:-1}" = 0 ] && return 0
+  local dir=${FUZZ_BUILD_DIR:-$ROOT/build-fuzz} launcher=()
+  command -v ccache >/dev/null 2>&1 &&
+    launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache)
+  cmake -S "$ROOT" -B "$dir" -DHATP_FUZZ=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
+    -DHATP_FUZZ_SMOKE_SECONDS="${HATP_FUZZ_SMOKE_SECONDS:-30}" "${launcher[@]}" >/dev/null
+  cmake --build "$dir" -j "$JOBS" --target hatp_fuzz
+  ctest --test-dir "$dir" -L fuzz --output-on-failure -j "$JOBS"
+}
+
 cmd=${1:-run}
 shift || true
 install_packages
@@ -76,6 +93,7 @@ case "$cmd" in
     build
     install_browser_test_deps
     ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$JOBS" "$@"
+    fuzz_smoke
     ;;
   bench)
     BUILD_DIR=${BUILD_DIR}-release

@@ -450,7 +450,8 @@ SceneDesc parseSceneText(const std::string& text, const SceneLoadOptions& option
   json j;
   try {
     j = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
+    // parse_error, and out_of_range for a number past the double range (1e999).
     fail("", std::string("invalid JSON: ") + e.what());
   }
   return parseScene(j, options);

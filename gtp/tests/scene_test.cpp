@@ -239,6 +239,15 @@ TEST(Scene, InvalidJsonTextAndMissingFiles) {
     EXPECT_EQ(e.path(), "");
     EXPECT_NE(std::string(e.what()).find("scene: /: invalid JSON"), std::string::npos) << e.what();
   }
+  // Found by fuzz/targets/scene_json.cpp: a number past the double range threw nlohmann's
+  // out_of_range, not a SceneError.
+  try {
+    loadSceneFile(test::gtpDir() / "tests" / "scenes" / "number_overflow.json");
+    FAIL();
+  } catch (const SceneError& e) {
+    EXPECT_EQ(e.path(), "");
+    EXPECT_NE(std::string(e.what()).find("number overflow"), std::string::npos) << e.what();
+  }
   EXPECT_THROW(loadSceneFile("/nonexistent/scene.json"), SceneError);
   json scene = {{"occupancy", {{"file", "nowhere.bt"}}}};
   try {
