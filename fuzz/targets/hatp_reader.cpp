@@ -2,7 +2,8 @@
 // resolve a goal, then plan with a small node limit. Input: domain text, optionally followed
 // by a line "%%" and a state text, and another "%%" and a goal text (seeds: examples/).
 // Expected refusals are DiagnosticError with positions; anything else that escapes, a
-// diagnostic without a place, or a search error without a message is a finding.
+// diagnostic without a place, a search error without a message, or a plan that the verifier
+// (independent of the search) refuses is a finding.
 #include <cstdint>
 #include <memory>
 
@@ -12,6 +13,7 @@
 #include "hatp/model.hpp"
 #include "hatp/planning.hpp"
 #include "hatp/state.hpp"
+#include "hatp/verify.hpp"
 
 namespace {
 
@@ -56,5 +58,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   hatp::PlanningOutcome run = hatp::planForTeam(*model, state, goal, std::move(request));
   if (run.result.status == hatp::PlanStatus::Error && run.result.error.empty())
     finding("search error without a message");
+  // A plan found must replay: the verifier shares no code with the search.
+  if (run.result.plan) {
+    hatp::State initial(*model);
+    hatp::VerifyResult v = hatp::verifyPlan(*model, initial, goal, run.json);
+    if (!v.valid) finding("the plan found does not verify: " + v.violation);
+  }
   return 0;
 }

@@ -6,6 +6,7 @@
 #include "harness.hpp"
 #include "hatp/diagnostics.hpp"
 #include "hatp/hddl.hpp"
+#include "hatp/hddl_verify.hpp"
 #include "hatp/search.hpp"
 #include "hatp/state.hpp"
 
@@ -33,6 +34,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   hatp::SearchResult result = hatp::search(*problem.model, state, problem.goal, options);
   if (result.status == hatp::PlanStatus::Error && result.error.empty())
     finding("search error without a message");
-  if (result.plan) (void)hatp::planToIpc(*problem.model, *result.plan);
+  if (result.plan) {
+    // The IPC text of a plan found must verify (hddl_verify.cpp reads it back independently).
+    std::string ipc = hatp::planToIpc(*problem.model, *result.plan);
+    hatp::VerifyResult v = hatp::verifyIpcPlan(*problem.model, problem.goal, ipc);
+    if (!v.valid) finding("the IPC plan does not verify: " + v.violation + "\n" + ipc);
+  }
   return 0;
 }
