@@ -134,6 +134,7 @@ struct RunSettings {
   double repeatBelowMs = 100;
   bool verify = true;
   bool runFirst = true, runOptimal = true;
+  bool explainFailures = true;  // SearchTechniques::explainFailures (--no-explain)
 };
 
 // VmHWM across resets: the case's peak is the largest value sampled, after loading and after
@@ -154,6 +155,7 @@ void runMode(const hatp::Model& model, const hatp::Goal& goal, hatp::SearchMode 
              const RunSettings& rs, ModeReport& out, PeakTracker& peak, long& searchDeltaKb) {
   hatp::SearchOptions opt;
   opt.mode = mode;
+  opt.explainFailures = rs.explainFailures;
   if (rs.timeLimitMs > 0) opt.timeLimit = std::chrono::milliseconds(rs.timeLimitMs);
   if (rs.nodeLimit > 0) opt.nodeLimit = static_cast<uint64_t>(rs.nodeLimit);
   hatp::State state(model);
@@ -502,6 +504,7 @@ struct Options {
   int64_t timeLimitMs = 10000;
   int repeats = 5;
   bool noVerify = false;
+  bool noExplain = false;
   std::vector<std::string> customDwr;  // "n,m,k" or "n,m,k,ring"
   std::vector<int> customClean;
   int64_t throughputNodes = 0;  // 0: default
@@ -526,6 +529,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000));
   app.add_option("--emit", o.emitDir, "write each generated problem file into this directory");
   app.add_flag("--no-verify", o.noVerify, "do not replay the plans with the verifier");
+  app.add_flag("--no-explain", o.noExplain,
+               "do not keep the deepest failure (SearchTechniques::explainFailures)");
   app.add_option("--dwr", o.customDwr,
                  "instead of the built-in sizes: DWR sizes 'n,m,k' or 'n,m,k,ring' (repeatable)");
   app.add_option("--cleantable", o.customClean,
@@ -615,6 +620,7 @@ int main(int argc, char** argv) {
   RunSettings rs;
   rs.timeLimitMs = o.timeLimitMs;
   rs.repeats = o.repeats;
+  rs.explainFailures = !o.noExplain;
   rs.verify = !o.noVerify;
 
   auto totalStart = Clock::now();

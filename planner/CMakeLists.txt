@@ -7,6 +7,7 @@ add_library(hatp_planner
   src/eval.cpp
   src/search/engine.cpp
   src/search/deferred_bindings.cpp
+  src/search/failure_explainer.cpp
   src/search/failure_memory.cpp
   src/search/goal_reachability.cpp
   src/search/indexed_bindings.cpp

@@ -498,6 +498,38 @@ bool BeliefTracker::beforeApply(const StepView& step, State& world, ActionInsert
   return false;
 }
 
+HookBlock BeliefTracker::explainBlock(const StepView& step, State& world) {
+  HookBlock why;
+  if (lastBlock_.agent >= beliefs_.size()) return why;
+  why.agent = bm_->agents[lastBlock_.agent];
+  const State& belief = beliefs_[lastBlock_.agent];
+  uint32_t expr = m_.actions[step.action].precondition;
+  // The conjunct that does not surely hold in the agent's beliefs (descending through ANDs).
+  while (expr != kNone && m_.exprs[expr].op == Op::And) {
+    const ExprNode& n = m_.exprs[expr];
+    uint32_t failing = kNone;
+    for (uint32_t i = 0; i < n.b && failing == kNone; ++i) {
+      std::fill(frame_.begin(), frame_.end(), kNull);
+      std::copy(step.args.begin(), step.args.end(), frame_.begin());
+      BeliefEvaluator ev(m_, belief, world);
+      if (!ev.holds(m_.lists[n.a + i], frame_.data())) failing = m_.lists[n.a + i];
+    }
+    if (failing == kNone) break;
+    expr = failing;
+  }
+  why.condition = expr;
+  if (lastBlock_.attr != kNone && lastBlock_.entity != kNone) {
+    why.attr = lastBlock_.attr;
+    why.entity = lastBlock_.entity;
+    if (!m_.attributes[why.attr].isSet) {
+      why.actual = world.atom(why.attr, why.entity);
+      why.believed = belief.atom(why.attr, why.entity);
+      why.believedUnknown = why.believed == kUnknown;
+    }
+  }
+  return why;
+}
+
 bool BeliefTracker::afterApply(const StepView& step, State& world) {
   size_t n = beliefs_.size();
   uint64_t frame = marks_.size() / (n ? n : 1);

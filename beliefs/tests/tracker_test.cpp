@@ -89,6 +89,32 @@ TEST(Tracker, CoPresentAgentsObserveObservableEffectsOnly) {
   EXPECT_EQ(plan(l, "Away(H, R, T)", true).outcome.result.status, PlanStatus::NoPlan);
 }
 
+// No plan: the explanation names the agent whose beliefs blocked the deepest action, the
+// conjunct that fails in them and the fact it does not know.
+TEST(Tracker, NoPlanNamesWhoseBeliefsBlockedTheDeepestAction) {
+  Loaded l = loadText(kDomain);
+  PlanRun r = plan(l, "Away(H, R, T)", true);
+  ASSERT_EQ(r.outcome.result.status, PlanStatus::NoPlan);
+  ASSERT_TRUE(r.outcome.result.explanation);
+  const FailureExplanation& e = *r.outcome.result.explanation;
+  EXPECT_EQ(e.kind, "blocked");
+  EXPECT_EQ(e.actionsApplied, 2u);
+  EXPECT_EQ(e.action, "SomewhereOpen(H, T)");
+  EXPECT_EQ(e.task, "Away(H, R, T)");
+  EXPECT_EQ(e.agent, "H");
+  EXPECT_EQ(e.condition, "EXIST(Place P, {}, {O.on == P;})");
+  EXPECT_EQ(e.location, "test.hatp:23:60");
+  EXPECT_EQ(e.fact, "T.on");
+  EXPECT_EQ(e.believed, "unknown");
+  EXPECT_EQ(e.actual, "C");
+  EXPECT_NE(e.message.find("not applicable in the beliefs of H"), std::string::npos) << e.message;
+  EXPECT_EQ(r.json["explanation"]["agent"], "H");
+  // Belief-blind, the same goal has a plan and no explanation.
+  PlanRun blind = plan(l, "Away(H, R, T)", false);
+  ASSERT_TRUE(blind.outcome.result.plan);
+  EXPECT_FALSE(blind.json.contains("explanation"));
+}
+
 TEST(Tracker, BacktrackingRestoresTheBeliefs) {
   Loaded l = load(example("sally_anne.hatp"));
   Goal goal = compileGoal(*l.model, "SallyAnne(SALLY, ROBOT, MARBLE, BOX)");

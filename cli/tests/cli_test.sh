@@ -94,4 +94,16 @@ contains "exported plan costs as much as the HATP one" "$TMP/dwr.verify" "valid:
 printf 'factdatabase { define entityAttributes Agent { static atom int n; } }\nHTN {\n  action A(Agent R) { cost { R.n * 2 }; }\n}\n' > "$TMP/arith.hatp"
 "$HATP" export --hddl "$TMP/arith.hatp" -s <(echo 'R = new Agent; R.n = 3;') -g 'A(R)' > /dev/null 2> "$TMP/arith.err"; check "export refuses a cost over the state" 1 $?
 contains "export names the place" "$TMP/arith.err" "arith.hatp:3:34: error: the cost of 'A'"
+# No plan: where the search failed deepest (nobody reaches the shelf, so BOOK1 cannot be stored).
+printf 'HUMAN1.canReach = {TABLE1, BIN1};\n' > "$TMP/noshelf.hatp"
+"$HATP" plan "$CD" -s "$CP" -s "$TMP/noshelf.hatp" -g 'CleanTable(TABLE1)' --no-social-rules > "$TMP/why"; check "no plan exits 1" 1 $?
+contains "no plan status" "$TMP/why" "status: no_plan"
+contains "why names the task, the method and the failing condition" "$TMP/why" 'why: deepest failure, after 9 actions: Store(HUMAN1, BOOK1), method Store, decomposition 0: the precondition `EXIST(Bin X, {X == O.storage;}, {X >> A.canReach;})` does not hold ('"$CD"':220:9)'
+contains "why names the other decomposition's condition" "$TMP/why" 'decomposition 1: `EXIST(Shelf X, {X == O.storage;}, {X >> A.canReach;})` ('"$CD"':230:9)'
+contains "why lists the enclosing tasks" "$TMP/why" "  within HandleObject(BOOK1, TABLE1)"
+"$HATP" plan "$CD" -s "$CP" -s "$TMP/noshelf.hatp" -g 'CleanTable(TABLE1)' --no-social-rules --json > "$TMP/why.json"
+contains "the JSON explanation names the kind" "$TMP/why.json" '"kind": "method_precondition"'
+contains "the JSON explanation has the location" "$TMP/why.json" '"location": "'"$CD"':230:9"'
+"$HATP" plan "$CD" -s "$CP" -s "$TMP/noshelf.hatp" -g 'CleanTable(TABLE1)' > "$TMP/why-rules"
+contains "with the rules, why names the hard rule" "$TMP/why-rules" "the hard social rule PutDownForHuman rejects the plan so far"
 exit $fail

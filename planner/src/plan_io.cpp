@@ -167,6 +167,7 @@ void writeStats(JsonText& w, const SearchStats& s) {
     w.null();
   else
     w.number(s.firstPlanMilliseconds);
+  w.key("failure_records").integer(s.failureRecords);
   w.key("goal_prunes").integer(s.goalPrunes);
   w.key("loop_prunes").integer(s.loopPrunes);
   w.key("max_depth").integer(s.maxDepth);
@@ -200,6 +201,53 @@ void writePlanMembers(JsonText& w, const Model& model, const Plan& plan) {
   w.endObject();
 }
 
+// "explanation": where the search failed deepest; members that do not apply are left out.
+static void writeExplanation(JsonText& w, const FailureExplanation& e) {
+  w.key("explanation").beginObject();
+  auto text = [&](const char* key, const std::string& value) {
+    if (!value.empty()) w.key(key).string(value);
+  };
+  text("action", e.action);
+  if (!e.alsoFailed.empty()) {
+    w.key("also_failed").beginArray();
+    for (const auto& o : e.alsoFailed) {
+      w.beginObject();
+      w.key("condition").string(o.condition);
+      w.key("decomposition").integer(o.decomposition);
+      w.key("location").string(o.location);
+      w.key("method").string(o.method);
+      w.endObject();
+    }
+    w.endArray();
+  }
+  text("actual", e.actual);
+  text("agent", e.agent);
+  text("believed", e.believed);
+  if (!e.bindings.empty()) {
+    w.key("bindings").beginObject();
+    for (const auto& [name, value] : e.bindings) w.key(name).string(value);
+    w.endObject();
+  }
+  text("condition", e.condition);
+  if (!e.method.empty()) w.key("decomposition").integer(e.decomposition);
+  text("decomposition_name", e.decompositionName);
+  w.key("depth").beginObject();
+  w.key("actions").integer(e.actionsApplied);
+  w.key("tree_nodes").integer(e.treeNodes);
+  w.endObject();
+  text("fact", e.fact);
+  w.key("kind").string(e.kind);
+  text("location", e.location);
+  text("rule", e.rule);
+  w.key("message").string(e.message);
+  text("method", e.method);
+  text("task", e.task);
+  w.key("within").beginArray();
+  for (const auto& t : e.within) w.string(t);
+  w.endArray();
+  w.endObject();
+}
+
 void writeResultMembers(JsonText& w, const Model& model, const SearchResult& result) {
   if (result.plan) {
     writePlanMembers(w, model, *result.plan);
@@ -212,6 +260,7 @@ void writeResultMembers(JsonText& w, const Model& model, const SearchResult& res
     w.endObject();
   }
   if (!result.error.empty()) w.key("error").string(result.error);
+  if (result.explanation) writeExplanation(w, *result.explanation);
   w.key("stats");
   writeStats(w, result.stats);
   w.key("status").string(statusName(result.status));
@@ -245,6 +294,16 @@ std::string actionText(const Model& model, const PlanAction& a) {
 std::string resultToText(const Model& model, const SearchResult& result) {
   std::string out = "status: " + std::string(statusName(result.status)) + "\n";
   if (!result.error.empty()) out += "error: " + result.error + "\n";
+  if (result.explanation) {
+    const FailureExplanation& e = *result.explanation;
+    out += "why: " + e.message + "\n";
+    // The enclosing tasks, a recursion's repeats counted once.
+    for (size_t i = 1, n; i < e.within.size(); i += n) {
+      for (n = 1; i + n < e.within.size() && e.within[i + n] == e.within[i];) ++n;
+      out +=
+          "  within " + e.within[i] + (n > 1 ? " (" + std::to_string(n) + " levels)" : "") + "\n";
+    }
+  }
   if (result.plan) {
     const Plan& p = *result.plan;
     char buf[256];

@@ -721,6 +721,7 @@ bool SocialRulesJudge::acceptPrefix(std::span<const StepView> steps, const State
   for (size_t r = 0; r < R; ++r)
     if (active[r] && rules_[r].hard && viol[r] > 0) {
       ++counters_[r].rejectedPrefixes;
+      if (!reject) lastRejected_ = static_cast<uint32_t>(r);
       reject = true;
     }
   if (reject) ++rejectedPrefixes_;
@@ -740,6 +741,7 @@ std::optional<double> SocialRulesJudge::judgePlan(const Plan& plan, const State&
     if (!rules_[r].enabled) continue;
     if (rules_[r].hard && !scores[r].satisfied) {
       ++counters_[r].rejectedPlans;
+      if (!reject) lastRejected_ = static_cast<uint32_t>(r);
       reject = true;
     }
     penalty += scores[r].penalty;

@@ -81,6 +81,7 @@ struct SearchStats {
   uint64_t failedTaskPrunes = 0;  // pruneFailedTasks
   uint32_t bindingsIndexed = 0;   // indexedBindings: SELECTs reading a set or an atom
   uint32_t bindingsDeferred = 0;  // deferBindings: SELECTs bound before a later subtask
+  uint64_t failureRecords = 0;    // explainFailures: failures recorded as the deepest so far
   double milliseconds = 0;
   double firstPlanMilliseconds = -1;
 };
@@ -106,6 +107,9 @@ class PlanJudge {
   // A lower bound on the penalty of every completion of the prefix last accepted (soft rules
   // whose penalty only grows); branch and bound prunes when cost + this bound reaches the best.
   virtual double prefixPenalty() const { return 0; }
+  // The name of a hard rule that made the last acceptPrefix or judgePlan reject (null: none
+  // named); valid while the judge lives.
+  virtual const std::string* lastRejectedRule() const { return nullptr; }
 };
 
 // Ground actions a hook proposes to run before an action it blocks (belief synchronisation:
@@ -143,6 +147,17 @@ class ActionInsertions {
   std::vector<Value> args_;
 };
 
+// Why a hook blocked an action, in ids (ActionHook::explainBlock): whose view of the world
+// blocked it and what that view gets wrong. Text is made from it after the search.
+struct HookBlock {
+  EntityId agent = kNone;      // the agent whose beliefs blocked the action (kNone: not known)
+  uint32_t condition = kNone;  // a conjunct of the action's precondition that fails there
+  AttrId attr = kNone;         // a fact the agent gets wrong (kNone: none named)
+  EntityId entity = kNone;
+  Value believed = kNull, actual = kNull;  // an atom's values in that view and in the world
+  bool believedUnknown = false;            // the agent does not know the fact
+};
+
 // Observes applied actions (belief states, geometry). Changes must be undone through
 // State::pushUndo so that backtracking restores them with the world.
 class ActionHook {
@@ -159,6 +174,12 @@ class ActionHook {
   virtual bool afterApply(const StepView& step, State& state) = 0;
   // True to receive StepView::writes in afterApply (costs a log of the effects).
   virtual bool wantsWrites() const { return false; }
+  // Why the last beforeApply or afterApply that returned false blocked `step`; asked, with the
+  // state as it was then, only when the search keeps that block as its deepest failure.
+  virtual HookBlock explainBlock(const StepView& step, State& state) {
+    (void)step, (void)state;
+    return {};
+  }
 };
 
 // The search techniques for recursive domains (docs/planner.md, "Search techniques": one table
@@ -208,6 +229,10 @@ struct SearchTechniques {
   // grow on it, so long tail recursions (Towers: one level per move, 2^n - 1 moves) are bounded
   // by the node, time and memory limits only, and the loop check ends those that repeat a state.
   bool tailCallsNest = true;
+  // Keep, in ids, the failure after the most actions applied (then the most tree nodes) and
+  // describe it in SearchResult::explanation when no plan is found: a compare per failure, the
+  // copying only when a failure is deeper than every earlier one.
+  bool explainFailures = true;
 
   // The profile measured on the IPC 2020 total-order track (bench/ipc/README.md): loop check,
   // repeated ancestors, a 4M-entry failure cache with failed tasks, indexed and deferred
@@ -237,11 +262,44 @@ struct SearchOptions : SearchTechniques {
   const SearchTechniques& techniques() const { return *this; }
 };
 
+// Where a search that found no plan failed deepest (SearchTechniques::explainFailures). Fields
+// that do not apply to the kind are empty.
+struct FailureExplanation {
+  // method_precondition, binding, action_precondition, blocked (by a hook: beliefs, geometry),
+  // social_rule, cost_bound
+  std::string kind;
+  uint32_t actionsApplied = 0, treeNodes = 0;  // how deep: the partial plan then
+  std::string task;    // the compound task being decomposed: "HandleObject(CUP1, TABLE1)"
+  std::string method;  // its method, and the decomposition (index; name when it has one)
+  int32_t decomposition = -1;
+  std::string decompositionName;
+  std::string action;     // the ground action, for the action kinds: "Pick(PR2, CUP1, TABLE1)"
+  std::string condition;  // the conjunct that does not hold, or the binding, as written
+  std::string location;   // where it is written: file:line:column
+  std::string rule;       // social_rule: the hard rule that rejects the plan
+  std::string agent;      // blocked: whose beliefs
+  std::string fact;       // blocked: a fact the agent gets wrong ("CUP1.isOn")
+  std::string believed, actual;  // blocked: its value for the agent and in the world
+  std::vector<std::pair<std::string, std::string>> bindings;  // the method's variables then
+  // method_precondition: the task's other decompositions whose preconditions failed at the
+  // same depth (so "no decomposition applies" names each one's failing conjunct).
+  struct OtherDecomposition {
+    std::string method;
+    int32_t decomposition = -1;
+    std::string condition, location;
+  };
+  std::vector<OtherDecomposition> alsoFailed;
+  std::vector<std::string> within;  // the enclosing tasks, innermost first (at most 8)
+  std::string message;              // all of it in one sentence
+};
+
 struct SearchResult {
   PlanStatus status = PlanStatus::NoPlan;
   std::optional<Plan> plan;
   SearchStats stats;
   std::string error;  // PlanStatus::Error: "file:line:column: message"
+  // no_plan and limit_no_plan, with explainFailures: where the search failed deepest.
+  std::optional<FailureExplanation> explanation;
 };
 
 // Runs the search from `state`, which is left as it was given.

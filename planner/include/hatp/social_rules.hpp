@@ -100,6 +100,9 @@ class SocialRulesJudge final : public PlanJudge {
   bool acceptPrefix(std::span<const StepView> steps, const State& state) override;
   std::optional<double> judgePlan(const Plan& plan, const State& finalState) override;
   double prefixPenalty() const override;
+  const std::string* lastRejectedRule() const override {
+    return lastRejected_ < rules_.size() ? &rules_[lastRejected_].name : nullptr;
+  }
 
   const Model& model() const { return model_; }
   const std::vector<SocialRule>& rules() const { return rules_; }
@@ -125,6 +128,7 @@ class SocialRulesJudge final : public PlanJudge {
   std::vector<RuleCounters> counters_;
   bool online_ = true;
   uint64_t rejectedPrefixes_ = 0, rejectedPlans_ = 0;
+  uint32_t lastRejected_ = kNone;  // the first hard rule the last rejection broke
   std::unique_ptr<Prefix> prefix_;
 };
 

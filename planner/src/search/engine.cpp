@@ -6,6 +6,7 @@
 
 #include "ancestor_prune.hpp"
 #include "deferred_bindings.hpp"
+#include "failure_explainer.hpp"
 #include "failure_memory.hpp"
 #include "goal_reachability.hpp"
 #include "hatp/eval.hpp"
@@ -46,6 +47,7 @@ using engine::Agenda;
 using engine::AncestorPrune;
 using engine::BindGen;
 using engine::DeferredBindings;
+using engine::FailureExplainer;
 using engine::FailureMemory;
 using engine::forEachRemainingSubtask;
 using engine::GoalReachability;
@@ -114,7 +116,8 @@ class Engine {
         deferred_(model),
         hash_(model, state, agenda_, values_),
         ancestors_(tree_, values_),
-        goalReach_(model, goal, agenda_, values_, steps_, eval_) {
+        goalReach_(model, goal, agenda_, values_, steps_, eval_),
+        explain_(model, tree_, values_) {
     agenda_.reserve(256);
     values_.reserve(1024);
     choices_.reserve(256);
@@ -139,6 +142,7 @@ class Engine {
     if (options.pruneUnreachableGoal && !options.judge && options.hooks.empty())
       goalReach_.prepare();
     for (ActionHook* hook : options.hooks) wantsWrites_ = wantsWrites_ || hook->wantsWrites();
+    if (options.explainFailures) explain_.prepare();
   }
 
   SearchResult run() {
@@ -161,6 +165,8 @@ class Engine {
     collectStats();
     result_.stats.milliseconds = elapsedMs();
     if (result_.status != PlanStatus::Error) result_.status = finalStatus();
+    if (result_.status == PlanStatus::NoPlan || result_.status == PlanStatus::LimitNoPlan)
+      result_.explanation = explain_.explain();
     return std::move(result_);
   }
 
@@ -175,6 +181,7 @@ class Engine {
     s.restarts = restarts_.stats().restarts;
     s.bindingsIndexed = indexed_.stats().indexed;
     s.bindingsDeferred = deferred_.stats().deferred;
+    s.failureRecords = explain_.stats().records;
   }
 
   // ------------------------------------------------------------ main loop
@@ -315,7 +322,11 @@ class Engine {
       const BindingSpec& b = a.body->bindings[list[j]];
       uint32_t cands = static_cast<uint32_t>(values_.size());
       uint32_t count = collectCandidates(b, indexed_.generator(a.method, di, list[j]), a.env);
-      if (count == 0) return false;
+      if (count == 0) {
+        if (deeperFailure())
+          explain_.binding(a.method, di, list[j], &values_[a.env], a.tree, steps_.size());
+        return false;
+      }
       // Trailed: an unbound deferred variable is null (the network hashes see it so).
       frameTrail_.push_back({a.env + b.slot, kNull});
       values_[a.env + b.slot] = values_[cands];
@@ -570,6 +581,9 @@ class Engine {
       const DecompositionSchema& d = ms.decompositions[di];
       uint32_t env = newFrame(ms.frameSize, c.args, c.argc);
       if (!eval_.test(d.precondition, &values_[env])) {
+        if (explain_.asDeep(steps_.size(), tree_.size()))
+          explain_.methodPrecondition(c.task, c.args, c.argc, methodId, di, &values_[env],
+                                      c.parentTree, eval_, steps_.size());
         values_.resize(c.valuesTop);
         continue;
       }
@@ -609,7 +623,10 @@ class Engine {
       const BindingSpec& b = d.bindings[k];
       uint32_t cands = static_cast<uint32_t>(values_.size());
       uint32_t count = collectCandidates(b, indexed_.generator(methodId, di, k), env);
-      if (count == 0) return false;
+      if (count == 0) {
+        if (deeperFailure()) explain_.binding(methodId, di, k, &values_[env], node, steps_.size());
+        return false;
+      }
       values_[env + b.slot] = values_[cands];
       if (count == 1 || b.kind == BindKind::SelectOnce) {
         values_.resize(cands);
@@ -713,18 +730,22 @@ class Engine {
     bool holds = eval_.test(a.precondition, &values_[frame]);
     eval_.attachments = nullptr;
     if (canRetry && !eval_.moreAlternatives) choices_.pop_back();
-    if (!holds) return false;
+    if (!holds) {
+      if (deeperFailure())
+        explain_.actionPrecondition(actionId, &values_[frame], parentTree, eval_, steps_.size());
+      return false;
+    }
     double cost = eval_.number(a.cost, &values_[frame], 1.0);
     if (cost < 0)
       throw EvalError(a.loc, "action '" + a.name + "' has a negative cost (" +
                                  std::to_string(cost) + "); costs must be non-negative");
     if (opt_.mode == SearchMode::Optimal && cost_ + cost >= best_) {
       ++result_.stats.prunedByBound;
-      return false;
+      return boundFailure(actionId, args, parentTree, best_);
     }
     if (opt_.mode != SearchMode::Optimal && cost_ + cost >= opt_.costBound) {
       ++result_.stats.prunedByBound;
-      return false;
+      return boundFailure(actionId, args, parentTree, opt_.costBound);
     }
     double duration = eval_.number(a.duration, &values_[frame], 1.0);
     StepView view{actionId, std::span<const Value>(&values_[args], argc), cost, duration};
@@ -735,6 +756,9 @@ class Engine {
       for (ActionHook* hook : opt_.hooks)
         if (!hook->beforeApply(view, state_, mayRepair ? &insertions_ : nullptr)) {
           admitted = false;
+          if (deeperFailure())
+            explain_.blocked(actionId, &values_[args], parentTree, hook->explainBlock(view, state_),
+                             steps_.size());
           break;
         }
       if (!admitted)
@@ -756,17 +780,25 @@ class Engine {
     view_.push_back(view);
     if (wantsWrites_) view.writes = effectLog_.writes;
     for (ActionHook* hook : opt_.hooks)
-      if (!hook->afterApply(view, state_)) return false;
+      if (!hook->afterApply(view, state_)) {
+        if (deeperFailure())
+          explain_.blocked(actionId, &values_[args], parentTree, hook->explainBlock(view, state_),
+                           steps_.size());
+        return false;
+      }
     if (opt_.judge) {
       refreshViews();
       if (!opt_.judge->acceptPrefix(view_, state_)) {
         ++result_.stats.rejectedByJudge;
+        if (deeperFailure())
+          explain_.socialRule(actionId, &values_[args], parentTree, opt_.judge->lastRejectedRule(),
+                              steps_.size());
         return false;
       }
       double bound = opt_.mode == SearchMode::Optimal ? best_ : opt_.costBound;
       if (cost_ + opt_.judge->prefixPenalty() >= bound) {
         ++result_.stats.prunedByBound;
-        return false;
+        return boundFailure(actionId, args, parentTree, bound);
       }
     }
     if (repair != kInserted) cur_ = cont;
@@ -806,6 +838,15 @@ class Engine {
     return applyAction(actionId, args, argc, cont, parentTree, alternative, kRepaired);
   }
 
+  // The failure explainer's test; its recorders run only when it holds.
+  bool deeperFailure() const { return explain_.deeper(steps_.size(), tree_.size()); }
+
+  bool boundFailure(uint32_t actionId, uint32_t args, uint32_t parentTree, double bound) {
+    if (deeperFailure())
+      explain_.costBound(actionId, &values_[args], parentTree, bound, steps_.size());
+    return false;
+  }
+
   // values_ may have moved since earlier views were taken.
   void refreshViews() {
     for (size_t i = 0; i < view_.size(); ++i)
@@ -820,6 +861,8 @@ class Engine {
       auto penalty = opt_.judge->judgePlan(plan, state_);
       if (!penalty) {
         ++result_.stats.rejectedByJudge;
+        if (deeperFailure())
+          explain_.socialRule(kNone, nullptr, kNone, opt_.judge->lastRejectedRule(), steps_.size());
         return false;
       }
       plan.penalty = *penalty;
@@ -923,6 +966,7 @@ class Engine {
   FailureMemory memory_;
   GoalReachability goalReach_;
   Restarts restarts_;
+  FailureExplainer explain_;
   uint32_t pathSize_ = 0;  // expansions on the path (loop check, failure memory)
 
   std::vector<Agenda> agenda_;

@@ -50,6 +50,9 @@ class BeliefTracker : public ActionHook, public Undoable {
   bool beforeApply(const StepView& step, State& world, ActionInsertions* insert) override;
   bool afterApply(const StepView& step, State& world) override;
   bool wantsWrites() const override { return true; }
+  // The last block (lastBlock) for the search's failure explanation: the agent, the conjunct
+  // of the precondition that fails in its beliefs, and the fact it gets wrong with both values.
+  HookBlock explainBlock(const StepView& step, State& world) override;
   void undo(uint64_t token) override;
 
   const BeliefModel& beliefModel() const { return *bm_; }
