@@ -56,7 +56,8 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
                                               std::unique_ptr<State> state, Goal goal,
                                               std::string goalText, const json& options,
                                               Response* error, const std::string& replaces,
-                                              bool hddl, uint64_t snapshotUpdates) {
+                                              bool hddl, uint64_t snapshotUpdates,
+                                              const std::map<EntityId, State>* beliefs) {
   auto job = std::make_shared<Job>();
   job->hddl = hddl;
   job->replaces = replaces;
@@ -107,7 +108,10 @@ std::shared_ptr<Service::Job> Service::submit(std::shared_ptr<Session> session,
                              {{"path", "/options/belief_aware"}});
       return nullptr;
     }
-    if (session) {
+    if (beliefs) {  // a replan's, taken with its world snapshot
+      for (EntityId a : job->beliefModel->agents)
+        if (auto it = beliefs->find(a); it != beliefs->end()) job->beliefs.emplace(a, it->second);
+    } else if (session) {
       std::lock_guard sl(session->mutex);
       for (EntityId a : job->beliefModel->agents)
         if (auto it = session->beliefs.find(a); it != session->beliefs.end())

@@ -111,12 +111,19 @@ std::unique_ptr<Service::Invalidation> Service::invalidation(Session& s, const s
   // The new version starts where the running actions will have brought the world: they are
   // not planned again, and their outcome is checked against it when it arrives.
   inv->snapshot = std::make_unique<State>(*s.world);
+  // A belief-aware replan plans from the beliefs the running actions will have brought too:
+  // a crane that sees the robot loaded must not be planned as believing it empty.
+  std::map<EntityId, State*> beliefs;
+  if (beliefAware(options))
+    for (auto& [agent, belief] : s.beliefs)
+      beliefs[agent] = &inv->beliefs.emplace(agent, *belief).first->second;
   try {
-    assumeRunning(s, *inv->snapshot, {}, true);
+    assumeRunning(s, *inv->snapshot, beliefs, true);
   } catch (const EvalError& e) {
     spdlog::warn("session {}: assuming the running actions' effects: {}", s.id, e.what());
   }
   inv->snapshot->commit();
+  for (auto& [agent, belief] : inv->beliefs) belief.commit();
   inv->snapshotUpdates = s.updatesApplied;
   return inv;
 }
@@ -163,7 +170,7 @@ void Service::replan(const std::shared_ptr<Session>& s, std::unique_ptr<Invalida
   }
   Response err;
   auto job = submit(s, s->model, std::move(inv->snapshot), std::move(goal), inv->goalText,
-                    inv->options, &err, inv->planId, false, inv->snapshotUpdates);
+                    inv->options, &err, inv->planId, false, inv->snapshotUpdates, &inv->beliefs);
   if (!job) {
     notPending();
     s->events->publish("replan_failed", {{"plan", inv->planId}, {"reason", err.body["error"]}});

@@ -83,7 +83,10 @@ struct Service::Invalidation {
   json options;
   int version = 0;
   std::unique_ptr<State> snapshot;  // the world to replan from
-  uint64_t snapshotUpdates = 0;     // the session's updatesApplied when it was taken
+  // Belief-aware: the beliefs to replan from, the running actions' effects applied to them
+  // by observability as to the snapshot (issue 18, defect 3).
+  std::map<EntityId, State> beliefs;
+  uint64_t snapshotUpdates = 0;  // the session's updatesApplied when it was taken
 };
 
 // The entry of `m` named `id`, or null.

@@ -284,6 +284,99 @@ class VersionsPerUpdate(unittest.TestCase):
         print("most versions after one update, per domain:", worst, file=sys.stderr)
 
 
+# DWR with the cranes' beliefs tracked: every change is seen by every crane (no copresence),
+# so the beliefs follow the world except for what a running action has not yet reported.
+DWR_OBSERVED = example("dwr", "dwr.hatp") + """
+observability {
+  agents { K1; K2; };
+  observable Agent.holding, Agent.carry, Agent.at, Container.pile, Container.in, Container.on,
+             Pile.top, Pile.contains;
+}
+"""
+
+
+class RunningJointAction(unittest.TestCase):
+    """Issue 18, defect 3: a belief-aware replan while a joint action runs (K1 loads C1 onto
+    R1) planned from the world with the Load's effects but from beliefs without them: K2,
+    believing R1 empty, could not unload it, the replan answered no_plan and execution failed.
+    The replan must plan from the beliefs the running action will have brought too."""
+
+    def setUp(self):
+        self.server = Server().start()
+        self.server.assertions = self
+
+    def tearDown(self):
+        self.server.cleanup()
+
+    def report(self, sid, plan, action, status):
+        code, body = self.server.request("POST", "/v1/sessions/%s/updates" % sid, {
+            "action_status": {"plan": plan, "action": action, "status": status}})
+        self.assertEqual(code, 200, body)
+        self.assertTrue(body["applied"], body)
+
+    def test_an_update_while_a_handover_runs_replans_and_execution_goes_on(self):
+        s = self.server
+        code, domain = s.request("POST", "/v1/domains", {"name": "dwr_observed",
+                                                         "source": DWR_OBSERVED})
+        self.assertEqual(code, 201, domain)
+        code, session = s.request("POST", "/v1/sessions", {
+            "domain": domain["id"], "state": example("dwr", "problem.hatp")})
+        self.assertEqual(code, 201, session)
+        sid = session["id"]
+        code, job = s.request("POST", "/v1/sessions/%s/execute" % sid, {
+            "goal": "Transport(C1,P21); Transport(C2,P22)", "options": {"belief_aware": True}})
+        self.assertEqual(code, 202, job)
+        code, first = s.request("GET", "/v1/plans/%s?wait_ms=20000" % job["id"])
+        self.assertEqual(first["status"], "succeeded", first)
+        names = ["%s(%s)" % (a["name"], ",".join(a["args"])) for a in first["result"]["actions"]]
+        self.assertEqual(names[:2], ["Take(K1,C1,P11)", "Load(K1,R1,C1)"])
+        self.assertIn("Take(K1,C2,P12)", names)
+        # K1 takes C1, then K1 and R1 start the Load (a joint action)...
+        self.report(sid, first["id"], 0, "started")
+        self.report(sid, first["id"], 0, "succeeded")
+        self.report(sid, first["id"], 1, "started")
+        # ... and meanwhile someone moves C2 from P12 onto P11: the plan's Take(K1, C2, P12)
+        # no longer applies, the plan is invalidated and replanned while the Load runs.
+        code, body = s.request("POST", "/v1/sessions/%s/updates" % sid, {"changes": [
+            {"entity": "P12", "attribute": "contains", "remove": "C2"},
+            {"entity": "P12", "attribute": "top", "value": None},
+            {"entity": "P11", "attribute": "contains", "add": "C2"},
+            {"entity": "P11", "attribute": "top", "value": "C2"},
+            {"entity": "C2", "attribute": "pile", "value": "P11"}]})
+        self.assertEqual(code, 200, body)
+        deadline = time.time() + 20
+        while True:
+            _, sess = s.request("GET", "/v1/sessions/" + sid)
+            cur = sess["current_plan"]
+            if cur["id"] != first["id"] and not cur["invalid"]:
+                break
+            self.assertIsNone(sess["stalled"], sess)
+            self.assertLess(time.time(), deadline, "no new version: %s" % sess)
+            time.sleep(0.05)
+        code, second = s.request("GET", "/v1/plans/%s?wait_ms=20000" % cur["id"])
+        self.assertEqual(second["status"], "succeeded", second)
+        self.assertEqual(second["replaces"], first["id"])
+        names = ["%s(%s)" % (a["name"], ",".join(a["args"])) for a in second["result"]["actions"]]
+        # Planned from where the Load will have brought the world and the beliefs: R1 carries
+        # C1 (not loaded again), and K1 takes C2 from its new pile.
+        self.assertNotIn("Load(K1,R1,C1)", names)
+        self.assertIn("Unload(K2,R1,C1)", names)
+        self.assertIn("Take(K1,C2,P11)", names)
+        # Execution goes on: the Load ends (its report names the plan it belonged to), then
+        # the new version runs to the goal, every action applying in its actor's beliefs.
+        self.report(sid, first["id"], 1, "succeeded")
+        for i in range(len(names)):
+            self.report(sid, second["id"], i, "started")
+            self.report(sid, second["id"], i, "succeeded")
+        _, sess = s.request("GET", "/v1/sessions/" + sid)
+        self.assertEqual(sess["current_plan"]["id"], second["id"], sess)
+        self.assertFalse(sess["current_plan"]["invalid"], sess)
+        self.assertEqual(sess["current_plan"]["actions_done"], len(names), sess)
+        self.assertIsNone(sess["stalled"], sess)
+        self.assertEqual(sess["world"]["C1"]["pile"], "P21")
+        self.assertEqual(sess["world"]["C2"]["pile"], "P22")
+
+
 if __name__ == "__main__":
     HATPD = sys.argv.pop(1)
     unittest.main()

@@ -148,7 +148,8 @@ class Service {
                               std::unique_ptr<State> state, Goal goal, std::string goalText,
                               const nlohmann::json& options, Response* error,
                               const std::string& replaces = "", bool hddl = false,
-                              uint64_t snapshotUpdates = 0);
+                              uint64_t snapshotUpdates = 0,
+                              const std::map<EntityId, State>* beliefs = nullptr);
   void workerLoop();
   void runJob(const std::shared_ptr<Job>& job);
   // The job's end (status succeeded, failed or cancelled): the session's current plan, the
