@@ -187,6 +187,8 @@ struct PlanOptions {
   std::vector<std::string> sceneFiles;  // --scene's values: the JSON scene, then recorded maps
   int geometricStrategy = 2;
   uint32_t alternatives = 3;
+  // Search techniques of mode optimal (docs/planner.md): "on", "off", or "" for the default.
+  std::string costBound, duplicates, cheapestFirst;
 };
 
 // Compiles the domain's observability and beliefs blocks, printing diagnostics; null when they
@@ -264,6 +266,12 @@ hatp::SearchOptions searchOptions(const PlanOptions& po) {
   if (po.timeLimitMs > 0) options.timeLimit = std::chrono::milliseconds(po.timeLimitMs);
   if (po.nodeLimit > 0) options.nodeLimit = static_cast<uint64_t>(po.nodeLimit);
   options.depthLimit = po.depthLimit;
+  auto set = [](const std::string& v, bool& field) {
+    if (!v.empty()) field = v == "on";
+  };
+  set(po.costBound, options.remainingCostBound);
+  set(po.duplicates, options.duplicateDetection);
+  set(po.cheapestFirst, options.cheapestFirst);
   return options;
 }
 
@@ -576,6 +584,16 @@ int main(int argc, char** argv) {
   plan->add_option("--node-limit", planOpts.nodeLimit, "stop after this many expansions");
   plan->add_option("--depth-limit", planOpts.depthLimit, "maximum nesting of decompositions");
   plan->add_flag("--json", planOpts.json, "print one JSON object");
+  plan->add_option("--cost-bound", planOpts.costBound,
+                   "on/off: branch and bound with a lower bound of the remaining tasks' cost")
+      ->check(CLI::IsMember({"on", "off"}));
+  plan->add_option("--cheapest-first", planOpts.cheapestFirst,
+                   "on/off: try each method's decompositions cheapest bound first")
+      ->check(CLI::IsMember({"on", "off"}));
+  plan->add_option("--duplicates", planOpts.duplicates,
+                   "on/off: do not expand a (state, remaining tasks) pair reached before at no "
+                   "higher cost")
+      ->check(CLI::IsMember({"on", "off"}));
 
   LoadOptions verifyLoad;
   std::string planFile, verifyGoal;

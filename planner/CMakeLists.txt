@@ -6,11 +6,14 @@ add_library(hatp_planner
   src/state.cpp
   src/eval.cpp
   src/search/engine.cpp
+  src/search/cheapest_first.cpp
   src/search/deferred_bindings.cpp
+  src/search/duplicate_detection.cpp
   src/search/failure_memory.cpp
   src/search/goal_reachability.cpp
   src/search/indexed_bindings.cpp
   src/search/options.cpp
+  src/search/remaining_bound.cpp
   src/search/restarts.cpp
   src/plan_io.cpp
   src/json_text.cpp

@@ -159,8 +159,12 @@ void writeStats(JsonText& w, const SearchStats& s) {
   w.beginObject();
   w.key("ancestor_prunes").integer(s.ancestorPrunes);
   w.key("backtracks").integer(s.backtracks);
+  w.key("bound_prunes").integer(s.boundPrunes);
   w.key("cache_hits").integer(s.cacheHits);
   w.key("depth_bound_hit").boolean(s.depthBoundHit);
+  w.key("duplicate_entries").integer(s.duplicateEntries);
+  w.key("duplicate_prunes").integer(s.duplicatePrunes);
+  w.key("duplicate_table_full").boolean(s.duplicateTableFull);
   w.key("failed_task_prunes").integer(s.failedTaskPrunes);
   w.key("first_plan_ms");
   if (s.firstPlanMilliseconds < 0)
@@ -169,7 +173,14 @@ void writeStats(JsonText& w, const SearchStats& s) {
     w.number(s.firstPlanMilliseconds);
   w.key("goal_prunes").integer(s.goalPrunes);
   w.key("loop_prunes").integer(s.loopPrunes);
+  // +infinity (no plan exists) has no JSON number: null.
+  w.key("lower_bound");
+  if (std::isinf(s.lowerBound))
+    w.null();
+  else
+    w.number(s.lowerBound);
   w.key("max_depth").integer(s.maxDepth);
+  w.key("methods_reordered").integer(s.methodsReordered);
   w.key("nodes").integer(s.nodes);
   w.key("plans_found").integer(s.plansFound);
   w.key("pruned_by_bound").integer(s.prunedByBound);
@@ -271,6 +282,13 @@ std::string resultToText(const Model& model, const SearchResult& result) {
       static_cast<unsigned long long>(result.stats.backtracks),
       static_cast<unsigned long long>(result.stats.plansFound), result.stats.milliseconds);
   out += buf;
+  if (result.plan) {
+    // The optimality gap: how much cheaper than this plan the optimum can be at most.
+    double total = result.plan->cost + result.plan->penalty, lb = result.stats.lowerBound;
+    std::snprintf(buf, sizeof buf, "lower bound: %g (optimality gap %g)\n", lb,
+                  std::max(0.0, total - lb));
+    out += buf;
+  }
   if (result.stats.depthBoundHit) out += "note: the depth bound cut some branches (recursion)\n";
   return out;
 }

@@ -78,6 +78,30 @@ void State::undoTo(size_t mark) {
   }
 }
 
+void State::appendContents(std::vector<Value>& out) const {
+  out.insert(out.end(), atoms_.begin(), atoms_.end());
+  for (const auto& s : sets_) {
+    out.push_back(static_cast<Value>(s.size()));
+    out.insert(out.end(), s.begin(), s.end());
+  }
+}
+
+bool State::sameContents(std::span<const Value> contents) const {
+  if (contents.size() < atoms_.size() ||
+      !std::equal(atoms_.begin(), atoms_.end(), contents.begin()))
+    return false;
+  size_t at = atoms_.size();
+  for (const auto& s : sets_) {
+    if (at >= contents.size() || contents[at] != static_cast<Value>(s.size()) ||
+        contents.size() - at - 1 < s.size())
+      return false;
+    if (!std::equal(s.begin(), s.end(), contents.begin() + static_cast<std::ptrdiff_t>(at + 1)))
+      return false;
+    at += 1 + s.size();
+  }
+  return at == contents.size();
+}
+
 uint64_t State::hash() const {
   uint64_t h = 1469598103934665603ull;
   auto mix = [&h](uint64_t v) {

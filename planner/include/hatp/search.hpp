@@ -81,6 +81,15 @@ struct SearchStats {
   uint64_t failedTaskPrunes = 0;  // pruneFailedTasks
   uint32_t bindingsIndexed = 0;   // indexedBindings: SELECTs reading a set or an atom
   uint32_t bindingsDeferred = 0;  // deferBindings: SELECTs bound before a later subtask
+  uint64_t boundPrunes = 0;       // remainingCostBound: cuts the cost alone did not make
+  uint64_t duplicatePrunes = 0;   // duplicateDetection: repeats not expanded again
+  uint64_t duplicateEntries = 0;  // duplicateDetection: (state, network) pairs kept
+  bool duplicateTableFull = false;  // duplicateDetection: the memory cap stopped new entries
+  uint32_t methodsReordered = 0;    // cheapestFirst: methods whose decompositions it reorders
+  // The best lower bound proven on the cost of every plan (cheaper than costBound) when the
+  // search stopped: the plan's cost when it is proven optimal; below it after a limit (the
+  // optimality gap is cost - lowerBound); +infinity when no plan exists.
+  double lowerBound = 0;
   double milliseconds = 0;
   double firstPlanMilliseconds = -1;
 };
@@ -208,6 +217,19 @@ struct SearchTechniques {
   // grow on it, so long tail recursions (Towers: one level per move, 2^n - 1 moves) are bounded
   // by the node, time and memory limits only, and the loop check ends those that repeat a state.
   bool tailCallsNest = true;
+  // Branch and bound: cut a branch when cost so far + a lower bound of every task still to do
+  // reaches the best plan's cost (planner/src/search/remaining_bound.hpp; per task symbol, to
+  // a fixpoint over the methods). Admissible: it removes no plan cheaper than the best.
+  bool remainingCostBound = false;
+  // Mode Optimal: do not expand again a compound task whose (state, task, arguments, remaining
+  // network) was expanded at a lower or equal cost (duplicate_detection.hpp): a hash checked by
+  // an exact comparison, with at most duplicateMemoryMB of entries. Sound. Like the loop check
+  // it knows the world state only: off with a judge or hooks, and with deferBindings.
+  bool duplicateDetection = false;
+  uint32_t duplicateMemoryMB = 256;
+  // Try a method's decompositions cheapest remaining-cost bound first (cheapest_first.hpp;
+  // the methods keep their order): the same plans, the cheap ones sooner.
+  bool cheapestFirst = false;
 
   // The profile measured on the IPC 2020 total-order track (bench/ipc/README.md): loop check,
   // repeated ancestors, a 4M-entry failure cache with failed tasks, indexed and deferred

@@ -53,6 +53,11 @@ class State {
   // The same contents as an incrementally kept Zobrist-style hash (XOR of one key per atom
   // value and per set element), updated by every change and undo: O(1) to read in the search.
   uint64_t fingerprint() const { return zobrist_; }
+  // The contents as one flat list (the atoms, then each set's size and elements), and whether
+  // this state's contents are exactly such a list: exact state comparisons (the search's
+  // duplicate detection) without copying State objects.
+  void appendContents(std::vector<Value>& out) const;
+  bool sameContents(std::span<const Value> contents) const;
 
  private:
   size_t setIndex(AttrId attr, EntityId entity) const {

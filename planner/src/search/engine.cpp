@@ -5,7 +5,9 @@
 #include <bit>
 
 #include "ancestor_prune.hpp"
+#include "cheapest_first.hpp"
 #include "deferred_bindings.hpp"
+#include "duplicate_detection.hpp"
 #include "failure_memory.hpp"
 #include "goal_reachability.hpp"
 #include "hatp/eval.hpp"
@@ -13,6 +15,7 @@
 #include "indexed_bindings.hpp"
 #include "loop_check.hpp"
 #include "network_hash.hpp"
+#include "remaining_bound.hpp"
 #include "remaining_subtasks.hpp"
 #include "restarts.hpp"
 #include "stacks.hpp"
@@ -45,7 +48,9 @@ namespace {
 using engine::Agenda;
 using engine::AncestorPrune;
 using engine::BindGen;
+using engine::CheapestFirst;
 using engine::DeferredBindings;
+using engine::DuplicateDetection;
 using engine::FailureMemory;
 using engine::forEachRemainingSubtask;
 using engine::GoalReachability;
@@ -53,6 +58,7 @@ using engine::IndexedBindings;
 using engine::LateBindings;
 using engine::LoopCheck;
 using engine::NetworkHash;
+using engine::RemainingBound;
 using engine::Restarts;
 using engine::StepRec;
 using engine::SubtaskOrder;
@@ -114,7 +120,10 @@ class Engine {
         deferred_(model),
         hash_(model, state, agenda_, values_),
         ancestors_(tree_, values_),
-        goalReach_(model, goal, agenda_, values_, steps_, eval_) {
+        goalReach_(model, goal, agenda_, values_, steps_, eval_),
+        bound_(model, goal, agenda_),
+        duplicates_(state, hash_),
+        cheapest_(model) {
     agenda_.reserve(256);
     values_.reserve(1024);
     choices_.reserve(256);
@@ -138,6 +147,15 @@ class Engine {
     if (options.deferBindings) deferred_.prepare();
     if (options.pruneUnreachableGoal && !options.judge && options.hooks.empty())
       goalReach_.prepare();
+    if (options.remainingCostBound) bound_.prepare(true);
+    if (options.cheapestFirst) {
+      if (!bound_.ready()) bound_.prepare(false);
+      cheapest_.prepare(bound_);
+    }
+    // Deferred bindings leave variables null in the network that the key does not tell apart.
+    if (options.duplicateDetection && worldOnly && options.mode == SearchMode::Optimal &&
+        !options.deferBindings)
+      duplicates_.prepare(uint64_t(options.duplicateMemoryMB) << 20);
     for (ActionHook* hook : options.hooks) wantsWrites_ = wantsWrites_ || hook->wantsWrites();
   }
 
@@ -175,7 +193,50 @@ class Engine {
     s.restarts = restarts_.stats().restarts;
     s.bindingsIndexed = indexed_.stats().indexed;
     s.bindingsDeferred = deferred_.stats().deferred;
+    s.boundPrunes = bound_.stats().prunes;
+    s.methodsReordered = cheapest_.stats().reordered;
+    s.duplicatePrunes = duplicates_.stats().prunes;
+    s.duplicateEntries = duplicates_.stats().entries;
+    s.duplicateTableFull = duplicates_.stats().full;
+    s.lowerBound = provenLowerBound();
   }
+
+  // The least f = cost + bound of the remaining network over what was not searched when the
+  // search stopped: the untried alternatives of the choice points, the branch in progress and
+  // the branches a depth or restart cap cut; the best plan's cost when all were searched.
+  double provenLowerBound() {
+    if (!bound_.ready()) bound_.prepare(false);
+    double lb = std::min(best_, cutLowerBound_);
+    if (stoppedInBranch_) lb = std::min(lb, cost_ + bound_.network(cur_));
+    for (const Choice& c : choices_) {
+      double rest = 0;
+      switch (c.kind) {
+        case ChoiceKind::Order:
+        case ChoiceKind::LateBind:
+          rest = bound_.network(c.agenda);
+          break;
+        case ChoiceKind::Method:
+          rest = bound_.compound(c.task) + bound_.network(c.cont);
+          break;
+        case ChoiceKind::Bind:
+          rest = bound_.body(c.method, c.decomp) + bound_.network(c.cont);
+          break;
+        case ChoiceKind::ActionAlt:
+        case ChoiceKind::Repair:
+          rest = bound_.action(c.task) + bound_.network(c.cont);
+          break;
+      }
+      lb = std::min(lb, c.cost + rest);
+    }
+    return lb;
+  }
+
+  // A branch cut by something other than a proof (a depth or restart cap, the repeated-
+  // ancestor prune): its f still bounds what it might have held.
+  void noteCut(double rest) { cutLowerBound_ = std::min(cutLowerBound_, cost_ + rest); }
+
+  // What branch and bound compares with: the best plan's cost (mode Optimal) or costBound.
+  double incumbent() const { return opt_.mode == SearchMode::Optimal ? best_ : opt_.costBound; }
 
   // ------------------------------------------------------------ main loop
   void run(size_t baseTrail) {
@@ -191,6 +252,7 @@ class Engine {
     agenda_.clear();
     hash_.truncate(0);
     goalReach_.truncate(0);
+    bound_.truncate(0);
     choices_.clear();
     steps_.clear();
     tree_.clear();
@@ -203,6 +265,7 @@ class Engine {
     if (loop_.on()) loop_.clear();
     cost_ = 0;
     stopped_ = false;
+    stoppedInBranch_ = false;
   }
 
   void loop() {
@@ -216,7 +279,10 @@ class Engine {
         if (!ok) break;
         continue;
       }
-      if ((++result_.stats.nodes & 1023) == 0 && limitReached()) break;
+      if ((++result_.stats.nodes & 1023) == 0 && limitReached()) {
+        stoppedInBranch_ = true;
+        break;
+      }
       ok = step();
     }
   }
@@ -387,6 +453,7 @@ class Engine {
     agenda_.resize(c.agendaTop);
     hash_.truncate(c.agendaTop);
     goalReach_.truncate(c.agendaTop);
+    bound_.truncate(c.agendaTop);
     values_.resize(c.valuesTop);
     steps_.resize(c.stepsTop);
     tree_.resize(c.treeTop);
@@ -469,16 +536,22 @@ class Engine {
         restarts_.onCapCut();
       else
         result_.stats.depthBoundHit = true;
+      noteCut(cutRest(compound, cont));
       return pruned(Verdict::depthCut());
     }
+    if (bound_.on())
+      if (Verdict v = bound_.check(cost_, bound_.compound(compound), cont, incumbent()); v.pruned)
+        return pruned(v);
     if (ancestors_.on())
       if (Verdict v = ancestors_.check(compound, args, argc, parentTree, state_.fingerprint());
-          v.pruned)
+          v.pruned) {
+        noteCut(cutRest(compound, cont));
         return pruned(v);
+      }
     if (goalReach_.on())
       if (Verdict v = goalReach_.check(compound, args, argc, cont); v.pruned) return pruned(v);
     uint32_t pathIndex = kNone;
-    if (loop_.on() || memory_.on()) {
+    if (loop_.on() || memory_.on() || duplicates_.on()) {
       uint64_t taskKey = 0;
       if (memory_.failedTasksOn()) {
         taskKey = hash_.groundTaskKey(compound, args, argc);
@@ -489,7 +562,10 @@ class Engine {
         if (Verdict v = memory_.checkNetwork(key); v.pruned) return pruned(v);
       if (loop_.on())
         if (Verdict v = loop_.check(key); v.pruned) return pruned(v);
-      pathIndex = pushPath(key, taskKey);
+      if (duplicates_.on())
+        if (Verdict v = duplicates_.check(key, cost_, compound, args, argc, cont); v.pruned)
+          return pruned(v);
+      if (loop_.on() || memory_.on()) pathIndex = pushPath(key, taskKey);
     }
     result_.stats.maxDepth = std::max(result_.stats.maxDepth, depth);
     Choice& c = pushChoice(ChoiceKind::Method);
@@ -503,6 +579,10 @@ class Engine {
     c.decomp = -1;
     c.depth = depth;
     return nextMethod(choices_.size() - 1);
+  }
+
+  double cutRest(uint32_t compound, uint32_t cont) {
+    return bound_.on() ? bound_.compound(compound) + bound_.network(cont) : 0;
   }
 
   // Every prune's verdict goes to the failure memory, the one reader of its dependencies.
@@ -567,12 +647,21 @@ class Engine {
         continue;
       }
       int32_t di = c.decomp++;
+      if (cheapest_.on()) di = cheapest_.at(methodId, di);
       const DecompositionSchema& d = ms.decompositions[di];
       uint32_t env = newFrame(ms.frameSize, c.args, c.argc);
       if (!eval_.test(d.precondition, &values_[env])) {
         values_.resize(c.valuesTop);
         continue;
       }
+      // The goal was false and the precondition holds: the body's own subtasks count.
+      if (bound_.on())
+        if (Verdict v = bound_.check(cost_, bound_.body(methodId, di), c.cont, incumbent());
+            v.pruned) {
+          pruned(v);
+          values_.resize(c.valuesTop);
+          continue;
+        }
       uint32_t cont = c.cont, parentTree = c.parentTree, depth = c.depth;
       uint32_t node = addTree({parentTree, false, c.task, c.args, c.argc, methodId, di, env,
                                std::max(ms.frameSize, c.argc), kNone},
@@ -726,6 +815,8 @@ class Engine {
       ++result_.stats.prunedByBound;
       return false;
     }
+    if (bound_.on())
+      if (Verdict v = bound_.check(cost_, cost, cont, incumbent()); v.pruned) return pruned(v);
     double duration = eval_.number(a.duration, &values_[frame], 1.0);
     StepView view{actionId, std::span<const Value>(&values_[args], argc), cost, duration};
     if (!opt_.hooks.empty()) {
@@ -768,6 +859,11 @@ class Engine {
         ++result_.stats.prunedByBound;
         return false;
       }
+      if (bound_.on())
+        if (Verdict v = bound_.check(cost_ + opt_.judge->prefixPenalty(), 0,
+                                     repair == kInserted ? kNone : cont, bound);
+            v.pruned)
+          return pruned(v);
     }
     if (repair != kInserted) cur_ = cont;
     return true;
@@ -922,6 +1018,9 @@ class Engine {
   LoopCheck loop_;
   FailureMemory memory_;
   GoalReachability goalReach_;
+  RemainingBound bound_;
+  DuplicateDetection duplicates_;
+  CheapestFirst cheapest_;
   Restarts restarts_;
   uint32_t pathSize_ = 0;  // expansions on the path (loop check, failure memory)
 
@@ -944,6 +1043,8 @@ class Engine {
   double cost_ = 0;
   double best_;
   bool stopped_ = false, cancelled_ = false, limitHit_ = false;
+  bool stoppedInBranch_ = false;  // a limit stopped the search before a step of its branch
+  double cutLowerBound_ = std::numeric_limits<double>::infinity();  // noteCut
   Clock::time_point start_;
   SearchResult result_;
 };

@@ -38,6 +38,10 @@ class NetworkHash {
   void truncate(size_t size) {
     if (known_ > size) known_ = size;
   }
+  // What networkKey hashes besides the state, as a list of values that two networks share
+  // exactly when networkKey hashes the same input: the duplicate detection's exact check.
+  void appendNetwork(uint32_t compound, uint32_t args, uint32_t argc, uint32_t cont,
+                     std::vector<Value>& out) const;
 
  private:
   uint64_t taskInState(uint32_t compound, uint32_t args, uint32_t argc, uint64_t state) const {
@@ -114,6 +118,49 @@ inline uint64_t NetworkHash::taskHash(const Agenda& a, const TaskRef& t, uint64_
       h = combine(combine(h, e), frameHash(a));
   }
   return h;
+}
+
+inline void NetworkHash::appendNetwork(uint32_t compound, uint32_t args, uint32_t argc,
+                                       uint32_t cont, std::vector<Value>& out) const {
+  out.push_back(compound);
+  out.insert(out.end(), values_.begin() + args, values_.begin() + args + argc);
+  auto frame = [&](const Agenda& a) {
+    uint32_t size = a.method == kNone ? 0 : m_.methods[a.method].frameSize;
+    out.push_back(size);
+    out.insert(out.end(), values_.begin() + a.env, values_.begin() + a.env + size);
+  };
+  for (uint32_t j = cont; j != kNone; j = agenda_[j].next) {
+    const Agenda& a = agenda_[j];
+    if (!a.body) {  // the root: the goal tasks from `done` on
+      out.push_back(-1);
+      out.push_back(static_cast<Value>(a.done));
+      continue;
+    }
+    const DecompositionSchema& d = *a.body;
+    if (!d.sequential && !d.totallyOrdered && std::popcount(d.allTasks & ~a.done) > 1) {
+      out.push_back(-2);
+      out.push_back(static_cast<Value>(reinterpret_cast<uintptr_t>(&d)));
+      out.push_back(static_cast<Value>(a.done));
+      frame(a);
+      continue;
+    }
+    forEachRemainingSubtask(d, a.done, SubtaskOrder::Execution, [&](uint32_t i) {
+      const TaskRef& t = d.tasks[i];
+      out.push_back(static_cast<Value>((uint64_t(t.primitive) << 32) | t.id));
+      for (uint32_t k = 0; k < t.argsCount; ++k) {
+        uint32_t e = m_.lists[t.argsBegin + k];
+        const ExprNode& n = m_.exprs[e];
+        if (n.op == Op::Var || n.op == Op::Const) {
+          out.push_back(0);
+          out.push_back(n.op == Op::Var ? values_[a.env + n.a] : n.imm);
+        } else {  // evaluated when the task starts: the expression and its frame
+          out.push_back(1);
+          out.push_back(e);
+          frame(a);
+        }
+      }
+    });
+  }
 }
 
 inline uint64_t NetworkHash::frameHash(const Agenda& a) const {
