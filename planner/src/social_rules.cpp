@@ -727,6 +727,84 @@ bool SocialRulesJudge::acceptPrefix(std::span<const StepView> steps, const State
   return !reject;
 }
 
+namespace {
+
+void appendStep(const StepView& s, std::vector<Value>& out) {
+  out.push_back(s.action);
+  out.insert(out.end(), s.args.begin(), s.args.end());
+}
+
+}  // namespace
+
+bool SocialRulesJudge::keysContinuation() const {
+  if (!online_) return false;
+  for (const SocialRule& r : rules_) {
+    if (!r.enabled) continue;
+    if (!r.hard) return false;
+    if (r.kind == SocialRuleKind::UndesirableState) continue;
+    if (r.kind != SocialRuleKind::UndesirableSequence || r.steps.empty()) return false;
+    if (r.withinOn == kNone) continue;
+    for (const PatternStepSpec& s : r.steps) {
+      bool has = false;
+      for (const PatternArgSpec& a : s.args)
+        has = has || (a.kind == PatternArgSpec::Var && a.var == r.withinOn);
+      if (!has) return false;
+    }
+  }
+  return true;
+}
+
+// Per sequence rule of L steps `within` w: the steps a match ending later can use, in plan
+// order: the last w(L-1) steps; `on` a variable, for each value, the last w(L-1) steps that
+// mention it (a match's steps all mention it, and its distances count those steps only);
+// within any distance, every step of an action of the pattern's first L-1 steps.
+void SocialRulesJudge::appendContinuationKey(std::span<const StepView> steps,
+                                             std::vector<Value>& out) const {
+  std::vector<char> keep(steps.size(), 0);
+  std::unordered_map<Value, int64_t> seen;
+  bool byPosition = false;  // some window counts plan positions: where the steps are matters
+  for (const SocialRule& r : rules_) {
+    if (!r.enabled || r.kind != SocialRuleKind::UndesirableSequence) continue;
+    const auto reach = static_cast<int64_t>(r.steps.size() - 1);
+    if (r.within < 0) {
+      for (size_t i = 0; i < steps.size(); ++i)
+        for (int64_t k = 0; k < reach; ++k)
+          if (steps[i].action == r.steps[static_cast<size_t>(k)].action) keep[i] = 1;
+    } else if (r.withinOn == kNone) {
+      byPosition = true;
+      const int64_t n = std::min<int64_t>(r.within * reach, static_cast<int64_t>(steps.size()));
+      for (int64_t i = 0; i < n; ++i) keep[steps.size() - 1 - static_cast<size_t>(i)] = 1;
+    } else {
+      // The values a match's variable can take in the past: its arguments in steps of the
+      // pattern's first L-1 actions. Only their mentions count.
+      seen.clear();
+      for (const StepView& st : steps)
+        for (int64_t k = 0; k < reach; ++k) {
+          const PatternStepSpec& ps = r.steps[static_cast<size_t>(k)];
+          if (st.action != ps.action || st.args.size() != ps.args.size()) continue;
+          for (size_t a = 0; a < ps.args.size(); ++a)
+            if (ps.args[a].kind == PatternArgSpec::Var && ps.args[a].var == r.withinOn)
+              seen.emplace(st.args[a], 0);
+        }
+      for (size_t i = steps.size(); i-- > 0 && !seen.empty();) {
+        std::span<const Value> args = steps[i].args;
+        for (size_t k = 0; k < args.size(); ++k) {
+          if (std::find(args.begin(), args.begin() + static_cast<std::ptrdiff_t>(k), args[k]) !=
+              args.begin() + static_cast<std::ptrdiff_t>(k))
+            continue;  // counted once per step
+          auto it = seen.find(args[k]);
+          if (it != seen.end() && it->second++ < r.within * reach) keep[i] = 1;
+        }
+      }
+    }
+  }
+  for (size_t i = 0; i < steps.size(); ++i)
+    if (keep[i]) {
+      if (byPosition) out.push_back(static_cast<Value>(steps.size() - i));  // how far back
+      appendStep(steps[i], out);
+    }
+}
+
 double SocialRulesJudge::prefixPenalty() const {
   if (!online_ || !prefix_ || prefix_->levels.empty()) return 0;
   return prefix_->levels.back().penalty;

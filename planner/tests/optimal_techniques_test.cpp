@@ -91,6 +91,21 @@ Generated generate(uint32_t seed) {
     d << "  }\n";
   }
   d << "}\n";
+  // Hard social rules (duplicate detection keys what of the prefix they depend on): a sequence
+  // counted on a variable or in plan positions, and a state at the end.
+  if (pick(2)) {
+    d << "socialRules {\n  undesirableSequence S1 {\n    pattern { A" << pick(actions)
+      << "(X, Y); A" << pick(actions) << "(X, Z); };\n";
+    if (pick(2))
+      d << "    within " << 1 + pick(2) << " on X;\n";
+    else
+      d << "    within " << 1 + pick(3) << ";\n";
+    d << "    hard;\n  }\n";
+    if (pick(2))
+      d << "  undesirableState S2 {\n    condition { O1.level >= 2; };\n    at end;\n"
+           "    hard;\n  }\n";
+    d << "}\n";
+  }
   std::ostringstream s;
   s << "FUEL = new Tank;\nFUEL.fuel = " << 3 + pick(4) << ";\n";
   for (int o = 1; o <= objects; ++o) s << "O" << o << " = new Obj;\n";
@@ -115,6 +130,8 @@ Outcome run(const Model& m, const Goal& goal, SearchOptions o) {
   o.nodeLimit = 50000;
   o.depthLimit = 200;
   State state(m);
+  SocialRulesJudge judge(m, state);
+  if (!m.socialRules.empty()) o.judge = &judge;
   SearchResult r = search(m, state, goal, o);
   Outcome out{r.status};
   out.nodes = r.stats.nodes;
@@ -129,7 +146,7 @@ Outcome run(const Model& m, const Goal& goal, SearchOptions o) {
 }
 
 TEST(OptimalTechniques, SameOptimumOnThousandsOfRandomProblems) {
-  int compared = 0, withPlan = 0, bounded = 0, duplicates = 0;
+  int compared = 0, withPlan = 0, bounded = 0, duplicates = 0, judged = 0;
   for (uint32_t seed = 1; seed <= 3000; ++seed) {
     Generated g = generate(seed);
     std::shared_ptr<const Model> m;
@@ -146,6 +163,7 @@ TEST(OptimalTechniques, SameOptimumOnThousandsOfRandomProblems) {
     if (base.status != PlanStatus::Optimal && base.status != PlanStatus::NoPlan) continue;
     ++compared;
     withPlan += base.status == PlanStatus::Optimal;
+    judged += !m->socialRules.empty();
     for (int variant = 1; variant < 8; ++variant) {
       SearchOptions o;
       o.remainingCostBound = variant & 1;
@@ -166,8 +184,46 @@ TEST(OptimalTechniques, SameOptimumOnThousandsOfRandomProblems) {
   EXPECT_GT(withPlan, 1000);
   EXPECT_GT(bounded, 100);
   EXPECT_GT(duplicates, 100);
+  EXPECT_GT(judged, 500);
   std::cout << compared << " problems compared, " << withPlan << " with a plan; the bound cut "
-            << bounded << ", duplicate detection " << duplicates << "\n";
+            << bounded << ", duplicate detection " << duplicates << "; " << judged
+            << " with social rules\n";
+}
+
+// Two orders reach the same state before D(O1); only the second may go on (A then C right
+// after it is undesirable): duplicate detection must tell the prefixes apart by the rule.
+TEST(OptimalTechniques, DuplicatesKeepPrefixesAHardRuleTellsApart) {
+  const char* domain = R"(
+factdatabase {
+  define entityType Obj;
+  define entityAttributes Obj { dynamic atom bool flag; }
+}
+HTN {
+  action A(Obj X) { effects { X.flag = true; }; cost { 1 }; }
+  action B(Obj X) { effects { X.flag = true; }; cost { 1 }; }
+  action C(Obj X) { cost { 1 }; }
+  method T(Obj X, Obj Y) {
+    { subtasks { 1: B(Y); 2: A(X) > 1; }; }
+    { subtasks { 1: A(X); 2: B(Y) > 1; }; }
+  }
+  method D(Obj X) { { subtasks { 1: C(X); }; } }
+  method Top(Obj X, Obj Y) { { subtasks { 1: T(X, Y); 2: D(X) > 1; }; } }
+}
+socialRules {
+  undesirableSequence NoAThenC { pattern { A(X); C(X); }; within 1; hard; }
+}
+)";
+  auto m = compile(domain, "O1, O2 = new Obj;\nO1.flag = false;\nO2.flag = false;\n");
+  for (bool on : {false, true}) {
+    State state(*m);
+    SocialRulesJudge judge(*m, state);
+    SearchOptions o;
+    o.judge = &judge;
+    o.duplicateDetection = on;
+    SearchResult r = search(*m, state, compileGoal(*m, "Top(O1, O2)"), o);
+    ASSERT_EQ(r.status, PlanStatus::Optimal) << "duplicates " << on;
+    EXPECT_EQ(actionsText(*m, r), "A(O1) B(O2) C(O1)");
+  }
 }
 
 }  // namespace

@@ -73,17 +73,17 @@ struct SearchStats {
   uint32_t maxDepth = 0;
   bool depthBoundHit = false;
   // One counter per technique (SearchTechniques; docs/planner.md has the table).
-  uint64_t loopPrunes = 0;        // loopCheck
-  uint64_t ancestorPrunes = 0;    // pruneRepeatedAncestors
-  uint64_t cacheHits = 0;         // failureCacheEntries
-  uint64_t restarts = 0;          // restartNodes: rounds ended by their cut
-  uint64_t goalPrunes = 0;        // pruneUnreachableGoal
-  uint64_t failedTaskPrunes = 0;  // pruneFailedTasks
-  uint32_t bindingsIndexed = 0;   // indexedBindings: SELECTs reading a set or an atom
-  uint32_t bindingsDeferred = 0;  // deferBindings: SELECTs bound before a later subtask
-  uint64_t boundPrunes = 0;       // remainingCostBound: cuts the cost alone did not make
-  uint64_t duplicatePrunes = 0;   // duplicateDetection: repeats not expanded again
-  uint64_t duplicateEntries = 0;  // duplicateDetection: (state, network) pairs kept
+  uint64_t loopPrunes = 0;          // loopCheck
+  uint64_t ancestorPrunes = 0;      // pruneRepeatedAncestors
+  uint64_t cacheHits = 0;           // failureCacheEntries
+  uint64_t restarts = 0;            // restartNodes: rounds ended by their cut
+  uint64_t goalPrunes = 0;          // pruneUnreachableGoal
+  uint64_t failedTaskPrunes = 0;    // pruneFailedTasks
+  uint32_t bindingsIndexed = 0;     // indexedBindings: SELECTs reading a set or an atom
+  uint32_t bindingsDeferred = 0;    // deferBindings: SELECTs bound before a later subtask
+  uint64_t boundPrunes = 0;         // remainingCostBound: cuts the cost alone did not make
+  uint64_t duplicatePrunes = 0;     // duplicateDetection: repeats not expanded again
+  uint64_t duplicateEntries = 0;    // duplicateDetection: (state, network) pairs kept
   bool duplicateTableFull = false;  // duplicateDetection: the memory cap stopped new entries
   uint32_t methodsReordered = 0;    // cheapestFirst: methods whose decompositions it reorders
   // The best lower bound proven on the cost of every plan (cheaper than costBound) when the
@@ -115,6 +115,15 @@ class PlanJudge {
   // A lower bound on the penalty of every completion of the prefix last accepted (soft rules
   // whose penalty only grows); branch and bound prunes when cost + this bound reaches the best.
   virtual double prefixPenalty() const { return 0; }
+  // Duplicate detection with a judge: true when the judge's verdicts on every completion of
+  // an accepted prefix depend only on the states from now on and on what
+  // appendContinuationKey writes of the prefix, and it adds no penalty (hard rules only).
+  virtual bool keysContinuation() const { return false; }
+  // Appends what of the accepted prefix `steps` the verdicts on its completions depend on.
+  virtual void appendContinuationKey(std::span<const StepView> steps,
+                                     std::vector<Value>& out) const {
+    (void)steps, (void)out;
+  }
 };
 
 // Ground actions a hook proposes to run before an action it blocks (belief synchronisation:

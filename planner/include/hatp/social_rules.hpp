@@ -100,6 +100,12 @@ class SocialRulesJudge final : public PlanJudge {
   bool acceptPrefix(std::span<const StepView> steps, const State& state) override;
   std::optional<double> judgePlan(const Plan& plan, const State& finalState) override;
   double prefixPenalty() const override;
+  // Online, every enabled rule hard and an undesirable state or sequence (a sequence counted
+  // `on` a variable needs it in every step of its pattern): the last steps a match of each
+  // sequence can still reach back to.
+  bool keysContinuation() const override;
+  void appendContinuationKey(std::span<const StepView> steps,
+                             std::vector<Value>& out) const override;
 
   const Model& model() const { return model_; }
   const std::vector<SocialRule>& rules() const { return rules_; }

@@ -34,9 +34,10 @@ uint32_t DuplicateDetection::storeState() {
 }
 
 Verdict DuplicateDetection::check(uint64_t key, double cost, uint32_t compound, uint32_t args,
-                                  uint32_t argc, uint32_t cont) {
+                                  uint32_t argc, uint32_t cont, std::span<const Value> judgeKey) {
   scratch_.clear();
   hash_.appendNetwork(compound, args, argc, cont, scratch_);
+  scratch_.insert(scratch_.end(), judgeKey.begin(), judgeKey.end());
   auto found = byKey_.find(key);
   uint32_t head = found == byKey_.end() ? kNone : found->second;
   for (uint32_t k = head; k != kNone; k = entries_[k].next) {

@@ -30,9 +30,9 @@ class DuplicateDetection {
   void prepare(uint64_t memoryBytes);
   bool on() const { return on_; }
   // Compound task `compound` (arguments at `args`), continuation `cont`, network key `key`,
-  // about to be expanded at cost `cost`.
+  // about to be expanded at cost `cost`; `judgeKey`: what of the prefix a judge depends on.
   Verdict check(uint64_t key, double cost, uint32_t compound, uint32_t args, uint32_t argc,
-                uint32_t cont);
+                uint32_t cont, std::span<const Value> judgeKey = {});
   const Stats& stats() const { return stats_; }
 
  private:

@@ -152,9 +152,11 @@ class Engine {
       if (!bound_.ready()) bound_.prepare(false);
       cheapest_.prepare(bound_);
     }
-    // Deferred bindings leave variables null in the network that the key does not tell apart.
-    if (options.duplicateDetection && worldOnly && options.mode == SearchMode::Optimal &&
-        !options.deferBindings)
+    // Deferred bindings leave variables null in the network that the key does not tell apart;
+    // a judge may take part when it says what of the prefix its verdicts depend on.
+    bool judgeKeyed = !options.judge || options.judge->keysContinuation();
+    if (options.duplicateDetection && options.hooks.empty() && judgeKeyed &&
+        options.mode == SearchMode::Optimal && !options.deferBindings)
       duplicates_.prepare(uint64_t(options.duplicateMemoryMB) << 20);
     for (ActionHook* hook : options.hooks) wantsWrites_ = wantsWrites_ || hook->wantsWrites();
   }
@@ -563,7 +565,7 @@ class Engine {
       if (loop_.on())
         if (Verdict v = loop_.check(key); v.pruned) return pruned(v);
       if (duplicates_.on())
-        if (Verdict v = duplicates_.check(key, cost_, compound, args, argc, cont); v.pruned)
+        if (Verdict v = checkDuplicate(key, compound, args, argc, cont); v.pruned)
           return pruned(v);
       if (loop_.on() || memory_.on()) pathIndex = pushPath(key, taskKey);
     }
@@ -579,6 +581,18 @@ class Engine {
     c.decomp = -1;
     c.depth = depth;
     return nextMethod(choices_.size() - 1);
+  }
+
+  // With a judge, what of the prefix its verdicts depend on joins the key.
+  Verdict checkDuplicate(uint64_t key, uint32_t compound, uint32_t args, uint32_t argc,
+                         uint32_t cont) {
+    judgeKey_.clear();
+    if (opt_.judge) {
+      refreshViews();
+      opt_.judge->appendContinuationKey(view_, judgeKey_);
+      for (Value v : judgeKey_) key = engine::combine(key, static_cast<uint64_t>(v));
+    }
+    return duplicates_.check(key | 1, cost_, compound, args, argc, cont, judgeKey_);
   }
 
   double cutRest(uint32_t compound, uint32_t cont) {
@@ -1021,6 +1035,7 @@ class Engine {
   RemainingBound bound_;
   DuplicateDetection duplicates_;
   CheapestFirst cheapest_;
+  std::vector<Value> judgeKey_;
   Restarts restarts_;
   uint32_t pathSize_ = 0;  // expansions on the path (loop check, failure memory)
 
