@@ -73,15 +73,24 @@ struct SearchStats {
   uint32_t maxDepth = 0;
   bool depthBoundHit = false;
   // One counter per technique (SearchTechniques; docs/planner.md has the table).
-  uint64_t loopPrunes = 0;        // loopCheck
-  uint64_t ancestorPrunes = 0;    // pruneRepeatedAncestors
-  uint64_t cacheHits = 0;         // failureCacheEntries
-  uint64_t restarts = 0;          // restartNodes: rounds ended by their cut
-  uint64_t goalPrunes = 0;        // pruneUnreachableGoal
-  uint64_t failedTaskPrunes = 0;  // pruneFailedTasks
-  uint32_t bindingsIndexed = 0;   // indexedBindings: SELECTs reading a set or an atom
-  uint32_t bindingsDeferred = 0;  // deferBindings: SELECTs bound before a later subtask
-  uint64_t failureRecords = 0;    // explainFailures: failures recorded as the deepest so far
+  uint64_t loopPrunes = 0;          // loopCheck
+  uint64_t ancestorPrunes = 0;      // pruneRepeatedAncestors
+  uint64_t cacheHits = 0;           // failureCacheEntries
+  uint64_t restarts = 0;            // restartNodes: rounds ended by their cut
+  uint64_t goalPrunes = 0;          // pruneUnreachableGoal
+  uint64_t failedTaskPrunes = 0;    // pruneFailedTasks
+  uint32_t bindingsIndexed = 0;     // indexedBindings: SELECTs reading a set or an atom
+  uint32_t bindingsDeferred = 0;    // deferBindings: SELECTs bound before a later subtask
+  uint64_t boundPrunes = 0;         // remainingCostBound: cuts the cost alone did not make
+  uint64_t duplicatePrunes = 0;     // duplicateDetection: repeats not expanded again
+  uint64_t duplicateEntries = 0;    // duplicateDetection: (state, network) pairs kept
+  bool duplicateTableFull = false;  // duplicateDetection: the memory cap stopped new entries
+  uint32_t methodsReordered = 0;    // cheapestFirst: methods whose decompositions it reorders
+  uint64_t failureRecords = 0;      // explainFailures: failures recorded as the deepest so far
+  // The best lower bound proven on the cost of every plan (cheaper than costBound) when the
+  // search stopped: the plan's cost when it is proven optimal; below it after a limit (the
+  // optimality gap is cost - lowerBound); +infinity when no plan exists.
+  double lowerBound = 0;
   double milliseconds = 0;
   double firstPlanMilliseconds = -1;
 };
@@ -110,6 +119,15 @@ class PlanJudge {
   // The name of a hard rule that made the last acceptPrefix or judgePlan reject (null: none
   // named); valid while the judge lives.
   virtual const std::string* lastRejectedRule() const { return nullptr; }
+  // Duplicate detection with a judge: true when the judge's verdicts on every completion of
+  // an accepted prefix depend only on the states from now on and on what
+  // appendContinuationKey writes of the prefix, and it adds no penalty (hard rules only).
+  virtual bool keysContinuation() const { return false; }
+  // Appends what of the accepted prefix `steps` the verdicts on its completions depend on.
+  virtual void appendContinuationKey(std::span<const StepView> steps,
+                                     std::vector<Value>& out) const {
+    (void)steps, (void)out;
+  }
 };
 
 // Ground actions a hook proposes to run before an action it blocks (belief synchronisation:
@@ -233,6 +251,19 @@ struct SearchTechniques {
   // describe it in SearchResult::explanation when no plan is found: a compare per failure, the
   // copying only when a failure is deeper than every earlier one.
   bool explainFailures = true;
+  // Branch and bound: cut a branch when cost so far + a lower bound of every task still to do
+  // reaches the best plan's cost (planner/src/search/remaining_bound.hpp; per task symbol, to
+  // a fixpoint over the methods). Admissible: it removes no plan cheaper than the best.
+  bool remainingCostBound = false;
+  // Mode Optimal: do not expand again a compound task whose (state, task, arguments, remaining
+  // network) was expanded at a lower or equal cost (duplicate_detection.hpp): a hash checked by
+  // an exact comparison, with at most duplicateMemoryMB of entries. Sound. Like the loop check
+  // it knows the world state only: off with a judge or hooks, and with deferBindings.
+  bool duplicateDetection = false;
+  uint32_t duplicateMemoryMB = 256;
+  // Try a method's decompositions cheapest remaining-cost bound first (cheapest_first.hpp;
+  // the methods keep their order): the same plans, the cheap ones sooner.
+  bool cheapestFirst = false;
 
   // The profile measured on the IPC 2020 total-order track (bench/ipc/README.md): loop check,
   // repeated ancestors, a 4M-entry failure cache with failed tasks, indexed and deferred

@@ -103,6 +103,12 @@ class SocialRulesJudge final : public PlanJudge {
   const std::string* lastRejectedRule() const override {
     return lastRejected_ < rules_.size() ? &rules_[lastRejected_].name : nullptr;
   }
+  // Online, every enabled rule hard and an undesirable state or sequence (a sequence counted
+  // `on` a variable needs it in every step of its pattern): the last steps a match of each
+  // sequence can still reach back to.
+  bool keysContinuation() const override;
+  void appendContinuationKey(std::span<const StepView> steps,
+                             std::vector<Value>& out) const override;
 
   const Model& model() const { return model_; }
   const std::vector<SocialRule>& rules() const { return rules_; }
