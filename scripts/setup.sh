@@ -15,7 +15,7 @@ PACKAGES=(
   build-essential cmake pkg-config git
   libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
-  libboost-dev libsqlite3-dev libvalijson-dev libjemalloc-dev rapidjson-dev
+  libboost-dev libsqlite3-dev libpq-dev postgresql libvalijson-dev libjemalloc-dev rapidjson-dev
   python3 curl wrk
   libeigen3-dev libbullet-dev libompl-dev liboctomap-dev liburdfdom-dev
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev

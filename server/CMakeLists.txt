@@ -1,5 +1,6 @@
 find_package(Boost 1.74 REQUIRED)
 find_package(SQLite3 REQUIRED)
+find_package(PostgreSQL REQUIRED)  # libpq (Debian libpq-dev): the --store postgresql:// store
 find_package(spdlog REQUIRED)
 find_package(Threads REQUIRED)
 
@@ -50,6 +51,8 @@ add_library(hatp_server
   src/sqlite_store.cpp
   src/sqlite_records.cpp
   src/memory_store.cpp
+  src/pg_connection.cpp
+  src/pg_store.cpp
   src/session_geometry.cpp
 )
 add_dependencies(hatp_server hatp_schemas hatp_web)
@@ -60,6 +63,7 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
 endif()
 target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(hatp_server PUBLIC hatp_json_body hatp_planner hatp_beliefs Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
+target_link_libraries(hatp_server PRIVATE PostgreSQL::PostgreSQL)
 # Sessions with a scene plan with the GTP (session_geometry.cpp); scene file names are looked up
 # in $HATP_GTP_MODEL_PATH, then here.
 target_link_libraries(hatp_server PRIVATE hatp_gtp_planner)

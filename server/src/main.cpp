@@ -14,6 +14,7 @@
 #include "hatp/dds/dds_bridge.hpp"
 #include "hatp/dds/executor.hpp"
 #include "hatp/server/http.hpp"
+#include "hatp/server/pg_store.hpp"
 #include "hatp/server/service.hpp"
 
 namespace asio = boost::asio;
@@ -33,6 +34,10 @@ int main(int argc, char** argv) {
   app.add_option("--listen", listen, "HOST:PORT (port 0: any free port)");
   app.add_option("--data-dir", dataDir,
                  "directory of the SQLite database, or 'none' for memory only");
+  std::string storeUri;
+  app.add_option("--store", storeUri,
+                 "a PostgreSQL connection URI (postgresql://USER@HOST:PORT/DB?...) to keep the "
+                 "data in, shared by several hatpd; default: SQLite in --data-dir");
   app.add_option("--workers", sc.workers, "plan worker threads");
   app.add_option("--http-threads", httpThreads, "threads serving HTTP");
   app.add_option("--max-queue", sc.maxQueuedJobs, "plan jobs queued before 503");
@@ -102,7 +107,13 @@ int main(int argc, char** argv) {
 
   std::unique_ptr<Store> store;
   try {
-    if (dataDir == "none") {
+    if (!storeUri.empty()) {
+      if (!isPostgresUri(storeUri)) {
+        spdlog::error("--store must be a postgresql:// URI, got '{}'", storeUri);
+        return 2;
+      }
+      store = openPostgresStore(storeUri);
+    } else if (dataDir == "none") {
       store = openMemoryStore();
     } else {
       std::filesystem::create_directories(dataDir);
@@ -159,9 +170,10 @@ int main(int argc, char** argv) {
     out.close();
     std::filesystem::rename(portFile + ".tmp", portFile);
   }
-  spdlog::info("listening on {}:{} data_dir={} workers={} auth={} max_connections={}", hc.host,
-               port, dataDir, sc.workers, sc.authToken.empty() ? "off" : "bearer",
-               server.maxConnections());
+  spdlog::info("listening on {}:{} {}={} workers={} auth={} max_connections={}", hc.host, port,
+               storeUri.empty() ? "data_dir" : "store",
+               storeUri.empty() ? dataDir : redactedConninfo(storeUri), sc.workers,
+               sc.authToken.empty() ? "off" : "bearer", server.maxConnections());
 
   asio::signal_set signals(io, SIGINT, SIGTERM);
   signals.async_wait([&](const boost::system::error_code&, int sig) {

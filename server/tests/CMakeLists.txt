@@ -1,8 +1,25 @@
-add_executable(server_tests store_test.cpp json_body_test.cpp event_log_test.cpp)
-target_link_libraries(server_tests PRIVATE hatp_server SQLite::SQLite3 GTest::gtest_main)
-gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60)
-
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
+
+# A real PostgreSQL server for the tests that need one (pg_server.py: Debian's initdb and
+# pg_ctl on a temporary directory and a free port), started once per ctest run by the fixture
+# hatp_pg; without the binaries the tests skip, saying why.
+set(HATP_PG_STATE ${CMAKE_CURRENT_BINARY_DIR}/pg-state)
+add_test(NAME pg_server_start
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/pg_server.py start ${HATP_PG_STATE})
+add_test(NAME pg_server_stop
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/pg_server.py stop ${HATP_PG_STATE})
+set_tests_properties(pg_server_start PROPERTIES FIXTURES_SETUP hatp_pg)
+set_tests_properties(pg_server_stop PROPERTIES FIXTURES_CLEANUP hatp_pg)
+
+add_executable(server_tests store_test.cpp json_body_test.cpp event_log_test.cpp)
+target_link_libraries(server_tests PRIVATE hatp_server SQLite::SQLite3 PostgreSQL::PostgreSQL
+                                           GTest::gtest_main)
+target_compile_definitions(server_tests PRIVATE
+  HATP_PG_SERVER_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/pg_server.py")
+gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60
+                     PROPERTIES FIXTURES_REQUIRED hatp_pg
+                                ENVIRONMENT HATP_TEST_PG_STATE=${HATP_PG_STATE})
+
 add_test(NAME server_integration
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/integration_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_integration PROPERTIES TIMEOUT 300)

@@ -1,5 +1,6 @@
-// Tests of the Store implementations: the shared semantics run against both the memory and the
-// SQLite store; persistence, crash safety (kill -9) and file handling against SQLite only.
+// Tests of the Store implementations: the shared semantics run against the memory, the SQLite
+// and the PostgreSQL store (a real server, pg_test_server.hpp); persistence, crash safety
+// (kill -9) and file handling against SQLite, then against PostgreSQL.
 #include "hatp/server/store.hpp"
 
 #include <gtest/gtest.h>
@@ -16,12 +17,16 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <ostream>
 #include <random>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include "hatp/server/pg_store.hpp"
+#include "pg_test_server.hpp"
 
 namespace hatp::server {
 
@@ -109,23 +114,46 @@ StoredUpdate update(const std::string& session, int64_t seq, json body = nullptr
 // ---------------------------------------------------------------------------------------------
 // Shared semantics, run against both stores.
 
+enum class Backend { Memory, Sqlite, Postgres };
+
 struct StoreKind {
   const char* name;
-  bool sqlite;
+  Backend backend;
 };
+
+void PrintTo(const StoreKind& k, std::ostream* os) {
+  *os << k.name;
+}
 
 class StoreTest : public ::testing::TestWithParam<StoreKind> {
  protected:
-  void SetUp() override { store_ = open(); }
+  void SetUp() override {
+    if (GetParam().backend == Backend::Postgres) {
+      HATP_REQUIRE_PG();
+      schema_ = std::make_unique<testing::PgSchema>();
+    }
+    store_ = open();
+  }
   std::unique_ptr<Store> open() {
-    return GetParam().sqlite ? openSqliteStore(dir_.path() + "/hatp.db") : openMemoryStore();
+    switch (GetParam().backend) {
+      case Backend::Sqlite:
+        return openSqliteStore(dir_.path() + "/hatp.db");
+      case Backend::Postgres:
+        return openPostgresStore(schema_->url());
+      case Backend::Memory:
+        break;
+    }
+    return openMemoryStore();
   }
   TempDir dir_;
+  std::unique_ptr<testing::PgSchema> schema_;  // outlives the store (declared first)
   std::unique_ptr<Store> store_;
 };
 
 INSTANTIATE_TEST_SUITE_P(Stores, StoreTest,
-                         ::testing::Values(StoreKind{"Memory", false}, StoreKind{"Sqlite", true}),
+                         ::testing::Values(StoreKind{"Memory", Backend::Memory},
+                                           StoreKind{"Sqlite", Backend::Sqlite},
+                                           StoreKind{"Postgres", Backend::Postgres}),
                          [](const auto& p) { return std::string(p.param.name); });
 
 TEST_P(StoreTest, StartsEmpty) {
@@ -743,10 +771,12 @@ json crashBody(int64_t seq) {
   return paddedBody(seq, 1000 + static_cast<size_t>(seq % 7) * 3000);
 }
 
-[[noreturn]] void crashChild(const std::string& path, int fd) {
+using StoreOpener = std::function<std::unique_ptr<Store>()>;
+
+[[noreturn]] void crashChild(const StoreOpener& openStore, int fd) {
   int code = 0;
   try {
-    auto store = openSqliteStore(path);
+    auto store = openStore();
     int64_t seq = store->lastSeq("s");
     for (;;) {
       ++seq;
@@ -766,7 +796,8 @@ json crashBody(int64_t seq) {
   _exit(code);
 }
 
-TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
+// Kills a child appending through `openStore` 4 times; checks the journal after each kill.
+void checkAcknowledgedUpdatesSurviveKill9(const StoreOpener& openStore) {
   unsigned seed = std::random_device{}();
   SCOPED_TRACE("seed " + std::to_string(seed));
   std::mt19937 rng(seed);
@@ -779,7 +810,7 @@ TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
     ASSERT_GE(pid, 0);
     if (pid == 0) {
       close(fds[0]);
-      crashChild(dbPath(), fds[1]);
+      crashChild(openStore, fds[1]);
     }
     close(fds[1]);
     const int killAfter = 200 + static_cast<int>(rng() % 400);
@@ -817,7 +848,7 @@ TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
       ASSERT_EQ(acks[i], stored + 1 + static_cast<int64_t>(i));
     const int64_t lastAcked = acks.back();
 
-    auto store = openSqliteStore(dbPath());
+    auto store = openStore();
     auto us = store->updates("s", 0);
     // Everything acknowledged, each once; at most the one in flight beyond it.
     ASSERT_GE(static_cast<int64_t>(us.size()), lastAcked);
@@ -833,6 +864,180 @@ TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
     // The store is healthy: it takes new updates and refuses old ones.
     EXPECT_FALSE(store->appendUpdate({"s", 1, crashBody(1), 1}));
   }
+}
+
+TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
+  checkAcknowledgedUpdatesSurviveKill9([&] { return openSqliteStore(dbPath()); });
+}
+
+// ---------------------------------------------------------------------------------------------
+// PostgreSQL only: a real server (pg_test_server.hpp), a schema of its own per test.
+
+class PostgresStoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    HATP_REQUIRE_PG();
+    schema_ = std::make_unique<testing::PgSchema>();
+  }
+  std::unique_ptr<Store> open() { return openPostgresStore(schema_->url()); }
+  std::string sql(const std::string& text) { return schema_->exec(text); }
+  std::unique_ptr<testing::PgSchema> schema_;
+};
+
+TEST_F(PostgresStoreTest, DataSurvivesCloseAndReopen) {
+  StoredDomain d1{"d1", "One", "(domain one)\0with nul"s, 1};
+  StoredSession s1{"s1", "d1", {{"state", "(at r l)"}}, 3};
+  StoredPlan p1{"p1", "s1", {{"status", "done"}, {"cost", 2}}, 5};
+  {
+    auto store = open();
+    store->putDomain(d1);
+    store->putSession(s1);
+    for (int64_t seq = 1; seq <= 50; ++seq) ASSERT_TRUE(store->appendUpdate(update("s1", seq)));
+    store->putPlan(p1);
+    store->raiseIdCeiling(640);
+  }
+  auto store = open();
+  EXPECT_TRUE(sameList(store->domains(), {d1}));
+  EXPECT_TRUE(sameList(store->sessions(), {s1}));
+  EXPECT_EQ(store->lastSeq("s1"), 50);
+  EXPECT_FALSE(store->appendUpdate(update("s1", 50)));  // duplicates still refused
+  EXPECT_TRUE(sameList(store->plans("s1"), {p1}));
+  EXPECT_EQ(store->idCeiling(), 640u);
+}
+
+TEST_F(PostgresStoreTest, SchemaIsVersionedAndMigratedOnce) {
+  auto a = open();
+  auto b = open();  // a second node on the same schema: nothing more to migrate
+  EXPECT_EQ(sql("SELECT count(*) FROM schema_version"), std::to_string(postgresSchemaVersion()));
+  EXPECT_EQ(sql("SELECT max(version) FROM schema_version"),
+            std::to_string(postgresSchemaVersion()));
+  // The journal's uniqueness is PostgreSQL's, not only the store's: a raw duplicate fails.
+  sql("INSERT INTO updates VALUES('s', 1, '{}', 0)");
+  EXPECT_THROW(sql("INSERT INTO updates VALUES('s', 1, '{}', 0)"), std::runtime_error);
+  EXPECT_FALSE(b->appendUpdate(update("s", 1)));
+}
+
+TEST_F(PostgresStoreTest, NodesStartingTogetherMigrateOnce) {
+  std::vector<std::thread> threads;
+  std::atomic<int> failed{0};
+  for (int i = 0; i < 4; ++i)
+    threads.emplace_back([&] {
+      try {
+        open()->putDomain({"d", "n", "s", 1});
+      } catch (const std::exception& e) {
+        ++failed;
+        ADD_FAILURE() << e.what();
+      }
+    });
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(failed, 0);
+  EXPECT_EQ(sql("SELECT count(*) FROM schema_version"), std::to_string(postgresSchemaVersion()));
+}
+
+TEST_F(PostgresStoreTest, ForeignSchemaIsRefusedAndLeftAlone) {
+  sql("CREATE TABLE customers(id integer PRIMARY KEY, name text)");
+  try {
+    open();
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    EXPECT_NE(std::string(e.what()).find("not a hatp store"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(sql("SELECT count(*) FROM pg_tables WHERE schemaname = current_schema()"), "1");
+}
+
+TEST_F(PostgresStoreTest, NewerSchemaVersionIsRefused) {
+  open()->putDomain({"d", "n", "s", 1});
+  int newer = postgresSchemaVersion() + 1;
+  sql("INSERT INTO schema_version(version, description) VALUES(" + std::to_string(newer) +
+      ", 'from the future')");
+  try {
+    open();
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    EXPECT_NE(std::string(e.what()).find("has version " + std::to_string(newer)), std::string::npos)
+        << e.what();
+  }
+  sql("DELETE FROM schema_version WHERE version = " + std::to_string(newer));
+  EXPECT_EQ(open()->domains().size(), 1u);
+}
+
+TEST_F(PostgresStoreTest, MissingSchemaAndBadServerAreClearErrors) {
+  try {
+    openPostgresStore(testing::pgServer().url + "?options=-csearch_path%3Dno_such_schema");
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    EXPECT_NE(std::string(e.what()).find("search_path"), std::string::npos) << e.what();
+  }
+  // A port nobody listens on; the password is not repeated in the message.
+  try {
+    openPostgresStore("postgresql://hatp:secret@127.0.0.1:1/postgres?connect_timeout=2");
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    std::string what = e.what();
+    EXPECT_NE(what.find("cannot connect"), std::string::npos) << what;
+    EXPECT_EQ(what.find("secret"), std::string::npos) << what;
+    EXPECT_NE(what.find("hatp:***@127.0.0.1:1"), std::string::npos) << what;
+  }
+}
+
+TEST_F(PostgresStoreTest, ErrorsNameTheOperationAndGroupsAreAllOrNone) {
+  auto store = open();
+  sql("DROP TABLE plans");
+  try {
+    store->putPlan({"p", "s", {{"a", 1}}, 0});
+    FAIL() << "expected StoreError";
+  } catch (const StoreError& e) {
+    std::string what = e.what();
+    EXPECT_NE(what.find("putPlan"), std::string::npos) << what;
+    EXPECT_NE(what.find("plans"), std::string::npos) << what;
+  }
+  EXPECT_TRUE(store->appendUpdate(update("s", 1)));
+  // deleteSession fails on the missing table: the updates stay (one transaction).
+  EXPECT_THROW(store->deleteSession("s"), StoreError);
+  EXPECT_EQ(store->lastSeq("s"), 1);
+  // A group whose last update cannot be stored stores none of them.
+  sql("ALTER TABLE updates ADD CONSTRAINT small_seq CHECK (seq < 100)");
+  std::vector<StoredUpdate> group = {update("s", 2), update("s", 3), update("s", 100)};
+  EXPECT_THROW(store->appendUpdates(group), StoreError);
+  EXPECT_EQ(store->lastSeq("s"), 1);
+  group.pop_back();
+  EXPECT_EQ(store->appendUpdates(group), (std::vector<bool>{true, true}));
+  EXPECT_EQ(store->appendUpdates(group), (std::vector<bool>{false, false}));
+  EXPECT_EQ(store->lastSeq("s"), 3);
+}
+
+// The server ends the store's connections (as a restart of PostgreSQL or a network cut would):
+// the call that finds its connection broken fails, later calls reconnect.
+TEST_F(PostgresStoreTest, BrokenConnectionsAreReconnected) {
+  auto store = open();
+  ASSERT_TRUE(store->appendUpdate(update("s", 1)));
+  sql("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE pid <> pg_backend_pid() "
+      "AND query NOT ILIKE '%pg_stat_activity%' AND backend_type = 'client backend' AND "
+      "datname = current_database() AND application_name = ''");
+  int failures = 0;
+  for (int64_t seq = 2; seq <= 10; ++seq) {
+    try {
+      if (!store->appendUpdate(update("s", seq))) ADD_FAILURE() << "seq " << seq << " refused";
+    } catch (const StoreError&) {
+      ++failures;
+      --seq;  // not stored: the caller retries (hatpd answers 500 and the client retries)
+    }
+    ASSERT_LE(failures, 5);
+  }
+  EXPECT_GE(failures, 1) << "the connection was not ended: the test tested nothing";
+  EXPECT_LE(failures, 4);  // at most one per pooled connection
+  EXPECT_EQ(seqs(store->updates("s", 0)), (std::vector<int64_t>{1, 2, 3, 4, 5, 6, 7, 8, 9, 10}));
+}
+
+TEST_F(PostgresStoreTest, TextWithNulIsRefusedNotCut) {
+  auto store = open();
+  EXPECT_THROW(store->putSession({"s\0x"s, "d", json::object(), 0}), StoreError);
+  EXPECT_TRUE(store->sessions().empty());
+}
+
+TEST_F(PostgresStoreTest, AcknowledgedUpdatesSurviveKill9) {
+  std::string url = schema_->url();
+  checkAcknowledgedUpdatesSurviveKill9([url] { return openPostgresStore(url); });
 }
 
 }  // namespace
