@@ -23,6 +23,13 @@ gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60
 add_test(NAME server_integration
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/integration_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_integration PROPERTIES TIMEOUT 300)
+# The same suite with every hatpd on the PostgreSQL store (a database each, on the fixture's
+# server): the store tests run on both implementations, and so does the service above them.
+add_test(NAME server_integration_postgres
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/integration_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_integration_postgres PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
+                     FIXTURES_REQUIRED hatp_pg
+                     ENVIRONMENT "HATP_TEST_STORE=postgres;HATP_TEST_PG_STATE=${HATP_PG_STATE}")
 # Sessions with a scene: the GTP through the server (examples/library, examples/geonav).
 add_test(NAME server_geometry
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/geometry_test.py $<TARGET_FILE:hatpd>)
@@ -51,3 +58,9 @@ set_tests_properties(server_hostile_input PROPERTIES TIMEOUT 300)
 add_test(NAME server_live_loop
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/live_loop_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_live_loop PROPERTIES TIMEOUT 300)
+
+# hatpd on the PostgreSQL store (issue 20): a real PostgreSQL server started by the test; the
+# flow through kill -9 and restart, and writers through kill -9 cycles.
+add_test(NAME server_postgres_store
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/postgres_store_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_postgres_store PROPERTIES TIMEOUT 300)

@@ -11,6 +11,10 @@ Its output goes to <data_dir>/log.txt, appended across restarts.
     server.cleanup()                              # stops it, removes a temporary data dir
 
 `preexec_fn=` runs in the child before exec (limits: `resource.setrlimit`).
+With HATP_TEST_STORE=postgres in the environment (and HATP_TEST_PG_STATE naming a running
+pg_server.py, as the CTest fixture hatp_pg does), every Hatpd keeps its data in a PostgreSQL
+database of its own (`--store`), named after its data directory: the same suites run on both
+stores. `postgres_unavailable()` says why that mode cannot run, or None.
 `with Hatpd(...) as server:` starts it and cleans up. A process left running when the test
 program ends is killed."""
 import atexit
@@ -23,6 +27,39 @@ import tempfile
 import time
 
 _running = set()
+
+
+def postgres_unavailable():
+    """In HATP_TEST_STORE=postgres mode, why no PostgreSQL server is there, else None."""
+    if os.environ.get("HATP_TEST_STORE") != "postgres":
+        return None
+    state = os.environ.get("HATP_TEST_PG_STATE", "")
+    if os.path.exists(os.path.join(state, "url")):
+        return None
+    try:
+        with open(os.path.join(state, "unavailable")) as f:
+            return f.read().strip()
+    except OSError:
+        return "no PostgreSQL server state in HATP_TEST_PG_STATE=%r" % state
+
+
+def _postgres_store(data_dir):
+    """The --store URL of a fresh database for data_dir (created on first use), or None."""
+    if os.environ.get("HATP_TEST_STORE") != "postgres":
+        return None
+    reason = postgres_unavailable()
+    if reason:
+        raise RuntimeError("HATP_TEST_STORE=postgres: " + reason)
+    with open(os.path.join(os.environ["HATP_TEST_PG_STATE"], "url")) as f:
+        server = f.read().strip()
+    name = "h_" + "".join(c if c.isalnum() else "_" for c in os.path.basename(data_dir)).lower()
+    marker = os.path.join(data_dir, "postgres-database")
+    if not os.path.exists(marker):
+        subprocess.run(["psql", "-X", "-q", "-v", "ON_ERROR_STOP=1", "-d", server, "-c",
+                        'CREATE DATABASE "%s"' % name], check=True, capture_output=True)
+        with open(marker, "w") as f:
+            f.write(name + "\n")
+    return server.rsplit("/", 1)[0] + "/" + name
 
 
 @atexit.register
@@ -59,9 +96,10 @@ class Hatpd:
             os.unlink(self.port_file)
         self.port = self.url = None
         self._log = open(self.log_path, "a")
+        store = _postgres_store(self.data_dir)
         self.proc = subprocess.Popen(
             [self.binary, "--listen", "127.0.0.1:0", "--data-dir", self.data_dir,
-             "--port-file", self.port_file] + self.extra,
+             "--port-file", self.port_file] + (["--store", store] if store else []) + self.extra,
             stdin=subprocess.DEVNULL, stdout=self._log, stderr=subprocess.STDOUT, env=self.env,
             preexec_fn=self.preexec_fn)
         _running.add(self)

@@ -11,7 +11,7 @@ import threading
 import time
 import unittest
 
-from hatpd_process import Hatpd
+from hatpd_process import Hatpd, postgres_unavailable
 from shared_domains import LOOP_DOMAIN
 
 HATPD = None
@@ -578,4 +578,7 @@ class LimitsTest(unittest.TestCase):
 
 if __name__ == "__main__":
     HATPD = sys.argv[1]
+    if postgres_unavailable():
+        print("skipped: HATP_TEST_STORE=postgres but " + postgres_unavailable())
+        sys.exit(77)  # CTest's SKIP_RETURN_CODE
     unittest.main(argv=[sys.argv[0]] + sys.argv[2:], verbosity=2)
