@@ -89,23 +89,78 @@ Result Connection::exec(const char* op, const std::string& sql) {
   return r;
 }
 
-Result Connection::run(const char* op, const char* statement, const std::vector<Param>& params) {
+namespace {
+
+// libpq's parameter arrays for one call.
+struct Params {
+  Params(const char* op, const std::vector<Param>& params) {
+    values.reserve(params.size());
+    for (const auto& p : params) {
+      // A text parameter travels as a C string: a NUL byte would silently cut it short.
+      if (!p.binary && p.data->find('\0') != std::string::npos)
+        throw StoreError(std::string(op) + ": a text value holds a NUL byte");
+      values.push_back(p.data->c_str());
+      lengths.push_back(static_cast<int>(p.data->size()));
+      formats.push_back(p.binary ? 1 : 0);
+    }
+  }
+  int count() const { return static_cast<int>(values.size()); }
   std::vector<const char*> values;
   std::vector<int> lengths, formats;
-  values.reserve(params.size());
-  for (const auto& p : params) {
-    // A text parameter travels as a C string: a NUL byte would silently cut it short.
-    if (!p.binary && p.data->find('\0') != std::string::npos)
-      throw StoreError(std::string(op) + ": a text value holds a NUL byte");
-    values.push_back(p.data->c_str());
-    lengths.push_back(static_cast<int>(p.data->size()));
-    formats.push_back(p.binary ? 1 : 0);
-  }
-  Result r(PQexecPrepared(conn_, statement, static_cast<int>(params.size()), values.data(),
-                          lengths.data(), formats.data(), 0));
+};
+
+}  // namespace
+
+Result Connection::run(const char* op, const char* statement, const std::vector<Param>& params) {
+  Params p(op, params);
+  Result r(PQexecPrepared(conn_, statement, p.count(), p.values.data(), p.lengths.data(),
+                          p.formats.data(), 0));
   ExecStatusType s = PQresultStatus(r.get());
   if (s != PGRES_COMMAND_OK && s != PGRES_TUPLES_OK) fail(op, r.get());
   return r;
+}
+
+std::vector<int64_t> Connection::runAll(const char* op, const char* statement,
+                                        const std::vector<std::vector<Param>>& paramLists) {
+  std::vector<Params> all;
+  all.reserve(paramLists.size());
+  for (const auto& params : paramLists) all.emplace_back(op, params);  // may throw: nothing sent
+  if (PQenterPipelineMode(conn_) != 1) fail(op, nullptr);
+  std::string error;
+  auto sent = [&](int ok) {
+    if (ok != 1 && error.empty()) error = PQerrorMessage(conn_);
+  };
+  for (const auto& p : all)
+    sent(PQsendQueryPrepared(conn_, statement, p.count(), p.values.data(), p.lengths.data(),
+                             p.formats.data(), 0));
+  sent(PQpipelineSync(conn_));
+  // One result (then a null) per statement, PGRES_PIPELINE_ABORTED for those after a failure,
+  // and PGRES_PIPELINE_SYNC at the end. Every result is read, whatever failed.
+  std::vector<int64_t> affected;
+  for (;;) {
+    Result r(PQgetResult(conn_));
+    if (!r.get()) {
+      if (PQstatus(conn_) != CONNECTION_OK) break;  // the connection broke: no sync will come
+      continue;
+    }
+    ExecStatusType s = PQresultStatus(r.get());
+    if (s == PGRES_PIPELINE_SYNC) break;
+    if (s == PGRES_COMMAND_OK || s == PGRES_TUPLES_OK) {
+      affected.push_back(r.affected());
+    } else if (error.empty()) {
+      const char* state = PQresultErrorField(r.get(), PG_DIAG_SQLSTATE);
+      error = PQresultErrorMessage(r.get());
+      if (state) error += std::string(" (SQLSTATE ") + state + ")";
+    }
+  }
+  if (PQstatus(conn_) == CONNECTION_OK) PQexitPipelineMode(conn_);
+  if (error.empty() && affected.size() != all.size())
+    error = "the connection broke: " + std::string(PQerrorMessage(conn_));
+  if (!error.empty()) {
+    while (!error.empty() && (error.back() == '\n' || error.back() == ' ')) error.pop_back();
+    throw StoreError(std::string(op) + ": " + error);
+  }
+  return affected;
 }
 
 Lease::~Lease() {

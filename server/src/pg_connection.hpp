@@ -75,6 +75,11 @@ class Connection {
   Result exec(const char* op, const std::string& sql);
   // Runs a prepared statement; throws on error.
   Result run(const char* op, const char* statement, const std::vector<Param>& params = {});
+  // Runs the prepared statement once per parameter list in one round trip (libpq's pipeline
+  // mode) and one implicit transaction: all of them or, on the first error, none (throws).
+  // The rows each one affected.
+  std::vector<int64_t> runAll(const char* op, const char* statement,
+                              const std::vector<std::vector<Param>>& paramLists);
   [[noreturn]] void fail(const char* op, const PGresult* r) const;
 
  private:

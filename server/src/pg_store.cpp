@@ -3,7 +3,8 @@
 // Durability. Every call that changes something returns after PostgreSQL committed it; with the
 // server's default synchronous_commit=on the commit's WAL record has been flushed to disk, so
 // an acknowledged change survives a crash of hatpd, of PostgreSQL, and a power loss of the
-// database host. Group commit (appendUpdates) is one transaction: all of the group or none.
+// database host. Group commit (appendUpdates) is one transaction and one round trip (libpq's
+// pipeline mode): all of the group or none.
 //
 // Never applied twice. The journal's primary key is (session_id, seq): PostgreSQL itself
 // refuses a second row for a sequence number, also when two hatpd processes append the same
@@ -248,21 +249,23 @@ class PostgresStore final : public Store {
                ->run("appendUpdate", "append_update", {u.sessionId, seq, body, received})
                .affected() > 0;
   }
+  // One round trip and one transaction for the group (pipeline mode): a group of 100 costs
+  // one commit, not 100 (store_bench).
   std::vector<bool> appendUpdates(const std::vector<StoredUpdate>& us) override {
     const char* op = "appendUpdates";
+    if (us.empty()) return {};
     std::vector<std::string> bodies, seqs, received;
     for (const auto& u : us) {
       bodies.push_back(toText(u.body, op));
       seqs.push_back(std::to_string(u.seq));
       received.push_back(std::to_string(u.receivedMs));
     }
-    std::vector<bool> out;
-    auto c = pool_->borrow();
-    pg::Transaction tx(*c, op);
+    std::vector<std::vector<Param>> rows;
     for (size_t i = 0; i < us.size(); ++i)
-      out.push_back(c->run(op, "append_update", {us[i].sessionId, seqs[i], bodies[i], received[i]})
-                        .affected() > 0);
-    tx.commit();
+      rows.push_back({us[i].sessionId, seqs[i], bodies[i], received[i]});
+    std::vector<int64_t> affected = pool_->borrow()->runAll(op, "append_update", rows);
+    std::vector<bool> out;
+    for (int64_t n : affected) out.push_back(n > 0);
     return out;
   }
   std::vector<StoredUpdate> updates(const std::string& sessionId, int64_t afterSeq) override {

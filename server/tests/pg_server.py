@@ -12,6 +12,8 @@ As a command, for CTest fixtures and the C++ tests:
                                    postgresql:// URL of database `postgres`), or, when the
                                    binaries are missing, STATE_DIR/unavailable with the reason
                                    (exit 0 either way, so that tests can skip with it)
+    pg_server.py start STATE_DIR --durable   the same with fsync on (PostgreSQL's default),
+                                   for benchmarks
     pg_server.py stop STATE_DIR    stop it and remove its files
 
 initdb and pg_ctl refuse to run as root: as root they run as the user `postgres` (or `nobody`)
@@ -163,8 +165,10 @@ class PgServer:
 
 
 def main(argv):
+    durable = "--durable" in argv
+    argv = [a for a in argv if a != "--durable"]
     if len(argv) != 3 or argv[1] not in ("start", "stop"):
-        print("usage: pg_server.py start|stop STATE_DIR", file=sys.stderr)
+        print("usage: pg_server.py start|stop STATE_DIR [--durable]", file=sys.stderr)
         return 2
     state = argv[2]
     if argv[1] == "start":
@@ -176,7 +180,7 @@ def main(argv):
                 f.write(reason + "\n")
             print("pg_server: " + reason)
             return 0
-        server = PgServer(base_dir=tempfile.mkdtemp(prefix="hatp-pg-")).start()
+        server = PgServer(durable=durable, base_dir=tempfile.mkdtemp(prefix="hatp-pg-")).start()
         with open(os.path.join(state, "base"), "w") as f:
             f.write(server.base + "\n")
         with open(os.path.join(state, "url.tmp"), "w") as f:

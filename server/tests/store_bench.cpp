@@ -2,18 +2,23 @@
 // synchronous=NORMAL and FULL (through HATP_SQLITE_SYNC), the memory store for reference, and
 // raw SQLite inserts grouped N per transaction to size a group-commit design.
 //
-// Usage: store_bench [directory] [seconds per row]   (defaults: the temp directory, 2 s). The
-// files go to a fresh subdirectory, removed at the end.
+// Usage: store_bench [directory] [seconds per row] [postgresql://...]   (defaults: the temp
+// directory, 2 s, no PostgreSQL). The files go to a fresh subdirectory, removed at the end.
+// With a PostgreSQL URL, the PostgreSQL store's rows too (one update per call, and groups of 10
+// and 100 per appendUpdates call), in a schema of its own that is dropped at the end.
 #include <sqlite3.h>
 #include <stdlib.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "hatp/server/pg_store.hpp"
 #include "hatp/server/store.hpp"
 
 using hatp::server::StoredUpdate;
@@ -69,6 +74,68 @@ Row measureStore(hatp::server::Store& store, const std::string& what, const std:
   r.p99Us = percentile(lat, 0.99);
   r.p50Us = percentile(lat, 0.50);
   return r;
+}
+
+// Group commit through Store::appendUpdates, `batch` updates per call; latency per call.
+Row measureGroups(hatp::server::Store& store, const std::string& what, int batch, double seconds) {
+  std::vector<json> bodies;
+  for (int i = 0; i < 64; ++i) bodies.push_back(body(i));
+  std::vector<double> lat;
+  auto start = Clock::now();
+  auto deadline = start + std::chrono::duration<double>(seconds);
+  int64_t seq = 0;
+  std::vector<StoredUpdate> group;
+  while (Clock::now() < deadline) {
+    group.clear();
+    for (int k = 0; k < batch; ++k, ++seq)
+      group.push_back({"group", seq + 1, bodies[seq % 64], seq});
+    auto t0 = Clock::now();
+    store.appendUpdates(group);
+    lat.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+  }
+  double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+  Row r{what + ", " + std::to_string(batch) + " per call",
+        "-",
+        static_cast<double>(seq) / elapsed,
+        0,
+        0,
+        0};
+  r.maxUs = *std::max_element(lat.begin(), lat.end());
+  r.p99Us = percentile(lat, 0.99);
+  r.p50Us = percentile(lat, 0.50);
+  return r;
+}
+
+// The PostgreSQL store's rows, in a fresh schema of the database at `url`.
+void measurePostgres(const std::string& url, double seconds, std::vector<Row>& rows) {
+  std::string schema = "bench_" + std::to_string(getpid());
+  // The schema goes into the URL's `options` (joined to options it already has, such as
+  // -csynchronous_commit=off).
+  std::string inSchema = url;
+  std::string setting = "-csearch_path%3D" + schema;
+  if (size_t at = inSchema.find("options="); at != std::string::npos) {
+    size_t end = inSchema.find('&', at);
+    inSchema.insert(end == std::string::npos ? inSchema.size() : end, "%20" + setting);
+  } else {
+    inSchema += (inSchema.find('?') == std::string::npos ? "?" : "&") + ("options=" + setting);
+  }
+  // The sync column: PostgreSQL's synchronous_commit (on unless the URL turns it off).
+  const std::string sync = url.find("synchronous_commit%3Doff") != std::string::npos ? "off" : "on";
+  auto run = [&](const std::string& sql) {
+    std::string cmd = "psql -X -q -d '" + url + "' -c '" + sql + "' >/dev/null 2>&1";
+    if (std::system(cmd.c_str()) != 0) throw std::runtime_error("psql failed: " + sql);
+  };
+  run("CREATE SCHEMA " + schema);
+  try {
+    auto store = hatp::server::openPostgresStore(inSchema);
+    rows.push_back(measureStore(*store, "PostgresStore::appendUpdate", sync, seconds));
+    for (int batch : {10, 100})
+      rows.push_back(measureGroups(*store, "PostgresStore::appendUpdates", batch, seconds));
+  } catch (...) {
+    run("DROP SCHEMA " + schema + " CASCADE");
+    throw;
+  }
+  run("DROP SCHEMA " + schema + " CASCADE");
 }
 
 // Raw SQLite on the store's schema: `batch` inserts per transaction.
@@ -153,6 +220,12 @@ int main(int argc, char** argv) {
         rows.push_back(measureRawBatch(path, sync, batch, seconds));
       }
     }
+    {
+      auto store = hatp::server::openSqliteStore(dir + "/bench-group.db");
+      for (int batch : {10, 100})
+        rows.push_back(measureGroups(*store, "SqliteStore::appendUpdates", batch, seconds));
+    }
+    if (argc > 3 && *argv[3]) measurePostgres(argv[3], seconds, rows);
     auto mem = hatp::server::openMemoryStore();
     rows.push_back(measureStore(*mem, "MemoryStore::appendUpdate", "-", seconds));
   } catch (const std::exception& e) {
@@ -161,12 +234,12 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  std::printf("\n%-30s %-7s %12s %12s %12s %12s\n", "what", "sync", "updates/s", "p50 us", "p99 us",
+  std::printf("\n%-42s %-7s %12s %12s %12s %12s\n", "what", "sync", "updates/s", "p50 us", "p99 us",
               "max us");
   for (const auto& r : rows)
-    std::printf("%-30s %-7s %12.0f %12.1f %12.1f %12.1f\n", r.what.c_str(), r.sync.c_str(),
+    std::printf("%-42s %-7s %12.0f %12.1f %12.1f %12.1f\n", r.what.c_str(), r.sync.c_str(),
                 r.perSecond, r.p50Us, r.p99Us, r.maxUs);
-  std::printf("(raw rows: latency is per commit, not per update)\n");
+  std::printf("(raw rows: latency is per commit, not per update; group rows: per call)\n");
   std::filesystem::remove_all(dir);
   return 0;
 }

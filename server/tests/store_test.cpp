@@ -238,6 +238,16 @@ TEST_P(StoreTest, AppendUpdateRefusesDuplicates) {
   EXPECT_TRUE(sameList(store_->updates("s", 0), {u}));
 }
 
+TEST_P(StoreTest, GroupCommitReportsEachUpdate) {
+  ASSERT_TRUE(store_->appendUpdate(update("s", 2)));
+  std::vector<StoredUpdate> group = {update("s", 1, {{"v", "a"}}), update("s", 1, {{"v", "b"}}),
+                                     update("s", 2), update("s", 3), update("t", 1)};
+  EXPECT_EQ(store_->appendUpdates(group), (std::vector<bool>{true, false, false, true, true}));
+  EXPECT_TRUE(sameList(store_->updates("s", 0), {group[0], update("s", 2), group[3]}));
+  EXPECT_TRUE(sameList(store_->updates("t", 0), {group[4]}));
+  EXPECT_TRUE(store_->appendUpdates({}).empty());
+}
+
 TEST_P(StoreTest, UpdatesAfterSeqInSeqOrder) {
   for (int64_t seq : {3, 1, 2, 10, 5}) ASSERT_TRUE(store_->appendUpdate(update("s", seq)));
   EXPECT_EQ(seqs(store_->updates("s", 0)), (std::vector<int64_t>{1, 2, 3, 5, 10}));
