@@ -53,6 +53,8 @@ add_library(hatp_server
   src/memory_store.cpp
   src/pg_connection.cpp
   src/pg_store.cpp
+  src/cluster.cpp
+  src/cluster_routes.cpp
   src/session_geometry.cpp
 )
 add_dependencies(hatp_server hatp_schemas hatp_web)

@@ -333,6 +333,8 @@ class Connection : public std::enable_shared_from_this<Connection> {
     if (!service_.authorized(req))
       return sendRaw(401, errorBody("unauthorized", "missing or wrong bearer token"));
     std::string id = req.path.substr(13, req.path.size() - 13 - 7);
+    if (auto moved = service_.servedElsewhere(id, req))
+      return sendRaw(moved->status, moved->body.dump(), moved->headers);
     log_ = service_.events(id);
     if (!log_) return sendRaw(404, errorBody("not_found", "no session " + id));
     uint64_t after = 0;

@@ -13,6 +13,7 @@
 #include "embedded_examples.hpp"
 #include "hatp/dds/dds_bridge.hpp"
 #include "hatp/dds/executor.hpp"
+#include "hatp/server/cluster.hpp"
 #include "hatp/server/http.hpp"
 #include "hatp/server/pg_store.hpp"
 #include "hatp/server/service.hpp"
@@ -38,6 +39,16 @@ int main(int argc, char** argv) {
   app.add_option("--store", storeUri,
                  "a PostgreSQL connection URI (postgresql://USER@HOST:PORT/DB?...) to keep the "
                  "data in, shared by several hatpd; default: SQLite in --data-dir");
+  ClusterConfig cluster;
+  app.add_option("--node-id", cluster.nodeId,
+                 "with --store: this node's id among several hatpd on one database (sessions "
+                 "are leased to one node at a time; docs/api.md#several-nodes)");
+  app.add_option("--advertise", cluster.advertise,
+                 "HOST:PORT where clients reach this node (redirects point there; default: the "
+                 "--listen address with the bound port)");
+  app.add_option("--lease-ms", cluster.leaseMs,
+                 "session lease time; renewed every third of it, taken over when it expires")
+      ->check(CLI::Range(int64_t(300), int64_t(3600000)));
   app.add_option("--workers", sc.workers, "plan worker threads");
   app.add_option("--http-threads", httpThreads, "threads serving HTTP");
   app.add_option("--max-queue", sc.maxQueuedJobs, "plan jobs queued before 503");
@@ -170,6 +181,22 @@ int main(int argc, char** argv) {
     out.close();
     std::filesystem::rename(portFile + ".tmp", portFile);
   }
+  std::unique_ptr<Cluster> nodes;
+  if (!cluster.nodeId.empty()) {
+    if (storeUri.empty()) {
+      spdlog::error("--node-id needs --store postgresql://... (the nodes share its database)");
+      return 2;
+    }
+    if (cluster.advertise.empty()) cluster.advertise = hc.host + ":" + std::to_string(port);
+    try {
+      nodes = std::make_unique<Cluster>(storeUri, cluster);
+      service.setOwnership(nodes.get());
+      nodes->start([&service](const std::string& id) { service.adoptSession(id); });
+    } catch (const std::exception& e) {
+      spdlog::error("cluster: {}", e.what());
+      return 2;
+    }
+  }
   spdlog::info("listening on {}:{} {}={} workers={} auth={} max_connections={}", hc.host, port,
                storeUri.empty() ? "data_dir" : "store",
                storeUri.empty() ? dataDir : redactedConninfo(storeUri), sc.workers,
@@ -187,6 +214,10 @@ int main(int argc, char** argv) {
     threads.emplace_back([&] { io.run(); });
   io.run();
   for (auto& t : threads) t.join();
+  if (nodes) {
+    nodes->stop();
+    nodes->releaseAll();
+  }
   if (bridge) bridge->stop();
   executor.stop();
   service.shutdown();

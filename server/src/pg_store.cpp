@@ -86,6 +86,22 @@ CREATE TABLE meta(
   value bigint NOT NULL
 );
 )sql"},
+    {"cluster: nodes and session leases", R"sql(
+CREATE TABLE nodes(
+  node_id text PRIMARY KEY,
+  advertise text NOT NULL,
+  started_at timestamptz NOT NULL,
+  heartbeat_at timestamptz NOT NULL
+);
+CREATE TABLE leases(
+  session_id text PRIMARY KEY,
+  node_id text NOT NULL,
+  epoch bigint NOT NULL,
+  acquired_at timestamptz NOT NULL,
+  expires_at timestamptz NOT NULL
+);
+CREATE INDEX leases_by_node ON leases(node_id);
+)sql"},
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -103,6 +119,7 @@ const std::vector<pg::Statement> kStatements = {
     {"delete_session", "DELETE FROM sessions WHERE id = $1"},
     {"delete_session_updates", "DELETE FROM updates WHERE session_id = $1"},
     {"delete_session_plans", "DELETE FROM plans WHERE session_id = $1"},
+    {"delete_session_lease", "DELETE FROM leases WHERE session_id = $1"},
     {"list_sessions", "SELECT id, domain_id, spec, created_ms FROM sessions ORDER BY ord"},
     // DO NOTHING names the primary key: any other failure is still an error.
     {"append_update",
@@ -120,6 +137,10 @@ const std::vector<pg::Statement> kStatements = {
     {"list_plans",
      "SELECT id, session_id, record, updated_ms FROM plans WHERE session_id = $1 ORDER BY ord"},
     {"get_meta", "SELECT value FROM meta WHERE key = $1"},
+    // The new ceiling: past `from` and past the old ceiling by `count`.
+    {"reserve_ids",
+     "INSERT INTO meta(key, value) VALUES($1, $2::bigint + $3::bigint) ON CONFLICT(key) DO "
+     "UPDATE SET value = greatest(meta.value, $2::bigint) + $3::bigint RETURNING value"},
     {"raise_meta",
      "INSERT INTO meta(key, value) VALUES($1, $2) ON CONFLICT(key) DO UPDATE SET value = "
      "greatest(meta.value, excluded.value)"},
@@ -229,6 +250,7 @@ class PostgresStore final : public Store {
     pg::Transaction tx(*c, op);
     c->run(op, "delete_session_updates", {id});
     c->run(op, "delete_session_plans", {id});
+    c->run(op, "delete_session_lease", {id});
     bool existed = c->run(op, "delete_session", {id}).affected() > 0;
     tx.commit();
     return existed;
@@ -304,6 +326,14 @@ class PostgresStore final : public Store {
     static const std::string key = "id_ceiling";
     pg::Result r = pool_->borrow()->run("idCeiling", "get_meta", {key});
     return r.rows() ? static_cast<uint64_t>(r.integer(0, 0)) : 0;
+  }
+  // Atomic in the database: two nodes reserving at once get two blocks.
+  uint64_t reserveIds(uint64_t next, uint64_t count) override {
+    static const std::string key = "id_ceiling";
+    std::string from = std::to_string(static_cast<int64_t>(next));
+    std::string n = std::to_string(static_cast<int64_t>(count));
+    pg::Result r = pool_->borrow()->run("reserveIds", "reserve_ids", {key, from, n});
+    return static_cast<uint64_t>(r.integer(0, 0)) - count;
   }
   void raiseIdCeiling(uint64_t ceiling) override {
     static const std::string key = "id_ceiling";

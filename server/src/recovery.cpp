@@ -18,10 +18,14 @@ static uint64_t idNumber(const std::string& id) {
   }
 }
 
-void Service::recover() {
+uint64_t Service::loadDomains(bool onlyNew) {
   uint64_t maxId = 0;
-  std::vector<std::shared_ptr<Session>> executed;  // sessions executing a plan
   for (const auto& d : store_->domains()) {
+    maxId = std::max(maxId, idNumber(d.id));
+    if (onlyNew) {
+      std::lock_guard lock(mutex_);
+      if (domains_.count(d.id)) continue;
+    }
     Response err;
     auto dom = compileDomain(d.id, d.name, d.source, &err);
     if (!dom) {
@@ -31,9 +35,19 @@ void Service::recover() {
     dom->createdMs = d.createdMs;
     std::lock_guard lock(mutex_);
     domains_[d.id] = dom;
-    maxId = std::max(maxId, idNumber(d.id));
   }
+  return maxId;
+}
+
+void Service::recover() {
+  restore("");
+}
+
+void Service::restore(const std::string& only) {
+  uint64_t maxId = loadDomains(!only.empty());
+  std::vector<std::shared_ptr<Session>> executed;  // sessions executing a plan
   for (const auto& stored : store_->sessions()) {
+    if (!only.empty() && stored.id != only) continue;
     Response err;
     auto s = buildSession(stored, &err);
     maxId = std::max(maxId, idNumber(stored.id));
@@ -100,12 +114,14 @@ void Service::recover() {
     std::lock_guard lock(mutex_);
     sessions_[stored.id] = s;
   }
-  for (const auto& p : store_->plans("")) maxId = std::max(maxId, idNumber(p.id));
+  if (only.empty())
+    for (const auto& p : store_->plans("")) maxId = std::max(maxId, idNumber(p.id));
   {
     std::lock_guard lock(mutex_);
     nextId_ = std::max({nextId_, maxId + 1, store_->idCeiling()});
-    spdlog::info("recovered {} domains, {} sessions, {} plans", domains_.size(), sessions_.size(),
-                 jobs_.size());
+    if (only.empty())
+      spdlog::info("recovered {} domains, {} sessions, {} plans", domains_.size(), sessions_.size(),
+                   jobs_.size());
   }
   // Plans in execution are checked against the recovered world (a replan interrupted by the
   // restart is made again).

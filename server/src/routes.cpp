@@ -4,6 +4,7 @@
 #include <string_view>
 
 #include "hatp/server/json_body.hpp"
+#include "hatp/server/ownership.hpp"
 #include "hatp/server/validation.hpp"
 #include "responses.hpp"
 #include "service_state.hpp"
@@ -162,6 +163,11 @@ void Service::handle(const Request& req, std::function<void(Response)> done) {
        nullptr,
        false,
        [](Service& s, RouteCall& c) { c.done(s.deletePlan(c.params[0])); }},
+      {"GET",
+       {"cluster"},
+       nullptr,
+       false,
+       [](Service& s, RouteCall& c) { c.done(s.clusterView()); }},
       {"POST",
        {"plan"},
        "stateless_plan_request",
@@ -200,13 +206,16 @@ void Service::handle(const Request& req, std::function<void(Response)> done) {
   if (!route) return notFound();
   if (route->schema)
     if (auto v = validateRequest(route->schema, body)) return done(invalidBody(*v));
+  if (auto moved = clusterCheck(req, parts, done)) return done(std::move(*moved));
   RouteCall call{req, std::move(params), body, done};
   route->handler(*this, call);
 }
 
 Response Service::health() const {
   double up = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
-  return ok({{"status", "ok"}, {"uptime_s", up}, {"queued_jobs", queuedJobs()}});
+  json out = {{"status", "ok"}, {"uptime_s", up}, {"queued_jobs", queuedJobs()}};
+  if (ownership_) out["cluster"] = ownership_->health();
+  return ok(out);
 }
 
 }  // namespace hatp::server

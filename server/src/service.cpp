@@ -65,7 +65,7 @@ std::string Service::newId(char prefix) {
     // restarts (one store write per block, not per id).
     constexpr uint64_t kIdBlock = 64;
     try {
-      store_->raiseIdCeiling(nextId_ + kIdBlock);
+      nextId_ = store_->reserveIds(nextId_, kIdBlock);
       idCeiling_ = nextId_ + kIdBlock;
     } catch (const StoreError& e) {
       spdlog::error("reserving ids: {}", e.what());  // ids stay unique while the process lives

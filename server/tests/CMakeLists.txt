@@ -11,7 +11,7 @@ add_test(NAME pg_server_stop
 set_tests_properties(pg_server_start PROPERTIES FIXTURES_SETUP hatp_pg)
 set_tests_properties(pg_server_stop PROPERTIES FIXTURES_CLEANUP hatp_pg)
 
-add_executable(server_tests store_test.cpp json_body_test.cpp event_log_test.cpp)
+add_executable(server_tests store_test.cpp cluster_test.cpp json_body_test.cpp event_log_test.cpp)
 target_link_libraries(server_tests PRIVATE hatp_server SQLite::SQLite3 PostgreSQL::PostgreSQL
                                            GTest::gtest_main)
 target_compile_definitions(server_tests PRIVATE

@@ -23,6 +23,7 @@
 namespace hatp::server {
 
 enum class JobStatus : uint8_t;  // a plan job's status (server/src/service_state.hpp)
+class SessionOwnership;          // several nodes on one database (ownership.hpp)
 
 struct ServiceConfig {
   size_t workers = 2;             // plan worker threads
@@ -60,6 +61,15 @@ class Service {
 
   // Rebuilds domains, sessions (replaying their journals) and plan records from the store.
   void recover();
+  // Several nodes on one database: which sessions this one serves (not owned; null: all).
+  // Requests for other sessions are redirected to their owner (cluster_routes.cpp).
+  void setOwnership(SessionOwnership* ownership) { ownership_ = ownership; }
+  // Reloads one session (and any domain this node has not seen) from the store: this node took
+  // it over from another.
+  void adoptSession(const std::string& id);
+  // With an ownership: the answer for a request about session `id` that another node serves
+  // (307 to it, or 503 when no node can), or nullopt when this node serves it.
+  std::optional<Response> servedElsewhere(const std::string& id, const Request& request);
   // Adds a domain and a session from HATP text unless a domain of that name exists.
   void ensureDefault(const std::string& name, const std::string& domain, const std::string& state,
                      const std::string& sessionName);
@@ -132,6 +142,17 @@ class Service {
   // A stateless job's answer: its result, once finished; the job is then forgotten.
   void answerWhenFinished(const std::shared_ptr<Job>& job, std::function<void(Response)> done);
 
+  // recover() for everything, adoptSession for one session (`only`).
+  void restore(const std::string& only);
+  // Compiles the stored domains (with `onlyNew`, those not loaded yet); the largest id number.
+  uint64_t loadDomains(bool onlyNew);
+  // The cluster's checks before a route's handler (cluster_routes.cpp): a redirect, or the
+  // answer callback wrapped to lease and release sessions created and deleted here.
+  std::optional<Response> clusterCheck(const Request& request,
+                                       const std::vector<std::string>& parts,
+                                       std::function<void(Response)>& done);
+  Response clusterView();
+
   // Helpers.
   std::shared_ptr<Domain> compileDomain(const std::string& id, const std::string& name,
                                         const std::string& source, Response* error,
@@ -183,6 +204,7 @@ class Service {
 
   boost::asio::io_context& io_;
   std::unique_ptr<Store> store_;
+  SessionOwnership* ownership_ = nullptr;
   ServiceConfig config_;
   FunctionRegistry registry_;
 

@@ -82,6 +82,13 @@ class Store {
   // before it hands them out. The ceiling never goes down.
   virtual uint64_t idCeiling() = 0;
   virtual void raiseIdCeiling(uint64_t ceiling) = 0;
+  // Reserves `count` ids from `next` on, or later ones when another process sharing the store
+  // reserved those: the first id of the block, whose end is now the ceiling. (Several nodes on
+  // one PostgreSQL database; alone, this is raiseIdCeiling.)
+  virtual uint64_t reserveIds(uint64_t next, uint64_t count) {
+    raiseIdCeiling(next + count);
+    return next;
+  }
 };
 
 // SQLite in WAL mode at `path` (created if missing). Throws StoreError.
