@@ -64,3 +64,9 @@ set_tests_properties(server_live_loop PROPERTIES TIMEOUT 300)
 add_test(NAME server_postgres_store
          COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/postgres_store_test.py $<TARGET_FILE:hatpd>)
 set_tests_properties(server_postgres_store PROPERTIES TIMEOUT 300)
+
+# Three hatpd nodes on one PostgreSQL database (issue 20): leases, redirects, /v1/cluster,
+# unique ids, failover after kill -9.
+add_test(NAME server_cluster
+         COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/cluster_test.py $<TARGET_FILE:hatpd>)
+set_tests_properties(server_cluster PROPERTIES TIMEOUT 300)
