@@ -126,6 +126,11 @@ bool Cluster::trusted(Clock::time_point now) const {
 bool Cluster::heartbeat() {
   const std::string lease = std::to_string(config_.leaseMs);
   auto start = Clock::now();
+  std::set<std::string> known;  // leases taken while the renewal runs are kept as they are
+  {
+    std::lock_guard lock(mu_);
+    for (const auto& [session, epoch] : leases_) known.insert(session);
+  }
   try {
     auto c = pool_->borrow();
     c->run("cluster: heartbeat", "node_heartbeat", {config_.nodeId});
@@ -133,8 +138,12 @@ bool Cluster::heartbeat() {
     std::map<std::string, int64_t> renewed;
     for (int i = 0; i < r.rows(); ++i) renewed[r.text(i, 0)] = r.integer(i, 1);
     std::lock_guard lock(mu_);
-    for (const auto& [session, epoch] : leases_)
-      if (!renewed.count(session)) spdlog::warn("cluster: lease of session {} lost", session);
+    for (const auto& [session, epoch] : leases_) {
+      if (!known.count(session))
+        renewed.emplace(session, epoch);
+      else if (!renewed.count(session))
+        spdlog::warn("cluster: lease of session {} lost", session);
+    }
     leases_ = std::move(renewed);
     // The database's lease ends at least leaseMs after this renewal started; stop trusting ours
     // a quarter earlier (two missed heartbeats).
@@ -179,18 +188,7 @@ void Cluster::takeOver() {
   }
   for (const auto& session : orphans) {
     if (least >= 0 && mine > least + 1) break;
-    int64_t before = 0;
-    {
-      std::lock_guard lock(mu_);
-      if (auto it = leases_.find(session); it != leases_.end()) before = it->second;
-    }
-    int64_t epoch = acquire(session);
-    if (epoch == 0) continue;  // another node was first
-    ++mine;
-    if (epoch != before) {
-      spdlog::info("cluster: took over session {} (epoch {})", session, epoch);
-      if (adopt_) adopt_(session);
-    }
+    if (take(session, "expired or unleased")) ++mine;
   }
 }
 
@@ -198,16 +196,42 @@ int64_t Cluster::acquire(const std::string& sessionId) {
   const std::string lease = std::to_string(config_.leaseMs);
   pg::Result r =
       pool_->borrow()->run("cluster: acquire", "acquire_lease", {sessionId, config_.nodeId, lease});
-  if (r.rows() == 0) return 0;
-  int64_t epoch = r.integer(0, 0);
+  return r.rows() == 0 ? 0 : r.integer(0, 0);
+}
+
+// One take at a time (a request and the heartbeat may want the same session). The session
+// counts as owned only once it is reloaded: no request is served from a stale copy meanwhile.
+bool Cluster::take(const std::string& sessionId, const char* why) {
+  std::lock_guard taking(takeMu_);
+  int64_t before = 0;
+  {
+    std::lock_guard lock(mu_);
+    if (trusted(Clock::now()) && leases_.count(sessionId)) return true;
+    if (auto it = leases_.find(sessionId); it != leases_.end()) before = it->second;
+    adopting_.insert(sessionId);
+  }
+  int64_t epoch = 0;
+  try {
+    epoch = acquire(sessionId);
+    if (epoch != 0 && epoch != before) {
+      spdlog::info("cluster: took over session {} (epoch {}, {})", sessionId, epoch, why);
+      if (adopt_) adopt_(sessionId);
+    }
+  } catch (...) {
+    std::lock_guard lock(mu_);
+    adopting_.erase(sessionId);
+    throw;
+  }
   std::lock_guard lock(mu_);
+  adopting_.erase(sessionId);
+  if (epoch == 0) return false;  // another node was first
   leases_[sessionId] = epoch;
-  return epoch;
+  return true;
 }
 
 bool Cluster::owns(const std::string& sessionId) {
   std::lock_guard lock(mu_);
-  return trusted(Clock::now()) && leases_.count(sessionId) > 0;
+  return trusted(Clock::now()) && leases_.count(sessionId) > 0 && !adopting_.count(sessionId);
 }
 
 std::set<std::string> Cluster::owned() {
@@ -237,31 +261,26 @@ std::optional<std::string> Cluster::servedElsewhere(const std::string& sessionId
     spdlog::warn("cluster: owner of {}: {}", sessionId, e.what());
     return std::string();
   }
-  int64_t before;
-  {
-    std::lock_guard lock(mu_);
-    auto it = leases_.find(sessionId);
-    before = it == leases_.end() ? 0 : it->second;
-  }
-  int64_t epoch;
+  bool taken;
   try {
-    epoch = acquire(sessionId);
+    taken = take(sessionId, "on a request");
   } catch (const StoreError& e) {
     spdlog::warn("cluster: taking session {}: {}", sessionId, e.what());
     return std::string();
   }
-  if (epoch == 0) return servedElsewhere(sessionId);  // another node was first: its address
-  if (epoch != before) {
-    spdlog::info("cluster: took over session {} (epoch {}) on a request", sessionId, epoch);
-    if (adopt_) adopt_(sessionId);
-  }
+  if (!taken) return servedElsewhere(sessionId);  // another node was first: its address
   return std::nullopt;
 }
 
 void Cluster::created(const std::string& sessionId) {
   try {
-    if (acquire(sessionId) == 0)
+    int64_t epoch = acquire(sessionId);
+    if (epoch == 0) {
       spdlog::error("cluster: a new session {} is leased by another node", sessionId);
+      return;
+    }
+    std::lock_guard lock(mu_);
+    leases_[sessionId] = epoch;
   } catch (const StoreError& e) {
     // The heartbeat's take-over gives it an owner later.
     spdlog::warn("cluster: leasing new session {}: {}", sessionId, e.what());

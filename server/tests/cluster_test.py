@@ -2,11 +2,13 @@
 """Three hatpd nodes on one PostgreSQL database (--store postgresql://... --node-id N), against a
 real server started by the test (pg_server.py): one owner per session, 307 redirects to it from
 the other nodes (routes, plans, the event stream), GET /v1/cluster and health, ids unique
-across nodes, and failover: the owner killed with SIGKILL, another node serving the session
-within the lease time with nothing acknowledged lost. Skips, saying why, without PostgreSQL.
+across nodes; failover: the owner killed with SIGKILL, another node serving the session
+within the lease time with nothing acknowledged lost; and crash cycles: writers on random
+nodes while nodes are killed and restarted 20 times, every acknowledged update journaled once. Skips, saying why, without PostgreSQL.
 Usage: cluster_test.py PATH_TO_HATPD [unittest args]."""
 import http.client
 import json
+import random
 import signal
 import socket
 import sys
@@ -26,11 +28,13 @@ LEASE_MS = 1500
 
 def request(port, method, path, body=None, timeout=10):
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout)
-    conn.request(method, path, body=json.dumps(body) if body is not None else None,
-                 headers={"Content-Type": "application/json"})
-    resp = conn.getresponse()
-    text = resp.read().decode()
-    conn.close()
+    try:
+        conn.request(method, path, body=json.dumps(body) if body is not None else None,
+                     headers={"Content-Type": "application/json"})
+        resp = conn.getresponse()
+        text = resp.read().decode()
+    finally:
+        conn.close()
     return resp.status, (json.loads(text) if text else None), dict(resp.getheaders())
 
 
@@ -204,6 +208,80 @@ class ClusterTest(unittest.TestCase):
         self.assertEqual(body["seq"], 21)
         self.assertEqual(PG.psql("SELECT count(*), count(DISTINCT seq) FROM updates "
                                  "WHERE session_id = '%s'" % sid, database=self.db), "21|21")
+
+    def test_writers_on_random_nodes_through_20_kill9_cycles(self):
+        """Writers post numbered updates to random nodes (following redirects) while a random
+        node is killed with SIGKILL and restarted, 20 times: every acknowledged update is in the
+        journal exactly once, with no gap, and the session's owner serves all of them."""
+        dom, _ = self.make_session(self.nodes[0])
+        sessions = []
+        for node in self.nodes:
+            st, sess, _ = request(node.port, "POST", "/v1/sessions", {"domain": dom})
+            self.assertEqual(st, 201, sess)
+            sessions.append(sess["id"])
+        acked = {sid: 0 for sid in sessions}
+        stop = threading.Event()
+        errors = []
+        rng = random.Random()
+        seed = rng.randrange(1 << 30)
+        rng.seed(seed)
+
+        def writer(sid, wrng):
+            seq = 1
+            while not stop.is_set():
+                node = wrng.choice(self.nodes)
+                body = {"seq": seq, "changes": [{"entity": "X", "attribute": "n", "value": seq}]}
+                try:
+                    if node.port is None:
+                        raise OSError("down")
+                    st, answer, _ = follow(node.port, "POST", "/v1/sessions/%s/updates" % sid, body)
+                except (OSError, http.client.HTTPException, AssertionError):
+                    time.sleep(0.02)
+                    continue
+                if st == 200:
+                    if not answer["applied"] and answer.get("last_seq", seq) < seq:
+                        errors.append("%s seq %d refused: %s" % (sid, seq, answer))
+                    acked[sid] = seq
+                    seq += 1
+                elif st not in (500, 503):
+                    errors.append("%s seq %d: %d %s" % (sid, seq, st, answer))
+                    return
+                else:
+                    time.sleep(0.02)
+
+        threads = [threading.Thread(target=writer, args=(sid, random.Random(seed + i)), daemon=True)
+                   for i, sid in enumerate(sessions)]
+        for t in threads:
+            t.start()
+        for _ in range(20):
+            time.sleep(rng.uniform(0.1, 0.6))
+            victim = rng.choice(self.nodes)
+            victim.stop(signal.SIGKILL)
+            time.sleep(rng.uniform(0.0, 0.3))
+            victim.start()
+        # Let every session find a live owner again and the writers get through.
+        deadline = time.time() + 10
+        marks = dict(acked)
+        while time.time() < deadline and any(acked[s] <= marks[s] for s in sessions):
+            time.sleep(0.1)
+        stop.set()
+        for t in threads:
+            t.join(timeout=30)
+        self.assertEqual(errors, [], "seed %d" % seed)
+        sys.stderr.write("\nacknowledged %s over 20 kills (seed %d)\n" % (acked, seed))
+        for sid in sessions:
+            self.assertGreater(acked[sid], marks[sid], "%s stalled after the kills (seed %d)" % (sid, seed))
+            count, distinct, top = map(int, PG.psql(
+                "SELECT count(*), count(DISTINCT seq), coalesce(max(seq), 0) FROM updates "
+                "WHERE session_id = '%s'" % sid, database=self.db).split("|"))
+            self.assertEqual(count, distinct)
+            self.assertEqual(count, top, "gap in the journal of %s (seed %d)" % (sid, seed))
+            self.assertGreaterEqual(top, acked[sid], "acknowledged update lost (seed %d)" % seed)
+            self.assertLessEqual(top, acked[sid] + 1)
+            st, after, _ = follow(self.nodes[0].port, "GET", "/v1/sessions/" + sid)
+            self.assertEqual(st, 200, after)
+            self.assertEqual(after["seq"], top, "seed %d" % seed)
+            self.assertEqual(after["world"]["X"]["n"], top)
 
 
 if __name__ == "__main__":

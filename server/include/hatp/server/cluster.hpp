@@ -68,6 +68,9 @@ class Cluster final : public SessionOwnership {
   using Clock = std::chrono::steady_clock;
   // Takes the session's lease if it is free, expired or already this node's: its epoch, or 0.
   int64_t acquire(const std::string& sessionId);
+  // Acquires and, when it was another's (or of unknown state here), reloads the session; true
+  // when this node owns it then.
+  bool take(const std::string& sessionId, const char* why);
   void takeOver();
   void loop();
   bool trusted(Clock::time_point now) const;  // under mu_
@@ -78,6 +81,8 @@ class Cluster final : public SessionOwnership {
 
   std::mutex mu_;
   std::map<std::string, int64_t> leases_;  // owned session -> epoch
+  std::set<std::string> adopting_;         // acquired, being reloaded: not served yet
+  std::mutex takeMu_;                      // one take at a time
   Clock::time_point trustedUntil_{};
   std::string dbError_;  // the last failure of the database, empty when the last call worked
   int64_t heartbeats_ = 0;
