@@ -17,6 +17,10 @@ import time
 import unittest
 from urllib.parse import urlsplit
 
+import os
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "clients", "python"))
+from hatp_client import Client  # noqa: E402  (the Python client follows the redirects)
 from hatpd_process import Hatpd
 from pg_server import PgServer, unavailable_reason
 from shared_domains import LOOP_DOMAIN
@@ -208,6 +212,20 @@ class ClusterTest(unittest.TestCase):
         self.assertEqual(body["seq"], 21)
         self.assertEqual(PG.psql("SELECT count(*), count(DISTINCT seq) FROM updates "
                                  "WHERE session_id = '%s'" % sid, database=self.db), "21|21")
+
+    def test_python_client_follows_redirects(self):
+        n1, n2, n3 = self.nodes
+        dom, sid = self.make_session(n1)
+        client = Client(n2.url)  # not the owner
+        with client.events(sid) as stream:
+            self.assertTrue(stream.wait_connected())
+            answer = client.post_update(sid, changes=[{"entity": "X", "attribute": "n", "value": 5}], seq=1)
+            self.assertTrue(answer["applied"], answer)
+            event = stream.wait_for(lambda e: e.type == "update_applied", timeout=10)
+            self.assertEqual(event.data["seq"], 1)
+        self.assertEqual(client.get_session(sid)["world"]["X"]["n"], 5)
+        job = client.request_plan(sid, "step(X)")
+        self.assertEqual(client.wait_plan(job["id"])["status"], "succeeded")
 
     def test_writers_on_random_nodes_through_20_kill9_cycles(self):
         """Writers post numbered updates to random nodes (following redirects) while a random

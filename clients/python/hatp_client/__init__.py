@@ -40,6 +40,20 @@ FINISHED_STATUSES = ("succeeded", "failed", "cancelled")
 Json = Any
 
 
+
+_MAX_REDIRECTS = 3
+
+
+def _redirect_target(status: int, headers: Dict[str, str]):
+    """(host, port, path with query) of a 307/308 answer's Location, else None."""
+    if status not in (307, 308) or "location" not in headers:
+        return None
+    url = urllib.parse.urlsplit(headers["location"])
+    if url.scheme != "http" or not url.hostname:
+        return None
+    return url.hostname, url.port or 80, url.path + ("?" + url.query if url.query else "")
+
+
 class ErrorObject(TypedDict):
     code: str
     message: str
@@ -244,16 +258,24 @@ class Client:
         if body is not None:
             data = json.dumps(body).encode()
             headers["Content-Type"] = "application/json"
-        conn = http.client.HTTPConnection(self.host, self.port, timeout=timeout or self.timeout)
-        try:
-            conn.request(method, target, body=data, headers=headers)
-            resp = conn.getresponse()
-            raw = resp.read()
-            resp_headers = {k.lower(): v for k, v in resp.getheaders()}
-        except (OSError, http.client.HTTPException) as e:
-            raise TransportError("%s %s: %s" % (method, target, e)) from e
-        finally:
-            conn.close()
+        host, port = self.host, self.port
+        # Several hatpd on one database answer for a session another node owns with a 307 to
+        # that node (docs/api.md#several-nodes): followed with the same method and body.
+        for hop in range(_MAX_REDIRECTS + 1):
+            conn = http.client.HTTPConnection(host, port, timeout=timeout or self.timeout)
+            try:
+                conn.request(method, target, body=data, headers=headers)
+                resp = conn.getresponse()
+                raw = resp.read()
+                resp_headers = {k.lower(): v for k, v in resp.getheaders()}
+            except (OSError, http.client.HTTPException) as e:
+                raise TransportError("%s %s: %s" % (method, target, e)) from e
+            finally:
+                conn.close()
+            moved = _redirect_target(resp.status, resp_headers)
+            if moved is None or hop == _MAX_REDIRECTS:
+                break
+            host, port, target = moved
         try:
             parsed = json.loads(raw) if raw else None
         except ValueError as e:
@@ -411,6 +433,8 @@ class EventStream:
         self._lock = threading.Lock()
         self._connected = threading.Event()
         self._done = False
+        self._target = None  # (host, port, path) a 307 sent the stream to
+        self._redirects = 0  # in a row, without an answer that is not a redirect
         self._thread = threading.Thread(target=self._run, name="hatp-events", daemon=True)
         self._thread.start()
 
@@ -483,6 +507,8 @@ class EventStream:
                     break
                 if not self.reconnect:
                     break
+                if outcome == "redirected":
+                    continue
                 if outcome == "read":
                     delay = self.retry_s
                 self._stop.wait(delay)
@@ -497,7 +523,9 @@ class EventStream:
         headers = c._headers({"Accept": "text/event-stream", "Cache-Control": "no-cache"})
         if self.last_event_id is not None:
             headers["Last-Event-ID"] = str(self.last_event_id)
-        conn = http.client.HTTPConnection(c.host, c.port, timeout=self.idle_timeout_s)
+        host, port, path = self._target or (
+            c.host, c.port, "%s/v1/sessions/%s/events" % (c.prefix, _quote(self.session_id)))
+        conn = http.client.HTTPConnection(host, port, timeout=self.idle_timeout_s)
         try:
             try:
                 conn.connect()
@@ -507,11 +535,18 @@ class EventStream:
                     self._sock = conn.sock
                 if self._stop.is_set():
                     return "closed"
-                conn.request("GET", "%s/v1/sessions/%s/events" % (c.prefix, _quote(self.session_id)),
-                             headers=headers)
+                conn.request("GET", path, headers=headers)
                 resp = conn.getresponse()
             except (OSError, http.client.HTTPException):
+                self._target = None  # the node redirected to is gone: ask the first one again
                 return "failed"
+            moved = _redirect_target(resp.status, {k.lower(): v for k, v in resp.getheaders()})
+            if moved is not None and self._redirects < _MAX_REDIRECTS:
+                resp.read()
+                self._target = moved
+                self._redirects += 1
+                return "redirected"
+            self._redirects = 0
             if resp.status != 200:
                 raw = resp.read()
                 try:
