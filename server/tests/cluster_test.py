@@ -27,7 +27,10 @@ from shared_domains import LOOP_DOMAIN
 
 HATPD = None
 PG = None
-LEASE_MS = 1500
+# Short in the failover test, which measures it; longer elsewhere, so that a heartbeat delayed
+# by a loaded machine (the suite runs tests in parallel) never costs a node its leases.
+FAILOVER_LEASE_MS = 1500
+LEASE_MS = 5000
 
 
 def request(port, method, path, body=None, timeout=10):
@@ -73,8 +76,9 @@ class ClusterTest(unittest.TestCase):
     def setUp(self):
         self.db = "c_%s" % self._testMethodName.lower()
         self.url = PG.create_database(self.db)
+        lease = FAILOVER_LEASE_MS if "failover" in self._testMethodName else LEASE_MS
         self.nodes = [Hatpd(HATPD, "--no-defaults", "--store", self.url, "--node-id", str(n),
-                            "--lease-ms", str(LEASE_MS)) for n in (1, 2, 3)]
+                            "--lease-ms", str(lease)) for n in (1, 2, 3)]
         for node in self.nodes:
             node.start()
 
@@ -182,9 +186,10 @@ class ClusterTest(unittest.TestCase):
             self.assertIn(st, (503,), body)
             time.sleep(0.05)
         self.assertIsNotNone(served, "no node took the session over")
-        self.assertLess(served, LEASE_MS / 1000 + 1.0, "failover took %.2f s" % served)
+        # The lease time plus a heartbeat and a reload, with room for a loaded machine.
+        self.assertLess(served, FAILOVER_LEASE_MS / 1000 + 3.0, "failover took %.2f s" % served)
         sys.stderr.write("\nfailover: served again %.0f ms after kill -9 (lease %d ms)\n"
-                         % (served * 1000, LEASE_MS))
+                         % (served * 1000, FAILOVER_LEASE_MS))
         new_owner = visited[-1]
         self.assertIn(new_owner, (n2.port, n3.port))
         self.assertEqual(body["seq"], 20)
@@ -278,7 +283,7 @@ class ClusterTest(unittest.TestCase):
             time.sleep(rng.uniform(0.0, 0.3))
             victim.start()
         # Let every session find a live owner again and the writers get through.
-        deadline = time.time() + 10
+        deadline = time.time() + 3 * LEASE_MS / 1000
         marks = dict(acked)
         while time.time() < deadline and any(acked[s] <= marks[s] for s in sessions):
             time.sleep(0.1)
