@@ -16,7 +16,7 @@ target_link_libraries(server_tests PRIVATE hatp_server SQLite::SQLite3 PostgreSQ
                                            GTest::gtest_main)
 target_compile_definitions(server_tests PRIVATE
   HATP_PG_SERVER_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/pg_server.py")
-gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60
+gtest_discover_tests(server_tests DISCOVERY_TIMEOUT 60 TEST_PREFIX "server."
                      PROPERTIES FIXTURES_REQUIRED hatp_pg
                                 ENVIRONMENT HATP_TEST_PG_STATE=${HATP_PG_STATE})
 
