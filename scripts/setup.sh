@@ -23,7 +23,7 @@ PLANNER_PACKAGES=(
 PACKAGES=(
   "${PLANNER_PACKAGES[@]}"
   libbenchmark-dev libspdlog-dev libfmt-dev
-  libboost-dev libsqlite3-dev libvalijson-dev libjemalloc-dev rapidjson-dev
+  libboost-dev libsqlite3-dev libpq-dev postgresql libvalijson-dev libjemalloc-dev rapidjson-dev
   curl wrk
   libeigen3-dev libbullet-dev libompl-dev liboctomap-dev liburdfdom-dev
   libboost-serialization-dev libboost-filesystem-dev libboost-system-dev

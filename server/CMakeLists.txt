@@ -2,6 +2,7 @@ set_property(DIRECTORY PROPERTY LABELS server)
 
 find_package(Boost 1.74 REQUIRED)
 find_package(SQLite3 REQUIRED)
+find_package(PostgreSQL REQUIRED)  # libpq (Debian libpq-dev): the --store postgresql:// store
 find_package(spdlog REQUIRED)
 find_package(Threads REQUIRED)
 
@@ -53,6 +54,10 @@ add_library(hatp_server
   src/sqlite_store.cpp
   src/sqlite_records.cpp
   src/memory_store.cpp
+  src/pg_connection.cpp
+  src/pg_store.cpp
+  src/cluster.cpp
+  src/cluster_routes.cpp
   src/session_geometry.cpp
 )
 add_dependencies(hatp_server hatp_schemas hatp_web)
@@ -63,6 +68,7 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
 endif()
 target_include_directories(hatp_server PUBLIC include PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(hatp_server PUBLIC hatp_json_body hatp_planner hatp_beliefs Boost::boost SQLite::SQLite3 spdlog::spdlog Threads::Threads)
+target_link_libraries(hatp_server PRIVATE PostgreSQL::PostgreSQL)
 # Sessions with a scene plan with the GTP (session_geometry.cpp); scene file names are looked up
 # in $HATP_GTP_MODEL_PATH, then here.
 target_link_libraries(hatp_server PRIVATE hatp_gtp_planner)

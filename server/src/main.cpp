@@ -16,7 +16,9 @@
 #include "hatp/dds/dds_bridge.hpp"
 #endif
 #include "hatp/dds/executor.hpp"
+#include "hatp/server/cluster.hpp"
 #include "hatp/server/http.hpp"
+#include "hatp/server/pg_store.hpp"
 #include "hatp/server/service.hpp"
 
 namespace asio = boost::asio;
@@ -36,6 +38,20 @@ int main(int argc, char** argv) {
   app.add_option("--listen", listen, "HOST:PORT (port 0: any free port)");
   app.add_option("--data-dir", dataDir,
                  "directory of the SQLite database, or 'none' for memory only");
+  std::string storeUri;
+  app.add_option("--store", storeUri,
+                 "a PostgreSQL connection URI (postgresql://USER@HOST:PORT/DB?...) to keep the "
+                 "data in, shared by several hatpd; default: SQLite in --data-dir");
+  ClusterConfig cluster;
+  app.add_option("--node-id", cluster.nodeId,
+                 "with --store: this node's id among several hatpd on one database (sessions "
+                 "are leased to one node at a time; docs/api.md#several-nodes)");
+  app.add_option("--advertise", cluster.advertise,
+                 "HOST:PORT where clients reach this node (redirects point there; default: the "
+                 "--listen address with the bound port)");
+  app.add_option("--lease-ms", cluster.leaseMs,
+                 "session lease time; renewed every third of it, taken over when it expires")
+      ->check(CLI::Range(int64_t(300), int64_t(3600000)));
   app.add_option("--workers", sc.workers, "plan worker threads");
   app.add_option("--http-threads", httpThreads, "threads serving HTTP");
   app.add_option("--max-queue", sc.maxQueuedJobs, "plan jobs queued before 503");
@@ -156,7 +172,13 @@ int main(int argc, char** argv) {
 
   std::unique_ptr<Store> store;
   try {
-    if (dataDir == "none") {
+    if (!storeUri.empty()) {
+      if (!isPostgresUri(storeUri)) {
+        spdlog::error("--store must be a postgresql:// URI, got '{}'", storeUri);
+        return 2;
+      }
+      store = openPostgresStore(storeUri);
+    } else if (dataDir == "none") {
       store = openMemoryStore();
     } else {
       std::filesystem::create_directories(dataDir);
@@ -217,12 +239,29 @@ int main(int argc, char** argv) {
     out.close();
     std::filesystem::rename(portFile + ".tmp", portFile);
   }
+  std::unique_ptr<Cluster> nodes;
+  if (!cluster.nodeId.empty()) {
+    if (storeUri.empty()) {
+      spdlog::error("--node-id needs --store postgresql://... (the nodes share its database)");
+      return 2;
+    }
+    if (cluster.advertise.empty()) cluster.advertise = hc.host + ":" + std::to_string(port);
+    try {
+      nodes = std::make_unique<Cluster>(storeUri, cluster);
+      service.setOwnership(nodes.get());
+      nodes->start([&service](const std::string& id) { service.adoptSession(id); });
+    } catch (const std::exception& e) {
+      spdlog::error("cluster: {}", e.what());
+      return 2;
+    }
+  }
   spdlog::info(
-      "listening on {}:{} data_dir={} workers={} auth={} max_connections={} snapshot_every={} "
+      "listening on {}:{} {}={} workers={} auth={} max_connections={} snapshot_every={} "
       "updates/{} s journal_keep={} plan_keep={}",
-      hc.host, port, dataDir, sc.workers, sc.authToken.empty() ? "off" : "bearer",
-      server.maxConnections(), rc.snapshotEveryUpdates, snapshotEveryS, rc.journalKeep,
-      rc.planKeep);
+      hc.host, port, storeUri.empty() ? "data_dir" : "store",
+      storeUri.empty() ? dataDir : redactedConninfo(storeUri), sc.workers,
+      sc.authToken.empty() ? "off" : "bearer", server.maxConnections(), rc.snapshotEveryUpdates,
+      snapshotEveryS, rc.journalKeep, rc.planKeep);
 
   asio::signal_set signals(io, SIGINT, SIGTERM);
   signals.async_wait([&](const boost::system::error_code&, int sig) {
@@ -236,6 +275,10 @@ int main(int argc, char** argv) {
     threads.emplace_back([&] { io.run(); });
   io.run();
   for (auto& t : threads) t.join();
+  if (nodes) {
+    nodes->stop();
+    nodes->releaseAll();
+  }
 #ifdef HATP_WITH_DDS
   if (bridge) bridge->stop();
 #endif
