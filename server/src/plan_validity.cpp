@@ -100,22 +100,11 @@ std::unique_ptr<Service::Invalidation> Service::planCheck(Session& s, const std:
 
 std::vector<SessionGeometry::Running> Service::runningActions(Session& s, bool current) {
   std::vector<SessionGeometry::Running> out;
-  for (const auto& [planId, index] : s.running) {
-    if (!current && planId == s.currentPlan) continue;
-    std::shared_ptr<Job> job;
-    {
-      std::lock_guard lock(mutex_);
-      job = findIn(jobs_, planId);
-    }
-    if (!job || !job->finished() || !job->result.contains("actions")) continue;
-    const json& actions = job->result["actions"];
-    uint32_t id;
-    std::vector<Value> frame;
-    if (index >= actions.size() || !planActionFrame(*s.model, actions[index], id, frame)) continue;
+  eachRunning(s, current, [&](const json& planAction, uint32_t id, std::vector<Value>& frame) {
     const size_t params = s.model->actions[id].params.size();
-    out.push_back({s.model.get(), id, std::vector<Value>(frame.begin(), frame.begin() + params),
-                   actions[index]});
-  }
+    out.push_back(
+        {s.model.get(), id, std::vector<Value>(frame.begin(), frame.begin() + params), planAction});
+  });
   return out;
 }
 

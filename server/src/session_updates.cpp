@@ -13,9 +13,9 @@
 
 namespace hatp::server {
 
-void Service::assumeRunning(Session& s, State& world, const std::map<EntityId, State*>& beliefs,
-                            bool current) {
-  const Model& m = *s.model;
+void Service::eachRunning(
+    Session& s, bool current,
+    const std::function<void(const json& planAction, uint32_t id, std::vector<Value>& frame)>& fn) {
   for (const auto& [planId, index] : s.running) {
     if (!current && planId == s.currentPlan) continue;
     std::shared_ptr<Job> job;
@@ -27,9 +27,16 @@ void Service::assumeRunning(Session& s, State& world, const std::map<EntityId, S
     const json& actions = job->result["actions"];
     uint32_t id;
     std::vector<Value> frame;
-    if (index < actions.size() && planActionFrame(m, actions[index], id, frame))
-      beliefs::applyExecuted(m, s.observed(), world, beliefs, id, frame);
+    if (index < actions.size() && planActionFrame(*s.model, actions[index], id, frame))
+      fn(actions[index], id, frame);
   }
+}
+
+void Service::assumeRunning(Session& s, State& world, const std::map<EntityId, State*>& beliefs,
+                            bool current) {
+  eachRunning(s, current, [&](const json&, uint32_t id, std::vector<Value>& frame) {
+    beliefs::applyExecuted(*s.model, s.observed(), world, beliefs, id, frame);
+  });
 }
 
 std::optional<Response> Service::applyUpdate(Session& s, const json& body, bool replaying,

@@ -109,9 +109,29 @@ export interface ActionStatus {
   apply_effects?: boolean;
 }
 
+/** A sensor update of a session's occupancy map (docs/api.md): `points` is base64 of
+ * little-endian float32 x, y, z per point. */
+export type OccupancyItem =
+  | { type: 'cloud'; origin: [number, number, number]; points: string; max_range?: number }
+  | { type: 'occupied' | 'free' | 'clear'; min: [number, number, number]; max: [number, number, number] };
+
+export interface Occupancy {
+  resolution: number;
+  version: number;
+  occupied: number;
+  points_inserted: number;
+  pending_changes: number;
+  /** The octree's occupied leaves: centre x, y, z and size (m). */
+  voxels: [number, number, number, number][];
+  /** With `keys`: the occupied set at the finest resolution, as OctoMap keys. */
+  keys?: [number, number, number][];
+}
+
 export interface UpdateRequest {
   changes?: Change[];
   observations?: Observation[];
+  scene?: Json[];
+  occupancy?: OccupancyItem[];
   action_status?: ActionStatus;
   seq?: number;
   source?: string;
@@ -368,6 +388,7 @@ export declare class HatpClient {
   getBeliefs(id: string, agent: string): Promise<Belief>;
   getDivergences(id: string): Promise<Record<string, Divergence[]>>;
   postUpdate(id: string, update: UpdateRequest): Promise<UpdateResult>;
+  getOccupancy(id: string, options?: { keys?: boolean }): Promise<Occupancy>;
 
   requestPlan(sessionId: string, goal: string, options?: PlanOptions): Promise<PlanJob>;
   getPlan(id: string, waitMs?: number): Promise<PlanJob>;

@@ -193,6 +193,11 @@ class Service {
   // replaced plans, and with `current` those of the current plan too.
   void assumeRunning(Session& s, State& world, const std::map<EntityId, State*>& beliefs,
                      bool current);
+  // Calls `fn` with each running action (as assumeRunning picks them): the plan's action, its
+  // action id and its frame.
+  void eachRunning(Session& s, bool current,
+                   const std::function<void(const nlohmann::json& planAction, uint32_t id,
+                                            std::vector<Value>& frame)>& fn);
   std::string newId(char prefix);
   std::shared_ptr<const Model> cachedModel(const std::string& key);
   void cacheModel(const std::string& key, std::shared_ptr<const Model> model);
