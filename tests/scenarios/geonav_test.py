@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """Geonav: a sensor closes the corridor ahead. Two robots share a floor with a warehouse in the
 middle; R1 is to reach the dock L3. Both corridors are open, so the plan takes the short north
-one (L1 -> WA -> L3). While R1 drives to WA, a glitching driver sends a cloud with a NaN in it
-(refused, naming the field, nothing applied); then the simulated lidar publishes a point cloud
-over DDS
+one (L1 -> WA -> L3); the lidar's driver starts with a glitch, a cloud with a NaN in it
+(refused, naming the field, nothing applied). While R1 drives to WA, the simulated lidar
+publishes a point cloud over DDS
 that shows a wall across the north corridor, between WA and the dock. The server re-checks the
 plan's stored base paths against the new voxels at once (within that one update): the drive
 from WA to L3 is broken, the plan is invalidated naming the action and the voxels, and the
@@ -51,19 +51,8 @@ class Geonav(Story):
         sid = self.session_of("geonav/geonav.hatp", state=example("geonav", "problem.hatp"),
                               scene=the_floor())
         events = self.events(sid)
-        # The robots start listening; each action takes 3 s, time for the sensor to speak.
-        team = self.team(sid, "R1", "R2", action_ms=3000)
-        first = self.execute(sid, GOAL)
-        self.assertEqual(self.names(first), ["Navigate(R1, L1, WA)", "Navigate(R1, WA, L3)"])
-        self.assertTrue(all(y > -0.5 for _, y, _ in self.base_paths(first)), "north of the warehouse")
-
-        # R1 sets off towards WA.
-        self.wait_for(events, lambda: any(
-            (e.get("action_status") or {}).get("status") == "started"
-            for e in events.of("update_applied")), "R1 starting")
-
-        # A glitching driver first sends a cloud with a NaN in it: hatpd refuses the sample,
-        # naming the field, and nothing changes (hatp-dds exits 4: rejected).
+        # The lidar's driver starts with a glitch, a cloud with a NaN in it: hatpd refuses the
+        # sample, naming the field, and nothing changes (hatp-dds exits 4: rejected).
         glitch = {"topic": "update", "session": sid, "source": "lidar-glitch", "source_seq": 1,
                   "occupancy": [{"type": "cloud", "origin": [4.0, 2.3, 1.2], "points": base64.b64encode(
                       struct.pack("<6f", 5.6, 1.0, 0.1, 5.6, float("nan"), 0.2)).decode()}]}
@@ -72,6 +61,17 @@ class Geonav(Story):
         self.assertIn("/occupancy/0/points", refused.stderr)
         self.assertIn("points[1].y: not a finite number", refused.stderr)
         self.assertEqual(self.ok("GET", "/v1/sessions/%s/occupancy" % sid)["occupied"], 0)
+
+        # The robots start listening; each action takes 5 s, time for the sensor to speak.
+        team = self.team(sid, "R1", "R2", action_ms=5000)
+        first = self.execute(sid, GOAL)
+        self.assertEqual(self.names(first), ["Navigate(R1, L1, WA)", "Navigate(R1, WA, L3)"])
+        self.assertTrue(all(y > -0.5 for _, y, _ in self.base_paths(first)), "north of the warehouse")
+
+        # R1 sets off towards WA.
+        self.wait_for(events, lambda: any(
+            (e.get("action_status") or {}).get("status") == "started"
+            for e in events.of("update_applied")), "R1 starting")
 
         # The lidar publishes its cloud over DDS (the tool waits for hatpd's acknowledgement).
         update = {"topic": "update", "session": sid, "source": "lidar", "source_seq": 1,
