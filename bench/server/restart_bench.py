@@ -6,9 +6,10 @@ start of the process to its first answer, its VmRSS before the kill and after th
 size of the database, and checks that the session came back whole (seq and world).
 
     bench/server/restart_bench.py [--hatpd build-release/server/hatpd] [--updates 10000,100000,300000]
-        [--plans 1000] [--clients 4] [--clean] [-- extra hatpd flags]
+        [--plans 1000] [--clients 4] [--clean] [--restart-hatpd PATH] [-- extra hatpd flags]
 
 --clean stops with SIGTERM instead of SIGKILL (a clean stop writes the snapshots first).
+--restart-hatpd restarts with another build (an upgrade: e.g. data written by an older one).
 Standard library only."""
 import argparse
 import http.client
@@ -107,7 +108,7 @@ def session_state(port, sid):
     return sess["seq"], sess["world"]
 
 
-def row(binary, updates, plans, clients, clean, extra):
+def row(binary, updates, plans, clients, clean, extra, restart_binary=None, restart_extra=None):
     data_dir = tempfile.mkdtemp(prefix="hatpd-restart-")
     server = Hatpd(binary, "--no-defaults", *extra, data_dir=data_dir, start_timeout=600)
     try:
@@ -126,6 +127,9 @@ def row(binary, updates, plans, clients, clean, extra):
         server.stop(signal.SIGTERM if clean else signal.SIGKILL)
         db = sum(os.path.getsize(os.path.join(data_dir, f)) for f in os.listdir(data_dir)
                  if f.startswith("hatpd.sqlite"))
+        if restart_binary:  # an upgrade: the data of one build, restarted by another
+            server.binary = restart_binary
+            server.extra = ["--no-defaults"] + list(restart_extra or [])
         t1 = time.perf_counter()
         server.start()  # returns once the port is written: recovery is done
         st, _ = Client(server.port).request("GET", "/v1/health")
@@ -153,13 +157,18 @@ def main():
     p.add_argument("--plans", type=int, default=1000)
     p.add_argument("--clients", type=int, default=4)
     p.add_argument("--clean", action="store_true", help="stop with SIGTERM, not SIGKILL")
+    p.add_argument("--restart-hatpd", default=None,
+                   help="restart with this hatpd instead (an upgrade); its flags after '--restart-flags'")
+    p.add_argument("--restart-flags", default="", help="space-separated flags of --restart-hatpd")
     a = p.parse_args(argv)
-    print("restart_bench: %s, %s, %d plan versions per row, hatpd flags: %s"
-          % (a.hatpd, "SIGTERM" if a.clean else "SIGKILL", a.plans, " ".join(extra) or "(none)"))
+    print("restart_bench: %s, %s, %d plan versions per row, hatpd flags: %s%s"
+          % (a.hatpd, "SIGTERM" if a.clean else "SIGKILL", a.plans, " ".join(extra) or "(none)",
+             ", restarted by " + a.restart_hatpd if a.restart_hatpd else ""))
     print("| updates | plan versions | fill s | db MB | restart s | VmRSS before MB | VmRSS after MB | after/before | same session |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|:---:|")
     for n in [int(x) for x in a.updates.split(",") if x]:
-        r = row(a.hatpd, n, a.plans, a.clients, a.clean, extra)
+        r = row(a.hatpd, n, a.plans, a.clients, a.clean, extra, a.restart_hatpd,
+                a.restart_flags.split())
         print("| %d | %d | %.1f | %.1f | %.2f | %.1f | %.1f | %.2f | %s |" % (
             r["updates"], r["plans"], r["fill_s"], r["db_mb"], r["restart_s"], r["rss_before_mb"],
             r["rss_after_mb"], r["rss_after_mb"] / max(r["rss_before_mb"], 1e-9), r["same"]))

@@ -90,22 +90,18 @@ void Service::recover() {
     } catch (const StoreError& e) {
       spdlog::warn("recover: session {}: snapshot unreadable: {}", stored.id, e.what());
     }
-    if (snap) {
+    // (A session with a scene is replayed whole: its snapshot cannot rebuild the geometry.)
+    if (snap && snapshotRestorable(*s)) {
       std::lock_guard lock(s->mutex);
       if (std::string why = restoreSnapshot(*s, *snap); why.empty())
         after = snap->seq;
       else  // restoreSnapshot changed nothing
         spdlog::warn(
-            "recover: session {}: snapshot at seq {} not used ({}): replaying the whole "
-            "journal",
+            "recover: session {}: snapshot at seq {} not used ({}): replaying what is left of "
+            "the journal (pruned up to --journal-keep behind the snapshot)",
             stored.id, snap->seq, why);
     }
     uint64_t replayed = replayJournal(*s, after);
-    if (after == 0 && snap && snap->seq > 0 && replayed < static_cast<uint64_t>(snap->seq))
-      spdlog::error(
-          "recover: session {}: the journal before seq {} was pruned and its snapshot "
-          "cannot be used: the session is rebuilt from what is left",
-          stored.id, snap->seq);
     {
       std::lock_guard lock(s->mutex);
       // What the replay rebuilt goes into the next snapshot (soon: "since" is long ago); a

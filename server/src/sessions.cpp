@@ -182,12 +182,15 @@ Response Service::deleteSession(const std::string& id) {
     for (auto& [jid, job] : jobs_)
       if (job->sessionId == id) job->cancel = true;
   }
-  try {
-    store_->deleteSession(id);
-  } catch (const StoreError& e) {
-    return errorResponse(500, "storage_error", e.what());
-  }
   {
+    // Under the session's lock, so that the snapshotter (which checks under it that the
+    // session still exists) writes no snapshot after the store deleted the session's.
+    std::lock_guard sessionLock(s->mutex);
+    try {
+      store_->deleteSession(id);
+    } catch (const StoreError& e) {
+      return errorResponse(500, "storage_error", e.what());
+    }
     std::lock_guard lock(mutex_);
     sessions_.erase(id);
     for (auto it = jobs_.begin(); it != jobs_.end();)

@@ -337,6 +337,10 @@ bool Service::takeSnapshot(const std::shared_ptr<Session>& s, bool force) {
   bool restorable;
   {
     std::lock_guard lock(s->mutex);
+    {
+      std::lock_guard l2(mutex_);
+      if (findIn(sessions_, s->id) != s) return false;  // deleted meanwhile
+    }
     const int64_t now = nowMs();
     bool byCount = rc.snapshotEveryUpdates > 0 && s->unsnapshotted >= rc.snapshotEveryUpdates;
     bool byTime = s->unsnapshotted > 0 && rc.snapshotEveryMs > 0 &&
