@@ -27,6 +27,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, os.path.join(ROOT, "server", "tests"))
 from hatpd_process import Hatpd  # noqa: E402
+sys.path.insert(0, HERE)
+from abuse_latency import rss_kb  # noqa: E402
 
 DOMAIN = """
 factdatabase {
@@ -60,14 +62,6 @@ class Client:
                 self.conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=60)
                 if attempt == 2:
                     raise
-
-
-def rss_kb(pid):
-    with open("/proc/%d/status" % pid) as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    return 0
 
 
 def fill(port, sid, updates, clients):

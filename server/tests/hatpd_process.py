@@ -6,6 +6,7 @@ Its output goes to <data_dir>/log.txt, appended across restarts.
     from hatpd_process import Hatpd
     server = Hatpd(path_to_hatpd, "--no-defaults").start()
     server.port, server.url, server.log_text()
+    status, answer = server.request_json("GET", "/v1/health")
     server.stop(signal.SIGKILL); server.start()   # a crash, then a restart on the same data
     server.stop()                                 # the exit code (0: a clean SIGTERM exit)
     server.cleanup()                              # stops it, removes a temporary data dir
@@ -14,6 +15,7 @@ Its output goes to <data_dir>/log.txt, appended across restarts.
 `with Hatpd(...) as server:` starts it and cleans up. A process left running when the test
 program ends is killed."""
 import atexit
+import http.client
 import json
 import os
 import shutil
@@ -120,6 +122,18 @@ class Hatpd:
         if self._log:
             self._log.close()
             self._log = None
+
+    def request_json(self, method, path, body=None, timeout=30):
+        """One request on a new connection: (status, the parsed JSON answer or None)."""
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=timeout)
+        try:
+            conn.request(method, path, body=json.dumps(body) if body is not None else None,
+                         headers={"Content-Type": "application/json"})
+            resp = conn.getresponse()
+            text = resp.read().decode()
+        finally:
+            conn.close()
+        return resp.status, (json.loads(text) if text else None)
 
     def log_text(self):
         try:

@@ -4,7 +4,6 @@ journal and old plan versions behind the snapshot are pruned (or archived with -
 
     python3 snapshot_test.py path/to/hatpd
 """
-import http.client
 import json
 import os
 import signal
@@ -35,13 +34,7 @@ class Server(Hatpd):
                          prefix="hatpd-snapshot-")
 
     def request(self, method, path, body=None):
-        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
-        conn.request(method, path, body=json.dumps(body) if body is not None else None,
-                     headers={"Content-Type": "application/json"})
-        resp = conn.getresponse()
-        text = resp.read().decode()
-        conn.close()
-        return resp.status, (json.loads(text) if text else None)
+        return self.request_json(method, path, body)
 
     def wait_plan(self, plan_id):
         st, body = self.request("GET", "/v1/plans/%s?wait_ms=10000" % plan_id)

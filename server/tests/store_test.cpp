@@ -864,11 +864,15 @@ json crashBody(int64_t seq) {
   return paddedBody(seq, 1000 + static_cast<size_t>(seq % 7) * 3000);
 }
 
-[[noreturn]] void crashChild(const std::string& path, int fd) {
+// Appends updates after the last stored one and acknowledges each on `fd`. With
+// `snapshotEvery`, every that many updates it also writes a snapshot (whose state is a function
+// of its seq) and deletes the journal up to 10 behind it, in rounds of 7.
+[[noreturn]] void crashChild(const std::string& path, int fd, int64_t snapshotEvery) {
   int code = 0;
   try {
     auto store = openSqliteStore(path);
-    int64_t seq = store->lastSeq("s");
+    auto snap = store->snapshot("s");
+    int64_t seq = std::max(store->lastSeq("s"), snap ? snap->seq : 0);
     for (;;) {
       ++seq;
       if (!store->appendUpdate({"s", seq, crashBody(seq), seq})) {
@@ -880,11 +884,58 @@ json crashBody(int64_t seq) {
         code = 5;
         break;
       }
+      if (snapshotEvery > 0 && seq % snapshotEvery == 0) {
+        store->putSnapshot(
+            {"s", seq, {{"sum", seq * (seq + 1) / 2}}, std::string(seq % 5000, 'g'), seq});
+        while (store->deleteUpdates("s", seq - 10, 7) > 0) {
+        }
+      }
     }
   } catch (...) {
     code = 3;
   }
   _exit(code);
+}
+
+// Runs crashChild on `path` in a child process and kills it with SIGKILL `delayUs` after its
+// `killAfter`th acknowledgement (landing at an arbitrary point of an append, a checkpoint or a
+// snapshot); `acks` gets the seqs it acknowledged.
+void crashRound(const std::string& path, int64_t snapshotEvery, int killAfter, int delayUs,
+                std::vector<int64_t>& acks) {
+  int fds[2];
+  ASSERT_EQ(pipe(fds), 0);
+  pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    close(fds[0]);
+    crashChild(path, fds[1], snapshotEvery);
+  }
+  close(fds[1]);
+  std::string pending;
+  bool killed = false;
+  char buf[4096];
+  for (;;) {
+    ssize_t n = read(fds[0], buf, sizeof buf);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;  // EOF: the child is gone
+    pending.append(buf, static_cast<size_t>(n));
+    size_t nl;
+    while ((nl = pending.find('\n')) != std::string::npos) {
+      acks.push_back(std::stoll(pending.substr(0, nl)));
+      pending.erase(0, nl + 1);
+    }
+    if (!killed && static_cast<int>(acks.size()) >= killAfter) {
+      usleep(static_cast<useconds_t>(delayUs));
+      kill(pid, SIGKILL);
+      killed = true;
+    }
+  }
+  close(fds[0]);
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)
+      << "child exited on its own, status " << status;
+  EXPECT_TRUE(pending.empty()) << "partial ack line";
 }
 
 TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
@@ -894,43 +945,10 @@ TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
   int64_t stored = 0;  // updates 1..stored are in the store after the previous round
   for (int round = 0; round < 4; ++round) {
     SCOPED_TRACE("round " + std::to_string(round));
-    int fds[2];
-    ASSERT_EQ(pipe(fds), 0);
-    pid_t pid = fork();
-    ASSERT_GE(pid, 0);
-    if (pid == 0) {
-      close(fds[0]);
-      crashChild(dbPath(), fds[1]);
-    }
-    close(fds[1]);
     const int killAfter = 200 + static_cast<int>(rng() % 400);
     const int delayUs = static_cast<int>(rng() % 3000);
     std::vector<int64_t> acks;
-    std::string pending;
-    bool killed = false;
-    char buf[4096];
-    for (;;) {
-      ssize_t n = read(fds[0], buf, sizeof buf);
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) break;  // EOF: the child is gone
-      pending.append(buf, static_cast<size_t>(n));
-      size_t nl;
-      while ((nl = pending.find('\n')) != std::string::npos) {
-        acks.push_back(std::stoll(pending.substr(0, nl)));
-        pending.erase(0, nl + 1);
-      }
-      if (!killed && static_cast<int>(acks.size()) >= killAfter) {
-        usleep(static_cast<useconds_t>(delayUs));  // land at an arbitrary point in an append
-        kill(pid, SIGKILL);
-        killed = true;
-      }
-    }
-    close(fds[0]);
-    int status = 0;
-    ASSERT_EQ(waitpid(pid, &status, 0), pid);
-    ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)
-        << "child exited on its own, status " << status;
-    EXPECT_TRUE(pending.empty()) << "partial ack line";
+    ASSERT_NO_FATAL_FAILURE(crashRound(dbPath(), 0, killAfter, delayUs, acks));
 
     // The acks are the seqs after the previous round's, in order.
     ASSERT_GE(acks.size(), static_cast<size_t>(killAfter));
@@ -960,36 +978,6 @@ TEST_F(SqliteStoreTest, AcknowledgedUpdatesSurviveKill9) {
 // is a function of its seq) and deletes the journal up to 10 behind it, acknowledging only
 // appends. After the kill, the snapshot plus the journal after it must hold every acknowledged
 // update exactly once: the state a recovery would rebuild.
-[[noreturn]] void snapshottingChild(const std::string& path, int fd) {
-  int code = 0;
-  try {
-    auto store = openSqliteStore(path);
-    int64_t seq =
-        std::max(store->lastSeq("s"), store->snapshot("s") ? store->snapshot("s")->seq : 0);
-    for (;;) {
-      ++seq;
-      if (!store->appendUpdate({"s", seq, crashBody(seq), seq})) {
-        code = 4;
-        break;
-      }
-      std::string line = std::to_string(seq) + "\n";
-      if (write(fd, line.data(), line.size()) != static_cast<ssize_t>(line.size())) {
-        code = 5;
-        break;
-      }
-      if (seq % 40 == 0) {
-        store->putSnapshot(
-            {"s", seq, {{"sum", seq * (seq + 1) / 2}}, std::string(seq % 5000, 'g'), seq});
-        while (store->deleteUpdates("s", seq - 10, 7) > 0) {
-        }
-      }
-    }
-  } catch (...) {
-    code = 3;
-  }
-  _exit(code);
-}
-
 TEST_F(SqliteStoreTest, SnapshotAndJournalTailHoldEveryAcknowledgedUpdateAfterKill9) {
   unsigned seed = std::random_device{}();
   SCOPED_TRACE("seed " + std::to_string(seed));
@@ -997,45 +985,13 @@ TEST_F(SqliteStoreTest, SnapshotAndJournalTailHoldEveryAcknowledgedUpdateAfterKi
   int64_t known = 0;  // the last seq present after the previous round
   for (int round = 0; round < 4; ++round) {
     SCOPED_TRACE("round " + std::to_string(round));
-    int fds[2];
-    ASSERT_EQ(pipe(fds), 0);
-    pid_t pid = fork();
-    ASSERT_GE(pid, 0);
-    if (pid == 0) {
-      close(fds[0]);
-      snapshottingChild(dbPath(), fds[1]);
-    }
-    close(fds[1]);
     const int killAfter = 150 + static_cast<int>(rng() % 300);
     const int delayUs = static_cast<int>(rng() % 3000);
-    int64_t lastAcked = known;
-    std::string pending;
-    bool killed = false;
-    int acks = 0;
-    char buf[4096];
-    for (;;) {
-      ssize_t n = read(fds[0], buf, sizeof buf);
-      if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) break;
-      pending.append(buf, static_cast<size_t>(n));
-      size_t nl;
-      while ((nl = pending.find('\n')) != std::string::npos) {
-        int64_t seq = std::stoll(pending.substr(0, nl));
-        ASSERT_EQ(seq, lastAcked + 1);
-        lastAcked = seq;
-        ++acks;
-        pending.erase(0, nl + 1);
-      }
-      if (!killed && acks >= killAfter) {
-        usleep(static_cast<useconds_t>(delayUs));
-        kill(pid, SIGKILL);
-        killed = true;
-      }
-    }
-    close(fds[0]);
-    int status = 0;
-    ASSERT_EQ(waitpid(pid, &status, 0), pid);
-    ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "status " << status;
+    std::vector<int64_t> acks;
+    ASSERT_NO_FATAL_FAILURE(crashRound(dbPath(), 40, killAfter, delayUs, acks));
+    for (size_t i = 0; i < acks.size(); ++i)
+      ASSERT_EQ(acks[i], known + 1 + static_cast<int64_t>(i));
+    const int64_t lastAcked = acks.empty() ? known : acks.back();
 
     auto store = openSqliteStore(dbPath());
     auto snap = store->snapshot("s");
