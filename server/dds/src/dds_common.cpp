@@ -348,6 +348,14 @@ bool utf8Field(const char* s, const std::string& path, std::string& out, std::st
   return false;
 }
 
+// A DDS string ends at its first NUL: "a\u0000b" would reach hatpd as "a" (another session,
+// and an answer the tool does not recognize).
+std::string noNul(std::string s, const std::string& path) {
+  if (s.find('\0') != std::string::npos)
+    throw std::invalid_argument(path + ": must not contain NUL (\\u0000): DDS strings end there");
+  return s;
+}
+
 // `j[key]` as a string; throws with the JSON path.
 std::string stringAt(const json& j, const char* key, const std::string& path, bool required) {
   if (!j.contains(key)) {
@@ -355,7 +363,7 @@ std::string stringAt(const json& j, const char* key, const std::string& path, bo
     return "";
   }
   if (!j[key].is_string()) throw std::invalid_argument(path + "/" + key + ": must be a string");
-  return j[key].get<std::string>();
+  return noNul(j[key].get<std::string>(), path + "/" + key);
 }
 
 int64_t intAt(const json& j, const char* key, const std::string& path, int64_t dflt) {
@@ -423,7 +431,8 @@ hatp_dds_WorldUpdate worldUpdateSample(const json& u, SampleArena& arena) {
         if (!c["observed_by"][k].is_string())
           throw std::invalid_argument(path + "/observed_by/" + std::to_string(k) +
                                       ": must be a string");
-        observers.push_back(c["observed_by"][k].get<std::string>());
+        observers.push_back(noNul(c["observed_by"][k].get<std::string>(),
+                                  path + "/observed_by/" + std::to_string(k)));
       }
       out.restrict_observers = true;
     }

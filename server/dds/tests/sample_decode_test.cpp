@@ -94,3 +94,27 @@ TEST(SampleDecode, PublishInputOutOfRangeOrMistypedIsRefused) {
     EXPECT_STREQ(e.what(), "stdin:3: /topic must be update or status");
   }
 }
+
+// `hatp-dds publish` lines found by fuzz/targets/dds_publish.cpp (publish_lines/): a string
+// holding NUL reached hatpd cut at it (another session), and the tool waited for an answer
+// that never matched.
+TEST(SampleDecode, PublishLinesWithNulAreRefusedNamingTheField) {
+  size_t files = 0;
+  for (const auto& entry : fs::directory_iterator(fs::path(HATP_SOURCE_DIR) / "server" / "dds" /
+                                                  "tests" / "publish_lines")) {
+    SCOPED_TRACE(entry.path().filename().string());
+    std::ifstream in(entry.path());
+    PublishLines lines = readPublishLines(in);
+    ASSERT_EQ(lines.updates.size(), 1u);
+    SampleArena arena;
+    try {
+      worldUpdateSample(lines.updates[0], arena);
+      ADD_FAILURE() << "accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("must not contain NUL"), std::string::npos) << e.what();
+      EXPECT_EQ(e.what()[0], '/') << e.what();
+    }
+    ++files;
+  }
+  EXPECT_GE(files, 2u);
+}
