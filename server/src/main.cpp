@@ -11,7 +11,9 @@
 #include <thread>
 
 #include "embedded_examples.hpp"
+#ifdef HATP_WITH_DDS
 #include "hatp/dds/dds_bridge.hpp"
+#endif
 #include "hatp/dds/executor.hpp"
 #include "hatp/server/http.hpp"
 #include "hatp/server/service.hpp"
@@ -42,6 +44,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-time-limit-ms", sc.maxTimeLimitMs,
                  "largest planning time limit a request may ask");
   app.add_option("--max-body-bytes", hc.maxBodyBytes, "largest request body (413 beyond)");
+  size_t bodyMemoryMb = hc.maxBodyMemoryBytes >> 20;
+  app.add_option("--max-body-memory-mb", bodyMemoryMb,
+                 "request bodies received or handled at once, in MiB; a body beyond it is "
+                 "answered 503 before it is read (default 256)")
+      ->check(CLI::PositiveNumber);
   app.add_option("--heartbeat-ms", hc.heartbeatMs, "event-stream heartbeat period");
   app.add_option("--max-connections", hc.maxConnections,
                  "connections open at once, event streams included; beyond: 503 and close "
@@ -65,6 +72,7 @@ int main(int argc, char** argv) {
   app.add_option("--port-file", portFile, "write the bound port to this file once listening");
   app.add_flag("--no-defaults", noDefaults, "do not load the embedded example sessions");
   app.add_flag("--log-requests", hc.logRequests, "log every request");
+#ifdef HATP_WITH_DDS
   bool dds = false;
   hatp::dds::DdsOptions ddsOptions;
   app.add_flag("--dds", dds, "also serve on Cyclone DDS (updates, statuses, plan dispatch)");
@@ -73,7 +81,9 @@ int main(int argc, char** argv) {
   app.add_option("--dds-security", ddsOptions.securityDir,
                  "DDS Security: authenticate and check access with the certificates and signed "
                  "governance/permissions in this directory (docs/dds.md)");
+#endif
   CLI11_PARSE(app, argc, argv);
+  hc.maxBodyMemoryBytes = bodyMemoryMb << 20;
 
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e level=%l msg=\"%v\"");
   size_t colon = listen.rfind(':');
@@ -123,6 +133,7 @@ int main(int argc, char** argv) {
   }
   // Execute mode works over HTTP and events alone; DDS adds the bridge's topics.
   hatp::dds::Executor executor(service);
+#ifdef HATP_WITH_DDS
   std::unique_ptr<hatp::dds::DdsBridge> bridge;
   if (dds) {
     try {
@@ -137,8 +148,11 @@ int main(int argc, char** argv) {
                  ddsOptions.partition, uri && *uri ? "CYCLONEDDS_URI" : "loopback",
                  ddsOptions.securityDir.empty() ? "off" : ddsOptions.securityDir);
   }
+#endif
   executor.start();
+#ifdef HATP_WITH_DDS
   if (bridge) bridge->start();
+#endif
   HttpServer server(io, service, hc);
   if (rlimit limit{}; getrlimit(RLIMIT_NOFILE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY &&
                       server.maxConnections() + 32 > limit.rlim_cur)
@@ -175,7 +189,9 @@ int main(int argc, char** argv) {
     threads.emplace_back([&] { io.run(); });
   io.run();
   for (auto& t : threads) t.join();
+#ifdef HATP_WITH_DDS
   if (bridge) bridge->stop();
+#endif
   executor.stop();
   service.shutdown();
   spdlog::info("stopped");
