@@ -24,23 +24,23 @@
 #include <vector>
 
 #include "generators.hpp"
-#include "table.hpp"
 #include "hatp/model.hpp"
 #include "hatp/plan_io.hpp"
 #include "hatp/search.hpp"
 #include "hatp/state.hpp"
 #include "hatp/verify.hpp"
+#include "table.hpp"
 
 namespace {
 
-using hatp::bench::GeneratedProblem;
-using hatp::bench::Topology;
 using hatp::bench::Column;
 using hatp::bench::fmt;
 using hatp::bench::fmtCount;
 using hatp::bench::fmtMs;
+using hatp::bench::GeneratedProblem;
 using hatp::bench::median;
 using hatp::bench::printTable;
+using hatp::bench::Topology;
 using Clock = std::chrono::steady_clock;
 
 // ------------------------------------------------------------------ /proc/self/status
@@ -107,6 +107,7 @@ struct ModeReport {
   uint64_t nodes = 0, backtracks = 0, prunedByBound = 0, plansFound = 0;
   uint32_t maxDepth = 0;
   double firstPlanMs = -1;  // stats.firstPlanMilliseconds of the first run
+  double lowerBound = 0;    // stats.lowerBound (the optimality gap is cost - lowerBound)
   bool hasPlan = false;
   double cost = 0;
   uint32_t planLength = 0, treeSize = 0;
@@ -134,7 +135,11 @@ struct RunSettings {
   double repeatBelowMs = 100;
   bool verify = true;
   bool runFirst = true, runOptimal = true;
+  // The techniques of mode Optimal: -1 the library's defaults, else a mask of kBound,
+  // kDuplicates and kCheapest.
+  int techniques = -1;
 };
+constexpr int kBound = 1, kDuplicates = 2, kCheapest = 4;
 
 // VmHWM across resets: the case's peak is the largest value sampled, after loading and after
 // each search (so not counting the verifier's JSON).
@@ -156,6 +161,11 @@ void runMode(const hatp::Model& model, const hatp::Goal& goal, hatp::SearchMode 
   opt.mode = mode;
   if (rs.timeLimitMs > 0) opt.timeLimit = std::chrono::milliseconds(rs.timeLimitMs);
   if (rs.nodeLimit > 0) opt.nodeLimit = static_cast<uint64_t>(rs.nodeLimit);
+  if (rs.techniques >= 0) {
+    opt.remainingCostBound = rs.techniques & kBound;
+    opt.duplicateDetection = rs.techniques & kDuplicates;
+    opt.cheapestFirst = rs.techniques & kCheapest;
+  }
   hatp::State state(model);
   std::vector<double> times;
   times.reserve(static_cast<size_t>(rs.repeats));
@@ -192,6 +202,7 @@ void runMode(const hatp::Model& model, const hatp::Goal& goal, hatp::SearchMode 
   out.plansFound = r.stats.plansFound;
   out.maxDepth = r.stats.maxDepth;
   out.firstPlanMs = r.stats.firstPlanMilliseconds;
+  out.lowerBound = r.stats.lowerBound;
   if (r.status == hatp::PlanStatus::Error) copyText(out.verifyError, r.error);
   if (r.plan) {
     out.hasPlan = true;
@@ -505,10 +516,75 @@ struct Options {
   std::vector<std::string> customDwr;  // "n,m,k" or "n,m,k,ring"
   std::vector<int> customClean;
   int64_t throughputNodes = 0;  // 0: default
+  bool noOptimalTechniques = false;
+  bool techniques = false;
 };
 
 bool wanted(const Options& o, const std::string& family) {
   return o.filter.empty() || family.rfind(o.filter, 0) == 0;
+}
+
+// Each technique of mode Optimal on and off, side by side: the issue-21 problems.
+int techniquesTable(const Options& o, const RunSettings& base, int64_t watchdog) {
+  struct Variant {
+    const char* name;
+    int mask;
+  };
+  const Variant variants[] = {{"none", 0},
+                              {"bound", kBound},
+                              {"duplicates", kDuplicates},
+                              {"cheapest", kCheapest},
+                              {"bound+duplicates (default)", kBound | kDuplicates},
+                              {"all three", kBound | kDuplicates | kCheapest}};
+  std::vector<GeneratedProblem> problems;
+  for (int n : o.quick ? std::vector<int>{6} : std::vector<int>{8, 9, 12, 20})
+    if (wanted(o, "cleantable")) problems.push_back(hatp::bench::generateCleanTable(n));
+  const std::vector<DwrSize> dwr = o.quick ? std::vector<DwrSize>{{6, 1, 5, Topology::Ring}}
+                                           : std::vector<DwrSize>{{10, 1, 6, Topology::Ring},
+                                                                  {12, 1, 6, Topology::Ring},
+                                                                  {10, 2, 6, Topology::Ring},
+                                                                  {12, 2, 6, Topology::Ring}};
+  for (const DwrSize& d : dwr)
+    if (wanted(o, "dwr")) problems.push_back(hatp::bench::generateDwr(d.n, d.m, d.k, d.topo));
+  std::cout << "## Mode Optimal: each technique on and off (time limit " << base.timeLimitMs
+            << " ms)\n\n";
+  std::vector<std::vector<std::string>> table;
+  bool bad = false;
+  for (const GeneratedProblem& g : problems)
+    for (const Variant& v : variants) {
+      RunSettings rs = base;
+      rs.runFirst = false;
+      rs.techniques = v.mask;
+      CaseReport rep = inChild([&](CaseReport& r) { measureCase(g, rs, r); }, watchdog);
+      const ModeReport& m = rep.optimal;
+      bool limit = limitStatus(m.status);
+      std::string status = !rep.ok ? std::string(rep.error) : m.status;
+      if (rep.ok && m.hasPlan && !m.verified && rs.verify) status = "WRONG (verify)";
+      if (rep.ok && g.expectedOptimalCost && !limit && m.hasPlan &&
+          std::fabs(m.cost - *g.expectedOptimalCost) > 1e-9)
+        status = "WRONG (cost)";
+      bad = bad || !rep.ok || status.rfind("WRONG", 0) == 0;
+      table.push_back({g.family, g.params, v.name, status, m.hasPlan ? fmt(m.cost, 0) : "-",
+                       fmt(m.lowerBound, 0), fmtCount(double(m.nodes)),
+                       fmtMs(m.ms) + (limit ? "+" : ""),
+                       m.firstPlanMs >= 0 ? fmtMs(m.firstPlanMs) : "-"});
+      std::cerr << "  " << g.family << " " << g.params << " " << v.name << ": " << status << "\n";
+    }
+  printTable(std::cout,
+             {{"problem", false},
+              {"size", false},
+              {"techniques", false},
+              {"status", false},
+              {"cost", true},
+              {"lower bound", true},
+              {"nodes", true},
+              {"ms", true},
+              {"first plan ms", true}},
+             table);
+  std::cout << "\nms: median wall time of search() in mode Optimal ('+': stopped by the time "
+               "limit); lower bound: SearchStats::lowerBound when it stopped (= cost when "
+               "proven); first plan ms: when the first plan was found.\n";
+  return bad ? 1 : 0;
 }
 
 }  // namespace
@@ -532,6 +608,11 @@ int main(int argc, char** argv) {
                  "instead of the built-in sizes: clean-table object counts (repeatable)");
   app.add_option("--throughput-nodes", o.throughputNodes,
                  "node limit of the throughput run (default 3000000, quick 300000)");
+  app.add_flag("--no-optimal-techniques", o.noOptimalTechniques,
+               "mode Optimal without the remaining-cost bound, duplicate detection and cheapest "
+               "first (the search before them)");
+  app.add_flag("--techniques", o.techniques,
+               "only the table of the mode Optimal techniques, each on and off");
   CLI11_PARSE(app, argc, argv);
 
   if (o.quick && !app.count("--time-limit-ms")) o.timeLimitMs = 1000;
@@ -616,6 +697,8 @@ int main(int argc, char** argv) {
   rs.timeLimitMs = o.timeLimitMs;
   rs.repeats = o.repeats;
   rs.verify = !o.noVerify;
+  if (o.noOptimalTechniques) rs.techniques = 0;
+  if (o.techniques) return techniquesTable(o, rs, watchdog);
 
   auto totalStart = Clock::now();
   std::vector<Row> rows;
@@ -689,6 +772,8 @@ int main(int argc, char** argv) {
     tr.repeats = 3;
     tr.repeatBelowMs = 1e18;  // always 3 runs: the median of three
     tr.verify = false;
+    // The raw node rate: without the techniques of mode Optimal (they solve it in ~500 nodes).
+    tr.techniques = 0;
     CaseReport rep = inChild([&](CaseReport& r) { measureCase(g, tr, r); }, watchdog);
     Row row;
     row.section = "throughput";
@@ -747,6 +832,9 @@ int main(int argc, char** argv) {
       RunSettings mr = rs;
       mr.runFirst = !mc.optimal;
       mr.runOptimal = mc.optimal;
+      // Memory vs nodes of the search itself: without duplicate detection's table (whose
+      // memory grows with the pairs it keeps, up to duplicateMemoryMB).
+      mr.techniques = 0;
       mr.repeats = 1;
       mr.verify = mc.size.n <= 100;  // the verifier looks nodes up linearly: quadratic
       CaseReport rep = inChild([&](CaseReport& r) { measureCase(g, mr, r); }, watchdog);

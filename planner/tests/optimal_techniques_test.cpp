@@ -159,13 +159,14 @@ TEST(OptimalTechniques, SameOptimumOnThousandsOfRandomProblems) {
     }
     Goal goal = compileGoal(*m, g.goal);
     SearchOptions off;
+    off.remainingCostBound = off.duplicateDetection = off.cheapestFirst = false;
     Outcome base = run(*m, goal, off);
     if (base.status != PlanStatus::Optimal && base.status != PlanStatus::NoPlan) continue;
     ++compared;
     withPlan += base.status == PlanStatus::Optimal;
     judged += !m->socialRules.empty();
     for (int variant = 1; variant < 8; ++variant) {
-      SearchOptions o;
+      SearchOptions o = off;
       o.remainingCostBound = variant & 1;
       o.duplicateDetection = variant & 2;
       o.cheapestFirst = variant & 4;
@@ -219,6 +220,7 @@ socialRules {
     SocialRulesJudge judge(*m, state);
     SearchOptions o;
     o.judge = &judge;
+    o.remainingCostBound = false;
     o.duplicateDetection = on;
     SearchResult r = search(*m, state, compileGoal(*m, "Top(O1, O2)"), o);
     ASSERT_EQ(r.status, PlanStatus::Optimal) << "duplicates " << on;

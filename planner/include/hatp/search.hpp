@@ -229,12 +229,12 @@ struct SearchTechniques {
   // Branch and bound: cut a branch when cost so far + a lower bound of every task still to do
   // reaches the best plan's cost (planner/src/search/remaining_bound.hpp; per task symbol, to
   // a fixpoint over the methods). Admissible: it removes no plan cheaper than the best.
-  bool remainingCostBound = false;
+  bool remainingCostBound = true;
   // Mode Optimal: do not expand again a compound task whose (state, task, arguments, remaining
   // network) was expanded at a lower or equal cost (duplicate_detection.hpp): a hash checked by
   // an exact comparison, with at most duplicateMemoryMB of entries. Sound. Like the loop check
   // it knows the world state only: off with a judge or hooks, and with deferBindings.
-  bool duplicateDetection = false;
+  bool duplicateDetection = true;
   uint32_t duplicateMemoryMB = 256;
   // Try a method's decompositions cheapest remaining-cost bound first (cheapest_first.hpp;
   // the methods keep their order): the same plans, the cheap ones sooner.

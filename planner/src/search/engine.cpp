@@ -147,7 +147,11 @@ class Engine {
     if (options.deferBindings) deferred_.prepare();
     if (options.pruneUnreachableGoal && !options.judge && options.hooks.empty())
       goalReach_.prepare();
-    if (options.remainingCostBound) bound_.prepare(true);
+    // It prunes against an incumbent: mode Optimal, or a cost bound.
+    if (options.remainingCostBound &&
+        (options.mode == SearchMode::Optimal ||
+         options.costBound < std::numeric_limits<double>::infinity()))
+      bound_.prepare(true);
     if (options.cheapestFirst) {
       if (!bound_.ready()) bound_.prepare(false);
       cheapest_.prepare(bound_);
@@ -206,12 +210,17 @@ class Engine {
   // The least f = cost + bound of the remaining network over what was not searched when the
   // search stopped: the untried alternatives of the choice points, the branch in progress and
   // the branches a depth or restart cap cut; the best plan's cost when all were searched.
+  // Without the bound's tables (not prepared), the rest counts 0: weaker, still a bound.
   double provenLowerBound() {
-    if (!bound_.ready()) bound_.prepare(false);
+    bool tables = bound_.ready();
     double lb = std::min(best_, cutLowerBound_);
-    if (stoppedInBranch_) lb = std::min(lb, cost_ + bound_.network(cur_));
+    if (stoppedInBranch_) lb = std::min(lb, cost_ + (tables ? bound_.network(cur_) : 0));
     for (const Choice& c : choices_) {
       double rest = 0;
+      if (!tables) {
+        lb = std::min(lb, c.cost);
+        continue;
+      }
       switch (c.kind) {
         case ChoiceKind::Order:
         case ChoiceKind::LateBind:

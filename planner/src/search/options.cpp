@@ -12,7 +12,10 @@ SearchTechniques SearchTechniques::hddlProfile() {
   t.pruneUnreachableGoal = true;
   t.indexedBindings = true;
   t.deferBindings = true;
-  t.tailCallsNest = false;  // Towers' plans nest one tail call per move (pfile_18: 262143)
+  t.tailCallsNest = false;
+  // Mode First: no incumbent to prune against, and duplicate detection is off there.
+  t.remainingCostBound = false;
+  t.duplicateDetection = false;  // Towers' plans nest one tail call per move (pfile_18: 262143)
   return t;
 }
 
