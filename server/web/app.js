@@ -109,6 +109,10 @@ async function showPlan(planId, current, seq = ++state.loadSeq) {
     `cost ${r.cost ?? '–'}`];
   if (r.makespan !== undefined) parts.push(`makespan ${r.makespan}`);
   if (r.penalty) parts.push(`social penalty ${r.penalty}`);
+  // The optimality gap: how much cheaper than this plan the optimum can be at most.
+  const lb = r.stats?.lower_bound;
+  if (typeof lb === 'number' && typeof r.cost === 'number')
+    parts.push(r.cost - lb > 1e-9 ? `lower bound ${lb} (gap ${r.cost - lb})` : `lower bound ${lb} (proven)`);
   parts.push(`${(r.actions ?? []).length} actions`);
   if (current) parts.push(`${current.actions_done} done`);
   if (job.replaces) parts.push(`replaces ${job.replaces}`);

@@ -128,6 +128,9 @@ test('the page shows the DWR streams, follows the events and redraws on replan',
   assert.deepEqual(r1, replan.result.streams.R1);
   assert.match(await page.$eval(`#gantt g.lane[data-agent="R1"] g.bar[data-action="${r1[0]}"] title`, (t) => t.textContent), /Move\(R1, L2, L1/);
   assert.match(await page.textContent('#plan-summary'), new RegExp(`cost ${replan.result.cost}`));
+  // The optimality gap next to the cost: the replan's lower bound, as the result says.
+  assert.equal(typeof replan.result.stats.lower_bound, 'number');
+  assert.match(await page.textContent('#plan-summary'), new RegExp(`lower bound ${replan.result.stats.lower_bound} \\((proven|gap )`));
   await page.screenshot({ path: join(SHOTS, 'page-replanned.png'), fullPage: true });
 });
 
