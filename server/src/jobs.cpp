@@ -345,6 +345,9 @@ void Service::finishJob(const std::shared_ptr<Job>& job, JobStatus status) {
                {"status", jobStatusName(job->status)},
                {"result_status", job->result.value("status", "")},
                {"cost", job->result.value("cost", json())}};
+    // No plan: where the search failed deepest, in one sentence (result.explanation has it all).
+    if (auto e = job->result.find("explanation"); e != job->result.end() && e->is_object())
+      ev["why"] = e->value("message", "");
     if (job->status == JobStatus::Succeeded) {
       session->events->publish("plan_found", ev);
       if (!job->replaces.empty() && becameCurrent)

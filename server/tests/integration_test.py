@@ -25,6 +25,36 @@ def example(*parts):
 
 DWR_GOAL = "Transport(C1,P21); Transport(C2,P22)"
 
+# H does not know where T is; away from R it does not see R put T on C, so it cannot act on it.
+BELIEF_DOMAIN = """factdatabase {
+  define entityType Human : Agent;
+  define entityType Robot : Agent;
+  define entityType Place, Thing;
+  define entityAttributes Agent { dynamic atom Place at; }
+  define entityAttributes Thing { dynamic atom Place on; }
+  A, C = new Place;
+  T = new Thing;
+  H = new Human;
+  R = new Robot;
+  H.at = A;
+  R.at = A;
+  T.on = A;
+}
+HTN {
+  function near(Agent X, Agent Y) = X.at == Y.at;
+  action SomewhereOpen(Human X, Thing O) { preconditions { EXIST(Place P, {}, {O.on == P;}); }; effects {}; }
+  action GoTo(Human X, Place P) { preconditions {}; effects { X.at = P; }; }
+  action Shift(Robot X, Thing O, Place P) { preconditions {}; effects { O.on = P; }; }
+  method Away(Human X, Robot Y, Thing O) { { preconditions {}; subtasks { 1: GoTo(X, C); 2: Shift(Y, O, C) > 1; 3: SomewhereOpen(X, O) > 2; }; } }
+}
+observability {
+  agents { H; };
+  copresence near;
+  observable Thing.on;
+}
+beliefs { H { unknown T.on; }; }
+"""
+
 
 class Server(Hatpd):
     """hatpd (hatpd_process.Hatpd) with HTTP requests."""
@@ -429,6 +459,60 @@ class ServerTest(unittest.TestCase):
         status, _, _ = s.request("GET", "/v1/health")
         self.assertEqual(status, 200)
         self.assertLess(time.time() - t0, 1)
+
+    def assertExplanation(self, result):
+        """result.explanation as schemas/plan_result.schema.json describes it (its required
+        members, no other members, the kind among the enumerated ones)."""
+        with open(os.path.join(EXAMPLES, "..", "schemas", "plan_result.schema.json")) as f:
+            spec = json.load(f)["definitions"]["explanation"]
+        e = result["explanation"]
+        for key in spec["required"]:
+            self.assertIn(key, e)
+        for key in e:
+            self.assertIn(key, spec["properties"], key)
+        self.assertIn(e["kind"], spec["properties"]["kind"]["enum"])
+        return e
+
+    def test_no_plan_explains_where_the_search_failed_deepest(self):
+        s = self.server
+        # Stateless: the crane cannot put a container it does not hold.
+        status, r, _ = s.request("POST", "/v1/plan", {"domain": example("dwr", "dwr.hatp"),
+                                                     "state": self.dwr_state(),
+                                                     "goal": "Put(K1,C1,P21)"})
+        self.assertEqual(status, 200, r)
+        self.assertEqual(r["status"], "no_plan")
+        e = self.assertExplanation(r)
+        self.assertEqual(e["kind"], "action_precondition")
+        self.assertEqual(e["action"], "Put(K1, C1, P21)")
+        self.assertEqual(e["condition"], "K.holding == C")
+        line = example("dwr", "dwr.hatp").split("\n").index("      K.holding == C;") + 1
+        self.assertEqual(e["location"], "domain:%d:7" % line)
+        self.assertEqual(e["depth"], {"actions": 0, "tree_nodes": 0})
+        # A session's plan job, belief-aware: H cannot act on a fact it does not know; the
+        # job failed, its result and the plan_failed event say why.
+        status, d, _ = s.request("POST", "/v1/domains", {"name": "unknown", "source": BELIEF_DOMAIN})
+        self.assertEqual(status, 201, d)
+        status, sess, _ = s.request("POST", "/v1/sessions", {"domain": d["id"]})
+        self.assertEqual(status, 201, sess)
+        reader = EventReader(s, sess["id"])
+        st, job, _ = s.request("POST", "/v1/sessions/%s/plans" % sess["id"],
+                               {"goal": "Away(H, R, T)", "options": {"belief_aware": True}})
+        self.assertEqual(st, 202, job)
+        done = s.wait_plan(job["id"])
+        self.assertEqual(done["status"], "failed", done)
+        e = self.assertExplanation(done["result"])
+        self.assertEqual(e["kind"], "blocked")
+        self.assertEqual(e["agent"], "H")
+        self.assertEqual(e["action"], "SomewhereOpen(H, T)")
+        self.assertEqual(e["fact"], "T.on")
+        self.assertEqual(e["believed"], "unknown")
+        self.assertEqual(e["actual"], "C")
+        self.assertEqual(e["depth"]["actions"], 2)
+        self.assertEqual(e["within"], ["Away(H, R, T)"])
+        failed = reader.wait_for(lambda ev: ev["type"] == "plan_failed")
+        self.assertEqual(failed["data"]["why"], e["message"])
+        self.assertIn("not applicable in the beliefs of H", failed["data"]["why"])
+        reader.close()
 
     def test_invalidating_update_triggers_replan(self):
         s = self.server

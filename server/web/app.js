@@ -3,6 +3,7 @@
 import { HatpClient } from '/hatp.js';
 import {
   esc, ganttSvg, treeHtml, scheduleHtml, metricsHtml, socialRulesHtml, divergencesHtml, beliefStepHtml,
+  explanationHtml,
 } from '/gantt.js';
 
 const $ = (id) => document.getElementById(id);
@@ -124,7 +125,8 @@ function render() {
   gantt.dataset.plan = job?.id ?? '';
   gantt.dataset.version = job?.version ?? '';
   if (!r || !(r.actions ?? []).length) {
-    gantt.innerHTML = `<p class="muted">${job ? `Plan ${esc(job.id)}: ${esc(r?.status ?? job.status)}, no actions.` : 'No plan yet.'}</p>`;
+    gantt.innerHTML = `<p class="muted">${job ? `Plan ${esc(job.id)}: ${esc(r?.status ?? job.status)}, no actions.` : 'No plan yet.'}</p>`
+      + explanationHtml(r?.explanation);
     for (const id of ['tree', 'schedule', 'metrics', 'social', 'beliefs-step']) $(id).innerHTML = '';
     return;
   }
@@ -203,7 +205,7 @@ async function onEvent(e) {
       $('gantt').classList.add('stale');
       break;
     case 'plan_failed':
-      banner(`Plan ${d.plan} failed: ${d.result_status ?? 'no plan'}.`, 'error');
+      banner(`Plan ${d.plan} failed: ${d.result_status ?? 'no plan'}.${d.why ? ` Why: ${d.why}` : ''}`, 'error');
       break;
     case 'replan_failed':
       banner(`Replanning failed: ${d.reason}`, 'error');

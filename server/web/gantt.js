@@ -273,3 +273,24 @@ export function beliefStepHtml(result, step) {
     : `after #${s.after} ${actionText((result.actions ?? [])[s.after] ?? { name: '?', args: [] })}`;
   return divergencesHtml(s.divergences, `Divergences ${where}`);
 }
+
+// Where the search failed deepest, for a result without a plan (result.explanation).
+export function explanationHtml(e) {
+  if (!e) return '';
+  const row = (label, value, cls = '') => (value === undefined || value === ''
+    ? '' : `<tr data-field="${esc(label)}"><th>${esc(label)}</th><td class="${cls}">${esc(value)}</td></tr>`);
+  const depth = e.depth ? `${e.depth.actions} action${e.depth.actions === 1 ? '' : 's'} applied` : '';
+  const method = e.method ? `${e.method}, decomposition ${e.decomposition}${e.decomposition_name ? ` (${e.decomposition_name})` : ''}` : '';
+  const fact = e.fact ? `${e.fact}: ${e.believed === 'unknown' ? 'unknown' : `believed ${e.believed ?? '(wrong)'}`}${e.actual ? `, the world: ${e.actual}` : ''}` : '';
+  const others = (e.also_failed ?? []).map((o) => `<li><code>${esc(o.condition)}</code> <span class="muted">${esc(o.method)} ${esc(o.decomposition)} · ${esc(o.location)}</span></li>`).join('');
+  return `<div id="explanation" class="explanation" data-kind="${esc(e.kind)}">`
+    + `<p><strong>Why no plan:</strong> <span class="message">${esc(e.message)}</span></p>`
+    + '<table class="explanation-fields"><tbody>'
+    + row('kind', e.kind) + row('depth', depth) + row('task', e.task) + row('method', method)
+    + row('action', e.action) + row('condition', e.condition, 'code') + row('location', e.location)
+    + row('rule', e.rule) + row('beliefs of', e.agent) + row('fact', fact)
+    + row('within', (e.within ?? []).slice(1).join(' ‹ '))
+    + '</tbody></table>'
+    + (others ? `<p>Other decompositions that failed there:</p><ul class="also-failed">${others}</ul>` : '')
+    + '</div>';
+}

@@ -191,6 +191,33 @@ test('belief-aware plan: the inform action highlighted, divergences per step', {
   await page.screenshot({ path: join(SHOTS, 'page-beliefs.png'), fullPage: true });
 });
 
+test('no plan: the page says where the search failed deepest', { skip }, async () => {
+  const api = new HatpClient(server.url);
+  await ensureLoaded();
+  const dwr = await api.findSession('dwr');
+  await page.click(`#sessions li[data-session="${dwr.id}"]`);
+  await page.waitForSelector(`#sessions li[data-session="${dwr.id}"].selected`);
+  // K1 holds nothing: it cannot put C1 down anywhere.
+  await page.fill('#goal', 'Put(K1,C1,P21)');
+  await page.selectOption('#mode', 'optimal');
+  await page.uncheck('#belief-aware');
+  await page.uncheck('#adopt');
+  await page.click('#plan-button');
+  const planId = await planShownAfterGoal(/failed/);
+  const job = await api.getPlan(planId);
+  assert.equal(job.result.status, 'no_plan');
+  const e = job.result.explanation;
+  assert.equal(e.kind, 'action_precondition');
+  await page.waitForSelector('#gantt #explanation');
+  assert.equal(await page.$eval('#explanation', (el) => el.dataset.kind), 'action_precondition');
+  assert.equal(await page.textContent('#explanation .message'), e.message);
+  assert.equal(await page.textContent('#explanation tr[data-field="condition"] td'), 'K.holding == C');
+  assert.equal(await page.textContent('#explanation tr[data-field="location"] td'), e.location);
+  assert.match(e.location, /:\d+:7$/);
+  assert.equal(await page.textContent('#explanation tr[data-field="action"] td'), 'Put(K1, C1, P21)');
+  await page.screenshot({ path: join(SHOTS, 'page-no-plan.png'), fullPage: true });
+});
+
 test('no request left the server, no script error', { skip }, () => {
   assert.deepEqual(foreign, []);
   assert.deepEqual(pageErrors, []);
