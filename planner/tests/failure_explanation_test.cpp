@@ -1,6 +1,7 @@
 // SearchTechniques::explainFailures: a search without a plan says where it failed deepest.
 #include <gtest/gtest.h>
 
+#include "hddl_test_util.hpp"
 #include "test_util.hpp"
 
 namespace hatp::test {
@@ -143,6 +144,24 @@ TEST(FailureExplanation, OffChangesNothingButTheExplanation) {
   ASSERT_TRUE(ok.plan);
   EXPECT_FALSE(ok.explanation);
   EXPECT_FALSE(resultToJson(*m, ok).contains("explanation"));
+}
+
+// HDDL: a method's free variable has no value; the explanation names it, its type and the
+// HDDL condition that binds it, at its place in the .hddl file.
+TEST(FailureExplanation, NamesAnHddlMethodVariableAndItsCondition) {
+  HddlInput in;
+  in.domainName = "loops-domain.hddl";
+  in.domainText = readSource("planner/tests/hddl/loops-domain.hddl");
+  in.problemName = "loops-nogo.hddl";
+  in.problemText = readSource("planner/tests/hddl/loops-nogo.hddl");
+  HddlProblem p = compileHddl(in);
+  SearchResult r = hddltest::plan(p);
+  ASSERT_EQ(r.status, PlanStatus::NoPlan);
+  ASSERT_TRUE(r.explanation);
+  EXPECT_EQ(r.explanation->kind, "binding");
+  EXPECT_EQ(r.explanation->decompositionName, "go-step");
+  EXPECT_EQ(r.explanation->condition, "?mid = SELECT(place, (road ?from ?mid))");
+  EXPECT_EQ(r.explanation->location.rfind("loops-domain.hddl:", 0), 0u) << r.explanation->location;
 }
 
 }  // namespace

@@ -581,7 +581,7 @@ class Engine {
       const DecompositionSchema& d = ms.decompositions[di];
       uint32_t env = newFrame(ms.frameSize, c.args, c.argc);
       if (!eval_.test(d.precondition, &values_[env])) {
-        if (explain_.asDeep(steps_.size(), tree_.size()))
+        if (explain_.asDeep(failureDepth()))
           explain_.methodPrecondition(c.task, c.args, c.argc, methodId, di, &values_[env],
                                       c.parentTree, eval_, steps_.size());
         values_.resize(c.valuesTop);
@@ -839,7 +839,11 @@ class Engine {
   }
 
   // The failure explainer's test; its recorders run only when it holds.
-  bool deeperFailure() const { return explain_.deeper(steps_.size(), tree_.size()); }
+  bool deeperFailure() const { return explain_.deeper(failureDepth()); }
+  uint64_t failureDepth() const {
+    return FailureExplainer::depthKey(steps_.size() * sizeof(StepRec),
+                                      tree_.size() * sizeof(TreeRec));
+  }
 
   bool boundFailure(uint32_t actionId, uint32_t args, uint32_t parentTree, double bound) {
     if (deeperFailure())

@@ -125,7 +125,7 @@ void FailureExplainer::begin(Kind kind, size_t steps) {
   kind_ = kind;
   steps_ = static_cast<uint32_t>(steps);
   treeNodes_ = static_cast<uint32_t>(tree_.size());
-  deeper_ = ((uint64_t(steps) << 32) | uint64_t(tree_.size())) + 1;
+  deeper_ = depthKeyOf(steps, tree_.size()) + 1;
   method_ = binding_ = action_ = condition_ = kNone;
   decomposition_ = -1;
   block_ = {};
@@ -167,7 +167,7 @@ uint32_t FailureExplainer::failingConjunct(uint32_t expr, Value* frame, Evaluato
 void FailureExplainer::methodPrecondition(uint32_t task, uint32_t args, uint32_t argc,
                                           uint32_t method, int32_t decomposition, Value* frame,
                                           uint32_t parentTree, Evaluator& eval, size_t steps) {
-  if (deeper(steps, tree_.size())) {
+  if (deeper(depthKeyOf(steps, tree_.size()))) {
     begin(Kind::MethodPrecondition, steps);
   } else {
     // As deep as the deepest: another decomposition of the same task (same arguments).
@@ -295,6 +295,20 @@ std::optional<FailureExplanation> FailureExplainer::explain() const {
   }
   e.condition = writtenAt(m_, where);
   e.location = locationText(m_, where);
+  if (kind_ == Kind::Binding) {
+    // HDDL places a method's free variable at the method: name the variable, its type and
+    // its condition instead of the method's text.
+    const BindingSpec& b = m_.methods[method_].decompositions[decomposition_].bindings[binding_];
+    if (e.condition.compare(0, b.var.size(), b.var) != 0) {
+      e.condition = b.var + " = SELECT(" + m_.types[b.type].name;
+      if (b.condition != kNone) {
+        SourceLoc at = startOf(m_, b.condition);
+        e.condition += ", " + writtenAt(m_, at);
+        e.location = locationText(m_, at);
+      }
+      e.condition += ")";
+    }
+  }
   if (kind_ == Kind::Blocked && block_.agent != kNone) {
     e.agent = m_.entities[block_.agent].name;
     if (block_.attr != kNone && block_.entity != kNone) {

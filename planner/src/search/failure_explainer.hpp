@@ -8,6 +8,7 @@
 // new depth, not per node. The text (names, the condition as written, file:line:column) is
 // made once, after the search, by explain().
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <vector>
 
@@ -35,34 +36,43 @@ class FailureExplainer {
                    const std::vector<Value>& values)
       : m_(model), tree_(tree), values_(values) {}
 
-  void prepare() { on_ = true; }
+  void prepare() {
+    on_ = true;
+    deeper_ = 0;
+  }
   bool on() const { return on_; }
 
-  // The hot-path test: is a failure with this partial plan deeper than the deepest so far?
-  bool deeper(size_t steps, size_t treeNodes) const {
-    return on_ && ((uint64_t(steps) << 32) | uint64_t(treeNodes)) >= deeper_;
+  // A partial plan's depth as one number: its steps, then its tree nodes, from the sizes of the
+  // engine's stacks in bytes (the same order as the counts, without a division).
+  static uint64_t depthKey(size_t stepBytes, size_t treeBytes) {
+    return (uint64_t(stepBytes) << 32) | uint64_t(treeBytes);
   }
+  static uint64_t depthKeyOf(size_t steps, size_t treeNodes) {
+    return depthKey(steps * sizeof(StepRec), treeNodes * sizeof(TreeRec));
+  }
+  // The hot-path test: is a failure at this depth deeper than the deepest so far? (Never when
+  // off: deeper_ is then the largest key.)
+  bool deeper(uint64_t key) const { return __builtin_expect(key >= deeper_, 0); }
   // The same for a method's precondition, which also records the task's other decompositions
   // that fail at the deepest point (as deep: the key equals the deepest's).
-  bool asDeep(size_t steps, size_t treeNodes) const {
-    return on_ && ((uint64_t(steps) << 32) | uint64_t(treeNodes)) + 1 >= deeper_;
-  }
+  bool asDeep(uint64_t key) const { return __builtin_expect(key + 1 >= deeper_, 0); }
 
-  // The recorders, called only when deeper() said so. `eval` re-evaluates the precondition's
-  // conjuncts in the same frame to find the one that fails (no allocation).
-  void methodPrecondition(uint32_t task, uint32_t args, uint32_t argc, uint32_t method,
-                          int32_t decomposition, Value* frame, uint32_t parentTree, Evaluator& eval,
-                          size_t steps);
-  void binding(uint32_t method, int32_t decomposition, uint32_t binding, const Value* frame,
-               uint32_t tree, size_t steps);
-  void actionPrecondition(uint32_t action, Value* frame, uint32_t parentTree, Evaluator& eval,
-                          size_t steps);
-  void blocked(uint32_t action, const Value* args, uint32_t parentTree, const HookBlock& why,
-               size_t steps);
-  void socialRule(uint32_t action, const Value* args, uint32_t parentTree, const std::string* rule,
-                  size_t steps);
-  void costBound(uint32_t action, const Value* args, uint32_t parentTree, double bound,
-                 size_t steps);
+  // The recorders, called only when deeper() said so (cold: out of the engine's hot code).
+  // `eval` re-evaluates the precondition's conjuncts in the same frame to find the one that
+  // fails (no allocation).
+  [[gnu::cold]] void methodPrecondition(uint32_t task, uint32_t args, uint32_t argc,
+                                        uint32_t method, int32_t decomposition, Value* frame,
+                                        uint32_t parentTree, Evaluator& eval, size_t steps);
+  [[gnu::cold]] void binding(uint32_t method, int32_t decomposition, uint32_t binding,
+                             const Value* frame, uint32_t tree, size_t steps);
+  [[gnu::cold]] void actionPrecondition(uint32_t action, Value* frame, uint32_t parentTree,
+                                        Evaluator& eval, size_t steps);
+  [[gnu::cold]] void blocked(uint32_t action, const Value* args, uint32_t parentTree,
+                             const HookBlock& why, size_t steps);
+  [[gnu::cold]] void socialRule(uint32_t action, const Value* args, uint32_t parentTree,
+                                const std::string* rule, size_t steps);
+  [[gnu::cold]] void costBound(uint32_t action, const Value* args, uint32_t parentTree,
+                               double bound, size_t steps);
 
   // The deepest failure as text; nullopt when none was recorded.
   std::optional<FailureExplanation> explain() const;
@@ -94,7 +104,8 @@ class FailureExplainer {
   const std::vector<TreeRec>& tree_;
   const std::vector<Value>& values_;
   bool on_ = false;
-  uint64_t deeper_ = 0;  // one more than (steps << 32) | tree nodes of the deepest failure
+  // One more than the deepest failure's depthKey; the largest key while off.
+  uint64_t deeper_ = std::numeric_limits<uint64_t>::max();
   bool have_ = false;
 
   // The deepest failure, in ids.
