@@ -193,6 +193,28 @@ export interface AgentMetrics {
   effort: number;
 }
 
+/** Where a search without a plan failed deepest (schemas/plan_result.schema.json). */
+export interface FailureExplanation {
+  kind: 'method_precondition' | 'binding' | 'action_precondition' | 'blocked' | 'social_rule' | 'cost_bound';
+  message: string;
+  depth: { actions: number; tree_nodes: number };
+  within: string[];
+  task?: string;
+  method?: string;
+  decomposition?: number;
+  decomposition_name?: string;
+  action?: string;
+  condition?: string;
+  location?: string;
+  also_failed?: { method: string; decomposition: number; condition: string; location: string }[];
+  rule?: string;
+  agent?: string;
+  fact?: string;
+  believed?: string;
+  actual?: string;
+  bindings?: Record<string, string>;
+}
+
 export interface PlanResult {
   status: 'optimal' | 'first' | 'best_before_limit' | 'no_plan' | 'limit_no_plan' | 'cancelled' | 'error';
   cost: number | null;
@@ -210,6 +232,7 @@ export interface PlanResult {
   metrics?: Record<string, AgentMetrics>;
   social_rules?: SocialRulesReport;
   beliefs?: BeliefsReport;
+  explanation?: FailureExplanation;
   error?: Json;
   [extra: string]: unknown;
 }

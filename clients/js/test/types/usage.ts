@@ -13,8 +13,12 @@ export async function example(url: string): Promise<number | null> {
   const r: PlanResult | undefined = done.result;
   const lanes: string[] = Object.keys(r?.streams ?? {});
   const firstStart: number | undefined = r?.schedule?.[0]?.start;
+  const why: string | undefined = r?.explanation?.message;
+  const where: string | undefined = r?.explanation?.location;
   void lanes;
   void firstStart;
+  void why;
+  void where;
   await c.postUpdate(id, { changes: [{ entity: 'R1', attribute: 'at', value: 'L2' }], seq: 2 });
   const e: HatpEvent | null = await events.next(100);
   for await (const ev of events) {
@@ -27,6 +31,9 @@ export async function example(url: string): Promise<number | null> {
   }
   // @ts-expect-error the mode is 'optimal' or 'first'
   await c.requestPlan(id, 'g', { mode: 'fastest' });
+  // @ts-expect-error an explanation's kind is one of six
+  const kind: NonNullable<PlanResult['explanation']>['kind'] = 'precondition';
+  void kind;
   // @ts-expect-error a change names its entity
   await c.postUpdate(id, { changes: [{ attribute: 'at', value: 'L2' }] });
   return e?.id ?? null;
