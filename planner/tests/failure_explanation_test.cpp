@@ -1,6 +1,7 @@
 // SearchTechniques::explainFailures: a search without a plan says where it failed deepest.
 #include <gtest/gtest.h>
 
+#include "hatp/social_rules.hpp"
 #include "hddl_test_util.hpp"
 #include "test_util.hpp"
 
@@ -144,6 +145,42 @@ TEST(FailureExplanation, OffChangesNothingButTheExplanation) {
   ASSERT_TRUE(ok.plan);
   EXPECT_FALSE(ok.explanation);
   EXPECT_FALSE(resultToJson(*m, ok).contains("explanation"));
+}
+
+// The clean table without the shelf in reach: no decomposition of Store applies to the book;
+// both failing conjuncts are named, and the bindings are the method's variables (not the
+// EXIST's X).
+TEST(FailureExplanation, NamesEveryDecompositionThatFailedThere) {
+  ModelInput in;
+  in.domainName = "cleantable.hatp";
+  in.domainText = readSource("examples/cleantable/cleantable.hatp");
+  in.states = {{"problem.hatp", readSource("examples/cleantable/problem.hatp")},
+               {"noshelf.hatp", "HUMAN1.canReach = {TABLE1, BIN1};"}};
+  auto m = compileModel(in, FunctionRegistry());
+  SearchResult r = plan(*m, "CleanTable(TABLE1)");
+  ASSERT_EQ(r.status, PlanStatus::NoPlan);
+  ASSERT_TRUE(r.explanation);
+  const FailureExplanation& e = *r.explanation;
+  EXPECT_EQ(e.kind, "method_precondition");
+  EXPECT_EQ(e.task, "Store(HUMAN1, BOOK1)");
+  EXPECT_EQ(e.condition, "EXIST(Bin X, {X == O.storage;}, {X >> A.canReach;})");
+  EXPECT_EQ(e.location, "cleantable.hatp:220:9");
+  ASSERT_EQ(e.alsoFailed.size(), 1u);
+  EXPECT_EQ(e.alsoFailed[0].decomposition, 1);
+  EXPECT_EQ(e.alsoFailed[0].condition, "EXIST(Shelf X, {X == O.storage;}, {X >> A.canReach;})");
+  EXPECT_EQ(e.alsoFailed[0].location, "cleantable.hatp:230:9");
+  EXPECT_EQ(e.bindings,
+            (std::vector<std::pair<std::string, std::string>>{{"A", "HUMAN1"}, {"O", "BOOK1"}}));
+  // Judged by the domain's hard rules, the deepest failure is the rule that forbids putting
+  // the book down for the human, named.
+  State state(*m);
+  SocialRulesJudge judge(*m, state);
+  SearchOptions judged;
+  judged.judge = &judge;
+  SearchResult j = search(*m, state, compileGoal(*m, "CleanTable(TABLE1)"), judged);
+  ASSERT_TRUE(j.explanation);
+  EXPECT_EQ(j.explanation->kind, "social_rule");
+  EXPECT_EQ(j.explanation->rule, "PutDownForHuman");
 }
 
 // HDDL: a method's free variable has no value; the explanation names it, its type and the

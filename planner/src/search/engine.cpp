@@ -324,7 +324,7 @@ class Engine {
       uint32_t count = collectCandidates(b, indexed_.generator(a.method, di, list[j]), a.env);
       if (count == 0) {
         if (deeperFailure())
-          explain_.binding(a.method, di, list[j], &values_[a.env], a.tree, steps_.size());
+          explain_.binding(a.method, di, list[j], values_.data() + a.env, a.tree, steps_.size());
         return false;
       }
       // Trailed: an unbound deferred variable is null (the network hashes see it so).
@@ -624,7 +624,8 @@ class Engine {
       uint32_t cands = static_cast<uint32_t>(values_.size());
       uint32_t count = collectCandidates(b, indexed_.generator(methodId, di, k), env);
       if (count == 0) {
-        if (deeperFailure()) explain_.binding(methodId, di, k, &values_[env], node, steps_.size());
+        if (deeperFailure())
+          explain_.binding(methodId, di, k, values_.data() + env, node, steps_.size());
         return false;
       }
       values_[env + b.slot] = values_[cands];
@@ -732,7 +733,8 @@ class Engine {
     if (canRetry && !eval_.moreAlternatives) choices_.pop_back();
     if (!holds) {
       if (deeperFailure())
-        explain_.actionPrecondition(actionId, &values_[frame], parentTree, eval_, steps_.size());
+        explain_.actionPrecondition(actionId, values_.data() + frame, parentTree, eval_,
+                                    steps_.size());
       return false;
     }
     double cost = eval_.number(a.cost, &values_[frame], 1.0);
@@ -757,8 +759,8 @@ class Engine {
         if (!hook->beforeApply(view, state_, mayRepair ? &insertions_ : nullptr)) {
           admitted = false;
           if (deeperFailure())
-            explain_.blocked(actionId, &values_[args], parentTree, hook->explainBlock(view, state_),
-                             steps_.size());
+            explain_.blocked(actionId, values_.data() + args, parentTree,
+                             hook->explainBlock(view, state_), steps_.size());
           break;
         }
       if (!admitted)
@@ -782,8 +784,8 @@ class Engine {
     for (ActionHook* hook : opt_.hooks)
       if (!hook->afterApply(view, state_)) {
         if (deeperFailure())
-          explain_.blocked(actionId, &values_[args], parentTree, hook->explainBlock(view, state_),
-                           steps_.size());
+          explain_.blocked(actionId, values_.data() + args, parentTree,
+                           hook->explainBlock(view, state_), steps_.size());
         return false;
       }
     if (opt_.judge) {
@@ -791,8 +793,8 @@ class Engine {
       if (!opt_.judge->acceptPrefix(view_, state_)) {
         ++result_.stats.rejectedByJudge;
         if (deeperFailure())
-          explain_.socialRule(actionId, &values_[args], parentTree, opt_.judge->lastRejectedRule(),
-                              steps_.size());
+          explain_.socialRule(actionId, values_.data() + args, parentTree,
+                              opt_.judge->lastRejectedRule(), steps_.size());
         return false;
       }
       double bound = opt_.mode == SearchMode::Optimal ? best_ : opt_.costBound;
@@ -847,7 +849,7 @@ class Engine {
 
   bool boundFailure(uint32_t actionId, uint32_t args, uint32_t parentTree, double bound) {
     if (deeperFailure())
-      explain_.costBound(actionId, &values_[args], parentTree, bound, steps_.size());
+      explain_.costBound(actionId, values_.data() + args, parentTree, bound, steps_.size());
     return false;
   }
 

@@ -282,10 +282,17 @@ std::optional<FailureExplanation> FailureExplainer::explain() const {
       e.bindings.emplace_back(a.params[k].name, m_.valueText(a.params[k].type, frame_[k]));
   } else if (method_ != kNone) {
     const MethodSchema& ms = m_.methods[method_];
-    size_t shown = std::min(ms.slotNames.size(), frame_.size());
-    for (size_t k = 0; k < shown; ++k)
-      if (frame_[k] != kNull && k < ms.slotTypes.size())
+    // The parameters, then the decomposition's bindings made so far (not the slots of
+    // quantified variables, which hold whatever their evaluation left there).
+    auto show = [&](size_t k) {
+      if (k < frame_.size() && k < ms.slotNames.size() && k < ms.slotTypes.size() &&
+          frame_[k] != kNull)
         e.bindings.emplace_back(ms.slotNames[k], m_.valueText(ms.slotTypes[k], frame_[k]));
+    };
+    for (size_t k = 0; k < ms.params.size(); ++k) show(k);
+    if (decomposition_ >= 0)
+      for (const BindingSpec& b : ms.decompositions[decomposition_].bindings)
+        if (b.slot >= ms.params.size()) show(b.slot);
   }
   SourceLoc where{};
   if (condition_ != kNone) {
