@@ -125,7 +125,7 @@ void FailureExplainer::begin(Kind kind, size_t steps) {
   kind_ = kind;
   steps_ = static_cast<uint32_t>(steps);
   treeNodes_ = static_cast<uint32_t>(tree_.size());
-  deeper_ = ((uint64_t(steps) << 32) | uint64_t(tree_.size())) + 1;
+  deeper_ = depthKeyOf(steps, tree_.size()) + 1;
   method_ = binding_ = action_ = condition_ = kNone;
   decomposition_ = -1;
   block_ = {};
@@ -167,7 +167,7 @@ uint32_t FailureExplainer::failingConjunct(uint32_t expr, Value* frame, Evaluato
 void FailureExplainer::methodPrecondition(uint32_t task, uint32_t args, uint32_t argc,
                                           uint32_t method, int32_t decomposition, Value* frame,
                                           uint32_t parentTree, Evaluator& eval, size_t steps) {
-  if (deeper(steps, tree_.size())) {
+  if (deeper(depthKeyOf(steps, tree_.size()))) {
     begin(Kind::MethodPrecondition, steps);
   } else {
     // As deep as the deepest: another decomposition of the same task (same arguments).
@@ -282,10 +282,17 @@ std::optional<FailureExplanation> FailureExplainer::explain() const {
       e.bindings.emplace_back(a.params[k].name, m_.valueText(a.params[k].type, frame_[k]));
   } else if (method_ != kNone) {
     const MethodSchema& ms = m_.methods[method_];
-    size_t shown = std::min(ms.slotNames.size(), frame_.size());
-    for (size_t k = 0; k < shown; ++k)
-      if (frame_[k] != kNull && k < ms.slotTypes.size())
+    // The parameters, then the decomposition's bindings made so far (not the slots of
+    // quantified variables, which hold whatever their evaluation left there).
+    auto show = [&](size_t k) {
+      if (k < frame_.size() && k < ms.slotNames.size() && k < ms.slotTypes.size() &&
+          frame_[k] != kNull)
         e.bindings.emplace_back(ms.slotNames[k], m_.valueText(ms.slotTypes[k], frame_[k]));
+    };
+    for (size_t k = 0; k < ms.params.size(); ++k) show(k);
+    if (decomposition_ >= 0)
+      for (const BindingSpec& b : ms.decompositions[decomposition_].bindings)
+        if (b.slot >= ms.params.size()) show(b.slot);
   }
   SourceLoc where{};
   if (condition_ != kNone) {
@@ -295,6 +302,20 @@ std::optional<FailureExplanation> FailureExplainer::explain() const {
   }
   e.condition = writtenAt(m_, where);
   e.location = locationText(m_, where);
+  if (kind_ == Kind::Binding) {
+    // HDDL places a method's free variable at the method: name the variable, its type and
+    // its condition instead of the method's text.
+    const BindingSpec& b = m_.methods[method_].decompositions[decomposition_].bindings[binding_];
+    if (e.condition.compare(0, b.var.size(), b.var) != 0) {
+      e.condition = b.var + " = SELECT(" + m_.types[b.type].name;
+      if (b.condition != kNone) {
+        SourceLoc at = startOf(m_, b.condition);
+        e.condition += ", " + writtenAt(m_, at);
+        e.location = locationText(m_, at);
+      }
+      e.condition += ")";
+    }
+  }
   if (kind_ == Kind::Blocked && block_.agent != kNone) {
     e.agent = m_.entities[block_.agent].name;
     if (block_.attr != kNone && block_.entity != kNone) {
