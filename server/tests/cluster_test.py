@@ -14,15 +14,14 @@ import socket
 import sys
 import threading
 import time
+import os
 import unittest
 from urllib.parse import urlsplit
 
-import os
-
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "clients", "python"))
 from hatp_client import Client  # noqa: E402  (the Python client follows the redirects)
-from hatpd_process import Hatpd
-from pg_server import PgServer, unavailable_reason
+from hatpd_process import Hatpd, http_json
+from pg_server import start_or_skip
 from shared_domains import LOOP_DOMAIN
 
 HATPD = None
@@ -32,17 +31,7 @@ PG = None
 FAILOVER_LEASE_MS = 1500
 LEASE_MS = 5000
 
-
-def request(port, method, path, body=None, timeout=10):
-    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout)
-    try:
-        conn.request(method, path, body=json.dumps(body) if body is not None else None,
-                     headers={"Content-Type": "application/json"})
-        resp = conn.getresponse()
-        text = resp.read().decode()
-    finally:
-        conn.close()
-    return resp.status, (json.loads(text) if text else None), dict(resp.getheaders())
+request = http_json
 
 
 def follow(port, method, path, body=None, hops=3):
@@ -61,10 +50,7 @@ def follow(port, method, path, body=None, hops=3):
 
 def setUpModule():
     global PG
-    reason = unavailable_reason()
-    if reason:
-        raise unittest.SkipTest("no PostgreSQL: " + reason)
-    PG = PgServer().start()
+    PG = start_or_skip()
 
 
 def tearDownModule():

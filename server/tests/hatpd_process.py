@@ -18,6 +18,7 @@ stores. `postgres_unavailable()` says why that mode cannot run, or None.
 `with Hatpd(...) as server:` starts it and cleans up. A process left running when the test
 program ends is killed."""
 import atexit
+import http.client
 import json
 import os
 import shutil
@@ -205,3 +206,16 @@ def sse_blocks(sock):
                     data = json.loads(line[6:])
             if kind:
                 yield kind, ident, data
+
+
+def http_json(port, method, path, body=None, timeout=30):
+    """One request to 127.0.0.1:port with a JSON body: (status, parsed answer, headers)."""
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout)
+    try:
+        conn.request(method, path, body=json.dumps(body) if body is not None else None,
+                     headers={"Content-Type": "application/json"})
+        resp = conn.getresponse()
+        text = resp.read().decode()
+    finally:
+        conn.close()
+    return resp.status, (json.loads(text) if text else None), dict(resp.getheaders())

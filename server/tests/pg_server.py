@@ -78,6 +78,16 @@ def unavailable_reason():
     return None
 
 
+def start_or_skip():
+    """A started server for a test module's setUpModule; unittest.SkipTest when there can be
+    none here."""
+    import unittest
+    reason = unavailable_reason()
+    if reason:
+        raise unittest.SkipTest("no PostgreSQL: " + reason)
+    return PgServer().start()
+
+
 def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -14,8 +14,8 @@ import threading
 import time
 import unittest
 
-from hatpd_process import Hatpd
-from pg_server import PgServer, unavailable_reason
+from hatpd_process import Hatpd, http_json
+from pg_server import start_or_skip
 from shared_domains import LOOP_DOMAIN
 
 HATPD = None
@@ -23,23 +23,12 @@ PG = None  # one server for the module; a database per test
 
 
 def request(port, method, path, body=None, timeout=30):
-    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout)
-    try:
-        conn.request(method, path, body=json.dumps(body) if body is not None else None,
-                     headers={"Content-Type": "application/json"})
-        resp = conn.getresponse()
-        text = resp.read().decode()
-    finally:
-        conn.close()
-    return resp.status, (json.loads(text) if text else None)
+    return http_json(port, method, path, body, timeout)[:2]
 
 
 def setUpModule():
     global PG
-    reason = unavailable_reason()
-    if reason:
-        raise unittest.SkipTest("no PostgreSQL: " + reason)
-    PG = PgServer().start()
+    PG = start_or_skip()
 
 
 def tearDownModule():

@@ -51,6 +51,14 @@ double percentile(std::vector<double>& v, double q) {
   return v[i];
 }
 
+// The row with the median, 99th percentile and maximum of `lat` (microseconds).
+Row withLatencies(Row r, std::vector<double>& lat) {
+  r.maxUs = *std::max_element(lat.begin(), lat.end());
+  r.p99Us = percentile(lat, 0.99);
+  r.p50Us = percentile(lat, 0.50);
+  return r;
+}
+
 // Appends for about `seconds`, timing each call.
 Row measureStore(hatp::server::Store& store, const std::string& what, const std::string& sync,
                  double seconds) {
@@ -70,10 +78,7 @@ Row measureStore(hatp::server::Store& store, const std::string& what, const std:
   }
   double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
   Row r{what, sync, static_cast<double>(seq) / elapsed, 0, 0, 0};
-  r.maxUs = *std::max_element(lat.begin(), lat.end());
-  r.p99Us = percentile(lat, 0.99);
-  r.p50Us = percentile(lat, 0.50);
-  return r;
+  return withLatencies(std::move(r), lat);
 }
 
 // Group commit through Store::appendUpdates, `batch` updates per call; latency per call.
@@ -100,10 +105,7 @@ Row measureGroups(hatp::server::Store& store, const std::string& what, int batch
         0,
         0,
         0};
-  r.maxUs = *std::max_element(lat.begin(), lat.end());
-  r.p99Us = percentile(lat, 0.99);
-  r.p50Us = percentile(lat, 0.50);
-  return r;
+  return withLatencies(std::move(r), lat);
 }
 
 // The PostgreSQL store's rows, in a fresh schema of the database at `url`.
@@ -180,10 +182,7 @@ Row measureRawBatch(const std::string& path, const std::string& sync, int batch,
         0,
         0,
         0};
-  r.maxUs = *std::max_element(lat.begin(), lat.end());
-  r.p99Us = percentile(lat, 0.99);
-  r.p50Us = percentile(lat, 0.50);
-  return r;
+  return withLatencies(std::move(r), lat);
 }
 
 }  // namespace
