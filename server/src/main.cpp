@@ -197,6 +197,12 @@ int main(int argc, char** argv) {
   }
   std::unique_ptr<Cluster> nodes;
   if (!cluster.nodeId.empty()) {
+    // The DDS bridge would apply updates to, and dispatch from, sessions other nodes own.
+    if (dds) {
+      spdlog::error("--dds with --node-id is not supported yet: run the DDS front end on a "
+                    "single hatpd (issue 20)");
+      return 2;
+    }
     if (storeUri.empty()) {
       spdlog::error("--node-id needs --store postgresql://... (the nodes share its database)");
       return 2;
