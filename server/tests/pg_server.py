@@ -182,6 +182,7 @@ def main(argv):
         return 2
     state = argv[2]
     if argv[1] == "start":
+        main([argv[0], "stop", state])  # a server left by an interrupted run
         shutil.rmtree(state, ignore_errors=True)
         os.makedirs(state)
         reason = unavailable_reason()
