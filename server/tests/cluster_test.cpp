@@ -167,10 +167,8 @@ TEST_F(ClusterTest, LostConnectionsAreReportedThenReconnected) {
   session("s1");
   a->created("s1");
   ASSERT_TRUE(a->owns("s1"));
-  // The server ends every other connection (a restart of PostgreSQL, a network cut).
-  schema_->exec(
-      "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE pid <> pg_backend_pid() AND "
-      "backend_type = 'client backend' AND datname = current_database()");
+  // The server ends the node's connections (a restart of PostgreSQL, a network cut).
+  schema_->endConnections();
   // The next heartbeat fails (its connection is gone) and reports the database state; the
   // one after reconnects.
   EXPECT_FALSE(a->heartbeat());

@@ -105,8 +105,19 @@ class PgSchema {
   PgSchema(const PgSchema&) = delete;
   PgSchema& operator=(const PgSchema&) = delete;
   const std::string& name() const { return name_; }
-  // A connection URL whose current schema is this one.
-  std::string url() const { return pgServer().url + "?options=-csearch_path%3D" + name_; }
+  // A connection URL whose current schema is this one. Its connections are named after the
+  // schema (application_name), so that a test ends only its own (endConnections).
+  std::string url() const {
+    return pgServer().url + "?options=-csearch_path%3D" + name_ + "&application_name=" + name_;
+  }
+  // Ends this schema's connections but the caller's, as a restart of PostgreSQL or a network
+  // cut would; tests running in parallel on the same server keep theirs.
+  void endConnections() const {
+    exec(
+        "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE pid <> pg_backend_pid() "
+        "AND application_name = '" +
+        name_ + "'");
+  }
   std::string exec(const std::string& sql) const { return pgExec(url(), sql); }
 
  private:

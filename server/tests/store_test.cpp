@@ -1021,9 +1021,7 @@ TEST_F(PostgresStoreTest, ErrorsNameTheOperationAndGroupsAreAllOrNone) {
 TEST_F(PostgresStoreTest, BrokenConnectionsAreReconnected) {
   auto store = open();
   ASSERT_TRUE(store->appendUpdate(update("s", 1)));
-  sql("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE pid <> pg_backend_pid() "
-      "AND query NOT ILIKE '%pg_stat_activity%' AND backend_type = 'client backend' AND "
-      "datname = current_database() AND application_name = ''");
+  schema_->endConnections();
   int failures = 0;
   for (int64_t seq = 2; seq <= 10; ++seq) {
     try {
