@@ -78,6 +78,16 @@ def unavailable_reason():
     return None
 
 
+def start_or_skip():
+    """A started server for a test module's setUpModule; unittest.SkipTest when there can be
+    none here."""
+    import unittest
+    reason = unavailable_reason()
+    if reason:
+        raise unittest.SkipTest("no PostgreSQL: " + reason)
+    return PgServer().start()
+
+
 def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -172,6 +182,7 @@ def main(argv):
         return 2
     state = argv[2]
     if argv[1] == "start":
+        main([argv[0], "stop", state])  # a server left by an interrupted run
         shutil.rmtree(state, ignore_errors=True)
         os.makedirs(state)
         reason = unavailable_reason()
