@@ -102,6 +102,15 @@ CREATE TABLE leases(
 );
 CREATE INDEX leases_by_node ON leases(node_id);
 )sql"},
+    {"session snapshots", R"sql(
+CREATE TABLE snapshots(
+  session_id text PRIMARY KEY,
+  seq bigint NOT NULL,
+  state text NOT NULL,
+  geometry bytea NOT NULL,
+  created_ms bigint NOT NULL
+);
+)sql"},
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -128,7 +137,21 @@ const std::vector<pg::Statement> kStatements = {
     {"list_updates",
      "SELECT seq, body, received_ms FROM updates WHERE session_id = $1 AND seq > $2 "
      "ORDER BY seq"},
+    {"list_updates_page",
+     "SELECT seq, body, received_ms FROM updates WHERE session_id = $1 AND seq > $2 "
+     "ORDER BY seq LIMIT $3"},
+    {"delete_updates",
+     "DELETE FROM updates WHERE session_id = $1 AND seq IN (SELECT seq FROM updates WHERE "
+     "session_id = $1 AND seq <= $2 ORDER BY seq LIMIT $3)"},
     {"last_seq", "SELECT coalesce(max(seq), 0) FROM updates WHERE session_id = $1"},
+    {"put_snapshot",
+     "INSERT INTO snapshots(session_id, seq, state, geometry, created_ms) VALUES($1, $2, $3, $4, "
+     "$5) ON CONFLICT(session_id) DO UPDATE SET seq = excluded.seq, state = excluded.state, "
+     "geometry = excluded.geometry, created_ms = excluded.created_ms"},
+    {"get_snapshot",
+     "SELECT seq, state, geometry, created_ms FROM snapshots WHERE session_id = $1"},
+    {"delete_session_snapshot", "DELETE FROM snapshots WHERE session_id = $1"},
+    {"delete_plan", "DELETE FROM plans WHERE id = $1"},
     {"put_plan",
      "INSERT INTO plans(id, session_id, record, updated_ms) VALUES($1, $2, $3, $4) "
      "ON CONFLICT(id) DO UPDATE SET session_id = excluded.session_id, record = excluded.record, "
@@ -251,6 +274,7 @@ class PostgresStore final : public Store {
     c->run(op, "delete_session_updates", {id});
     c->run(op, "delete_session_plans", {id});
     c->run(op, "delete_session_lease", {id});
+    c->run(op, "delete_session_snapshot", {id});
     bool existed = c->run(op, "delete_session", {id}).affected() > 0;
     tx.commit();
     return existed;
@@ -299,6 +323,44 @@ class PostgresStore final : public Store {
       out.push_back(
           {sessionId, r.integer(i, 0), fromText(r.text(i, 1), "updates"), r.integer(i, 2)});
     return out;
+  }
+  std::vector<StoredUpdate> updatesPage(const std::string& sessionId, int64_t afterSeq,
+                                        size_t limit) override {
+    std::string after = std::to_string(afterSeq), n = std::to_string(limit);
+    pg::Result r = pool_->borrow()->run("updatesPage", "list_updates_page", {sessionId, after, n});
+    std::vector<StoredUpdate> out;
+    out.reserve(static_cast<size_t>(r.rows()));
+    for (int i = 0; i < r.rows(); ++i)
+      out.push_back(
+          {sessionId, r.integer(i, 0), fromText(r.text(i, 1), "updatesPage"), r.integer(i, 2)});
+    return out;
+  }
+  size_t deleteUpdates(const std::string& sessionId, int64_t uptoSeq, size_t limit) override {
+    std::string upto = std::to_string(uptoSeq), n = std::to_string(limit);
+    return static_cast<size_t>(
+        pool_->borrow()->run("deleteUpdates", "delete_updates", {sessionId, upto, n}).affected());
+  }
+  // One statement: PostgreSQL replaces the row atomically.
+  void putSnapshot(const StoredSnapshot& snap) override {
+    std::string state = toText(snap.state, "putSnapshot");
+    std::string seq = std::to_string(snap.seq), created = std::to_string(snap.createdMs);
+    pool_->borrow()->run("putSnapshot", "put_snapshot",
+                         {snap.sessionId, seq, state, Param::bytes(snap.geometry), created});
+  }
+  std::optional<StoredSnapshot> snapshot(const std::string& sessionId) override {
+    pg::Result r = pool_->borrow()->run("snapshot", "get_snapshot", {sessionId});
+    if (r.rows() == 0) return std::nullopt;
+    return StoredSnapshot{sessionId, r.integer(0, 0), fromText(r.text(0, 1), "snapshot"),
+                          r.bytes(0, 2), r.integer(0, 3)};
+  }
+  size_t deletePlans(const std::vector<std::string>& ids) override {
+    const char* op = "deletePlans";
+    auto c = pool_->borrow();
+    pg::Transaction tx(*c, op);
+    size_t n = 0;
+    for (const auto& id : ids) n += static_cast<size_t>(c->run(op, "delete_plan", {id}).affected());
+    tx.commit();
+    return n;
   }
   int64_t lastSeq(const std::string& sessionId) override {
     return pool_->borrow()->run("lastSeq", "last_seq", {sessionId}).integer(0, 0);

@@ -202,7 +202,8 @@ TEST_F(ClusterTest, VersionOneIsMigrated) {
   store_->putDomain({"d1", "n", "s", 1});
   store_.reset();
   schema_->exec(
-      "DROP TABLE nodes; DROP TABLE leases; DELETE FROM schema_version WHERE version > 1");
+      "DROP TABLE nodes; DROP TABLE leases; DROP TABLE snapshots; DELETE FROM schema_version "
+      "WHERE version > 1");
   store_ = openPostgresStore(schema_->url());
   EXPECT_EQ(schema_->exec("SELECT max(version) FROM schema_version"),
             std::to_string(postgresSchemaVersion()));
