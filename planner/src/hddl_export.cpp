@@ -219,33 +219,7 @@ class Exporter {
   const ExprNode& ex(uint32_t e) const { return m_.exprs[e]; }
 
   void children(uint32_t e, std::vector<uint32_t>& out) const {
-    const ExprNode& n = ex(e);
-    switch (n.op) {
-      case Op::Const:
-      case Op::Var:
-        break;
-      case Op::AtomGet:
-      case Op::SetSize:
-      case Op::Neg:
-      case Op::Not:
-        out.push_back(n.a);
-        break;
-      case Op::And:
-      case Op::Or:
-      case Op::Call:
-        for (uint32_t i = 0; i < n.b; ++i) out.push_back(m_.lists[n.a + i]);
-        break;
-      case Op::Exist:
-        out.push_back(n.b);
-        break;
-      case Op::Forall:
-        if (n.b != kNone) out.push_back(n.b);
-        if (n.c != kNone) out.push_back(n.c);
-        break;
-      default:
-        out.push_back(n.a), out.push_back(n.b);
-        break;
-    }
+    forEachChild(m_, e, [&](uint32_t child) { out.push_back(child); });
   }
 
   void reads(uint32_t e, std::set<AttrId>& out, int depth = 0) const {

@@ -17,8 +17,8 @@ namespace hatp {
 struct EntityTypeInfo {
   std::string name;
   TypeId parent = kNone;
-  bool isAgent = false;             // Agent or derived from it
-  std::vector<EntityId> members;    // all instances, subtypes included, in declaration order
+  bool isAgent = false;           // Agent or derived from it
+  std::vector<EntityId> members;  // all instances, subtypes included, in declaration order
   SourceLoc loc;
 };
 
@@ -47,15 +47,24 @@ enum class Op : uint8_t {
   AtomGet,  // object a, attribute imm
   SetHas,   // element a, object b, attribute imm
   SetSize,  // object a, attribute imm
-  Eq, Ne, Lt, Le, Gt, Ge,   // a, b
-  Add, Sub, Mul, Div, Mod,  // a, b
-  Neg,      // a
-  And,      // children lists[a .. a+b)
-  Or,       // children lists[a .. a+b)
-  Not,      // a
-  Exist,    // slot a, type imm, body b
-  Forall,   // slot a, type imm, filter b, body c
-  Call,     // function imm, arguments lists[a .. a+b)
+  Eq,
+  Ne,
+  Lt,
+  Le,
+  Gt,
+  Ge,  // a, b
+  Add,
+  Sub,
+  Mul,
+  Div,
+  Mod,     // a, b
+  Neg,     // a
+  And,     // children lists[a .. a+b)
+  Or,      // children lists[a .. a+b)
+  Not,     // a
+  Exist,   // slot a, type imm, body b
+  Forall,  // slot a, type imm, filter b, body c
+  Call,    // function imm, arguments lists[a .. a+b)
 };
 
 struct ExprNode {
@@ -75,8 +84,8 @@ struct EffectNode {
   uint32_t condition = kNone;              // If test / Forall filter
   uint32_t thenBegin = 0, thenEnd = 0;     // ranges in Model::effectLists
   uint32_t elseBegin = 0, elseEnd = 0;
-  uint32_t slot = 0;                       // Forall variable
-  TypeId type = kNone;                     // Forall type
+  uint32_t slot = 0;    // Forall variable
+  TypeId type = kNone;  // Forall type
   SourceLoc loc;
 };
 
@@ -90,11 +99,11 @@ struct ActionSchema {
   std::vector<ParamInfo> params;
   std::vector<uint32_t> agentParams;  // Agent-typed parameters; the first is the actor
   uint32_t frameSize = 0;
-  uint32_t precondition = kNone;      // expression (And), kNone: true
+  uint32_t precondition = kNone;  // expression (And), kNone: true
   uint32_t effectsBegin = 0, effectsEnd = 0;
-  uint32_t cost = kNone;              // expression, kNone: 1
-  uint32_t duration = kNone;          // expression, kNone: 1
-  bool callsPredicates = false;       // preconditions call external functions
+  uint32_t cost = kNone;                      // expression, kNone: 1
+  uint32_t duration = kNone;                  // expression, kNone: 1
+  bool callsPredicates = false;               // preconditions call external functions
   std::vector<AttrId> readAttrs, writeAttrs;  // statically, which attributes it may touch
   SourceLoc loc;
 };
@@ -114,7 +123,7 @@ struct BindingSpec {
 
 struct TaskRef {
   bool primitive = false;
-  uint32_t id = 0;  // action id, or compound task id
+  uint32_t id = 0;                        // action id, or compound task id
   uint32_t argsBegin = 0, argsCount = 0;  // expressions in Model::lists
   uint64_t predecessors = 0;              // bit i: subtask i must come first
   std::string label;
@@ -140,7 +149,7 @@ struct MethodSchema {
   uint32_t frameSize = 0;
   std::vector<std::string> slotNames;  // params, then bindings, then quantified variables
   std::vector<ValueType> slotTypes;
-  uint32_t goal = kNone;               // kNone: no goal condition
+  uint32_t goal = kNone;  // kNone: no goal condition
   std::vector<DecompositionSchema> decompositions;
   SourceLoc loc;
 };
@@ -280,8 +289,8 @@ class Model {
   std::vector<CompoundTask> compoundTasks;
 
   // --- initial state ---
-  std::vector<Value> initialAtoms;               // atomCount * entities.size()
-  std::vector<std::vector<Value>> initialSets;   // setCount * entities.size(), each sorted
+  std::vector<Value> initialAtoms;              // atomCount * entities.size()
+  std::vector<std::vector<Value>> initialSets;  // setCount * entities.size(), each sorted
 
   // --- social rules ---
   std::vector<SocialRule> socialRules;  // in declaration order, names unique
@@ -318,7 +327,7 @@ class Model {
   std::unordered_map<std::string, EntityId> entityIndex_;
   std::unordered_map<std::string, SymbolId> symbolIndex_;
   std::unordered_map<std::string, uint32_t> actionIndex_;
-  std::unordered_map<std::string, uint32_t> compoundIndex_;  // "name/arity"
+  std::unordered_map<std::string, uint32_t> compoundIndex_;         // "name/arity"
   std::vector<std::unordered_map<std::string, AttrId>> attrIndex_;  // per type, own attributes
   std::vector<bool> instanceOf_;
   friend class ModelBuilder;
@@ -329,7 +338,7 @@ struct ModelInput {
   std::string domainName = "domain.hatp";
   std::string domainText;
   std::vector<std::pair<std::string, std::string>> states;  // (name, text), applied in order
-  std::vector<std::string> functionBindings;               // `name=value` or definitions
+  std::vector<std::string> functionBindings;                // `name=value` or definitions
   // Extra social rules (a request's): (name, text) holding the items of a socialRules block,
   // with or without the wrapper; compiled with the domain's. Names must not clash.
   std::vector<std::pair<std::string, std::string>> socialRules;
@@ -348,5 +357,41 @@ std::shared_ptr<const Model> compileProgram(ast::Program program, SourceSet sour
 // Parses and resolves a goal text such as `Transport(C1, P21); Transport(C2, P22)`.
 // Throws DiagnosticError naming the position in the goal text.
 Goal compileGoal(const Model& model, std::string_view goalText);
+
+// Calls fn(child) for each sub-expression of expression `e`, in order (the layout of Op's
+// comments); the one walk of that layout for code that inspects expressions.
+template <class Fn>
+void forEachChild(const Model& m, uint32_t e, Fn&& fn) {
+  const ExprNode& n = m.exprs[e];
+  auto visit = [&](uint32_t child) {
+    if (child != kNone) fn(child);
+  };
+  switch (n.op) {
+    case Op::Const:
+    case Op::Var:
+      break;
+    case Op::AtomGet:
+    case Op::SetSize:
+    case Op::Neg:
+    case Op::Not:
+      visit(n.a);
+      break;
+    case Op::And:
+    case Op::Or:
+    case Op::Call:
+      for (uint32_t i = 0; i < n.b; ++i) visit(m.lists[n.a + i]);
+      break;
+    case Op::Exist:
+      visit(n.b);
+      break;
+    case Op::Forall:
+      visit(n.b);
+      visit(n.c);
+      break;
+    default:  // SetHas and the binary operators
+      visit(n.a);
+      visit(n.b);
+  }
+}
 
 }  // namespace hatp

@@ -21,36 +21,11 @@ SourceLoc startOf(const Model& m, uint32_t expr) {
   const ExprNode& n = m.exprs[expr];
   SourceLoc best = n.loc;
   auto consider = [&](uint32_t child) {
-    if (child == kNone || child >= m.exprs.size()) return;
+    if (child >= m.exprs.size()) return;
     SourceLoc c = startOf(m, child);
     if (c.line && c.file == n.loc.file && (best.line == 0 || before(c, best))) best = c;
   };
-  switch (n.op) {
-    case Op::Const:
-    case Op::Var:
-      break;
-    case Op::AtomGet:
-    case Op::SetSize:
-    case Op::Neg:
-    case Op::Not:
-      consider(n.a);
-      break;
-    case Op::And:
-    case Op::Or:
-    case Op::Call:
-      for (uint32_t i = 0; i < n.b; ++i) consider(m.lists[n.a + i]);
-      break;
-    case Op::Exist:
-      consider(n.b);
-      break;
-    case Op::Forall:
-      consider(n.b);
-      consider(n.c);
-      break;
-    default:  // SetHas and the binary operators
-      consider(n.a);
-      consider(n.b);
-  }
+  forEachChild(m, expr, consider);
   return best;
 }
 
