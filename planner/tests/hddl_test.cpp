@@ -890,3 +890,16 @@ INSTANTIATE_TEST_SUITE_P(
 
 }  // namespace
 }  // namespace hatp
+
+// Found by fuzz/targets/hddl_reader.cpp: two methods of one name were accepted, and the IPC
+// plan, which names methods, was then ambiguous (it did not verify).
+TEST(HddlTranslator, MethodDeclaredTwiceIsAnError) {
+  auto read = [](const char* name) {
+    std::ifstream in(std::string(HATP_SOURCE_DIR) + "/planner/tests/hddl/" + name);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  EXPECT_EQ(hatp::firstError(read("duplicate-method-domain.hddl"), read("loops-go.hddl")),
+            "domain.hddl:16:3: error: method 'go-step' is declared twice (first at line 11)");
+}

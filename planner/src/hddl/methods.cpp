@@ -238,6 +238,11 @@ void Translator::method(const SExprs& s, uint32_t n) {
   std::string methodName;
   if (!nameOf(s, n, "method", methodName)) return;
   SourceLoc loc = s.loc(n);
+  if (auto [first, fresh] = methodNames_.emplace(methodName, loc); !fresh) {
+    sink_.error(loc, "method " + quoted(methodName) + " is declared twice (first at line " +
+                         std::to_string(first->second.line) + ")");
+    return;
+  }
   std::vector<TypedName> params;
   uint32_t head = kNone, subs = kNone, ordering = kNone;
   bool ordered = false;

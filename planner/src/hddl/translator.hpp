@@ -5,6 +5,7 @@
 // defined over translator.cpp (reading, declarations), formulas.cpp (terms, formulas, effects,
 // actions) and methods.cpp (task networks, bindings, methods, the problem).
 #include <cstdint>
+#include <map>
 #include <set>
 #include <string>
 #include <string_view>
@@ -166,6 +167,8 @@ class Translator {
   std::vector<PendingMethod> pending_;
   std::vector<uint32_t> actions_, methods_;
   std::set<std::string> methodTasks_;
+  // Where each method name was declared: IPC plans name methods, so a name is one method.
+  std::map<std::string, SourceLoc> methodNames_;
   std::set<std::string> unknownTypes_;  // reported once each
   bool totalCost_ = false;              // (:functions (total-cost)): action costs
   uint32_t htn_ = kNone, init_ = kNone, goal_ = kNone;
