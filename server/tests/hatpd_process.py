@@ -163,15 +163,7 @@ class Hatpd:
 
     def request_json(self, method, path, body=None, timeout=30):
         """One request on a new connection: (status, the parsed JSON answer or None)."""
-        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=timeout)
-        try:
-            conn.request(method, path, body=json.dumps(body) if body is not None else None,
-                         headers={"Content-Type": "application/json"})
-            resp = conn.getresponse()
-            text = resp.read().decode()
-        finally:
-            conn.close()
-        return resp.status, (json.loads(text) if text else None)
+        return http_json(self.port, method, path, body, timeout)[:2]
 
     def log_text(self):
         try:

@@ -5,7 +5,6 @@ checked whole (a bad item is a 400 naming its JSON path, and nothing of the upda
 journaled, and rebuilt to the same octree after kill -9.
 Usage: occupancy_test.py PATH_TO_HATPD [unittest args]."""
 import base64
-import http.client
 import json
 import math
 import os
@@ -15,7 +14,7 @@ import sys
 import unittest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from hatpd_process import Hatpd  # noqa: E402
+from hatpd_process import Hatpd, http_json  # noqa: E402
 
 HATPD = None
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
@@ -53,13 +52,7 @@ class Client:
         self.server = server
 
     def request(self, method, path, body=None):
-        conn = http.client.HTTPConnection("127.0.0.1", self.server.port, timeout=60)
-        conn.request(method, path, body=json.dumps(body) if body is not None else None,
-                     headers={"Content-Type": "application/json"})
-        resp = conn.getresponse()
-        text = resp.read().decode()
-        conn.close()
-        return resp.status, (json.loads(text) if text else None)
+        return http_json(self.server.port, method, path, body, timeout=60)[:2]
 
     def geonav_session(self):
         scene = json.loads(read("examples", "geonav", "scene.json"))

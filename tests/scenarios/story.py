@@ -12,7 +12,6 @@ few words to tell the story with. A scenario is a unittest.TestCase that subclas
 
 Usage of a scenario file: SCENARIO.py PATH_TO_HATPD PATH_TO_HATP_DDS DDS_DOMAIN [unittest args].
 Each file runs on its own DDS domain id and a random partition, so scenarios run side by side."""
-import http.client
 import json
 import os
 import shutil
@@ -29,7 +28,7 @@ import uuid
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.join(HERE, "..", "..")
 sys.path.insert(0, os.path.join(ROOT, "server", "tests"))
-from hatpd_process import Hatpd, sse_blocks  # noqa: E402
+from hatpd_process import Hatpd, http_json, sse_blocks  # noqa: E402
 
 HATPD = HATP_DDS = None
 DDS_DOMAIN = None
@@ -111,13 +110,7 @@ class Story(unittest.TestCase):
     # ---- HTTP
 
     def request(self, method, path, body=None):
-        conn = http.client.HTTPConnection("127.0.0.1", self.server.port, timeout=60)
-        conn.request(method, path, body=json.dumps(body) if body is not None else None,
-                     headers={"Content-Type": "application/json"})
-        resp = conn.getresponse()
-        text = resp.read().decode()
-        conn.close()
-        return resp.status, (json.loads(text) if text else None)
+        return http_json(self.server.port, method, path, body, timeout=60)[:2]
 
     def ok(self, method, path, body=None, expect=(200, 201, 202)):
         status, answer = self.request(method, path, body)
